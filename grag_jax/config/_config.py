@@ -1,0 +1,371 @@
+"""Typed, frozen configuration of grag_jax, loaded from TOML with command-line overrides.
+
+Every hyperparameter of the paper's Stage 3 lives here, with the paper's value as default;
+``configs/default.toml`` repeats them and names where each comes from. A config is a tree of
+frozen dataclasses, so it is hashable and can be passed as static data to jitted code.
+Loading is strict: an unknown section or key, or a value of the wrong type, is an error that
+names the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration file or override that does not match the schema."""
+
+
+@dataclasses.dataclass(frozen=True)
+class WindowConfig:
+    """Sliding-window layout of Stage 3."""
+
+    size: int = 8
+    """Frames per window |W| (paper, Supp. "Windowed optimization")."""
+    stride: int = 7
+    """Frames between window starts; size - stride frames overlap (paper: one)."""
+    steps: int = 100
+    """Optimiser steps per window (paper: 100 AdamW steps)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizerConfig:
+    """Stage 3 optimiser (paper, Supp. "Optimizer settings")."""
+
+    solver: str = "adamw"
+    """"adamw" (the paper's) or an optimistix solver: "bfgs", "levenberg_marquardt"."""
+    beta1: float = 0.9
+    """AdamW first-moment decay."""
+    beta2: float = 0.95
+    """AdamW second-moment decay."""
+    weight_decay: float = 0.0
+    """AdamW decoupled weight decay."""
+    lr_object_translation: float = 2.5e-3
+    """Learning rate of the object translation (metres)."""
+    lr_object_rotation: float = 8e-4
+    """Learning rate of the object rotation (tangent-space radians)."""
+    lr_object_scale: float = 1e-3
+    """Learning rate of the shared object scale."""
+    lr_hand_articulation: float = 4e-4
+    """Learning rate of the hand's 45 articulation parameters (radians)."""
+    lr_hand_translation: float = 9e-4
+    """Learning rate of the hand translation (metres)."""
+    lr_hand_orientation: float = 5e-4
+    """Learning rate of the hand global orientation (tangent-space radians)."""
+    lr_hand_scale: float = 2e-4
+    """Learning rate of the shared hand scale."""
+    object_scale_clamp: tuple[float, float] = (0.75, 2.0)
+    """Object scale is clamped to this range times its initial value after every step."""
+    hand_scale_clamp: tuple[float, float] = (0.98, 1.04)
+    """Hand scale is clamped to this range times its initial value after every step."""
+    max_steps_optimistix: int = 100
+    """Step budget of an optimistix solver (when solver is not "adamw")."""
+
+
+@dataclasses.dataclass(frozen=True)
+class WeightsConfig:
+    """Loss weights of the Stage 3 objective (paper, Supp. "Loss weights"); all dynamic."""
+
+    sog: float = 0.05
+    """lambda_sog, weight of the (negated, normalised) SoG alignment energy."""
+    silhouette: float = 100.0
+    """lambda_sil, signed-distance silhouette term."""
+    depth: float = 1000.0
+    """lambda_depth, median-depth term."""
+    joints2d: float = 0.5
+    """lambda_j2d, 2D joint reprojection term."""
+    contact: float = 1000.0
+    """lambda_contact, contact attraction plus penetration."""
+    smoothness: float = 100.0
+    """lambda_smooth, second differences of translations and angular velocity."""
+    penetration: float = 5.0
+    """lambda_pen inside L_contact = L_near + lambda_pen L_pen (paper, Supp.)."""
+    rotation_smoothness: float = 1.0
+    """lambda_R on the object angular acceleration; not given by the paper (our choice)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TermsConfig:
+    """Static switches of the objective's terms; turning one off is how ablations run."""
+
+    sog: bool = True
+    """SoG alignment energy E_t."""
+    silhouette: bool = True
+    """Signed-distance silhouette term."""
+    depth: bool = True
+    """Median-depth term."""
+    joints2d: bool = True
+    """2D joint reprojection term."""
+    contact: bool = True
+    """Contact attraction and penetration term."""
+    smoothness: bool = True
+    """Temporal smoothness term."""
+    anisotropic: bool = False
+    """Use the EWA anisotropic footprint instead of the isotropic one (paper's ablation)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SoGConfig:
+    """Sum-of-Gaussians representations (paper, Supp. "Object SoG projection")."""
+
+    num_object_gaussians: int = 2000
+    """Object Gaussians kept by farthest-point sampling of the asset."""
+    gamma: float = 1.75
+    """Isotropic radius factor: rho = gamma * mean of the three asset scales."""
+    num_neighbours: int = 64
+    """Nearest image Gaussians each projected object Gaussian is matched against."""
+    sigma_color: float = 0.15
+    """Colour-kernel bandwidth sigma_c (RGB in [0, 1])."""
+    max_image_gaussians: int = 1024
+    """Padded size of each frame's image SoG; more leaves than this is an error."""
+    opacity_threshold: float = 0.0
+    """Asset Gaussians with opacity below this are dropped before sampling (0 keeps all)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class QuadtreeConfig:
+    """Image SoG quadtree (paper, Supp. "Image SoG construction")."""
+
+    max_depth: int = 6
+    """Maximum subdivision depth."""
+    variance_threshold: float = 0.04
+    """A cell whose colour variance exceeds this is split."""
+    min_cell: int = 8
+    """Cells are not split below this side length (pixels)."""
+    padding: int = 2
+    """Padding of the object-mask bounding box (pixels)."""
+    min_valid_ratio: float = 1e-6
+    """Cells whose fraction of mask pixels is below this are dropped."""
+
+
+@dataclasses.dataclass(frozen=True)
+class KeyframesConfig:
+    """Stage 1 keyframe selection (paper, Supp. "Keyframe Selection Details")."""
+
+    count: int = 4
+    """K, the number of keyframes (paper: 4)."""
+    lambda_div: float = 1.0
+    """Diversity penalty weight; the paper does not state it (our choice)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class InputConfig:
+    """How inputs are read."""
+
+    fps: float = 10.0
+    """Frame rate videos are resampled to (paper, Supp.: 10 fps)."""
+    contact_dilation: int = 3
+    """Max-pool window of the mask-proximity contact fallback (paper: 3x3)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class GragConfig:
+    """The whole configuration."""
+
+    window: WindowConfig = dataclasses.field(default_factory=WindowConfig)
+    """Sliding windows."""
+    optimizer: OptimizerConfig = dataclasses.field(default_factory=OptimizerConfig)
+    """Optimiser and clamps."""
+    weights: WeightsConfig = dataclasses.field(default_factory=WeightsConfig)
+    """Loss weights."""
+    terms: TermsConfig = dataclasses.field(default_factory=TermsConfig)
+    """Term switches."""
+    sog: SoGConfig = dataclasses.field(default_factory=SoGConfig)
+    """SoG representations."""
+    quadtree: QuadtreeConfig = dataclasses.field(default_factory=QuadtreeConfig)
+    """Image SoG quadtree."""
+    keyframes: KeyframesConfig = dataclasses.field(default_factory=KeyframesConfig)
+    """Keyframe selection."""
+    input: InputConfig = dataclasses.field(default_factory=InputConfig)
+    """Input handling."""
+
+    def replace(self, **overrides: Any) -> GragConfig:
+        """A copy with dotted-key overrides, e.g. ``replace(**{"window.steps": 50})``."""
+        return apply_overrides(self, overrides.items())
+
+
+def default_config_path() -> Path:
+    """``configs/default.toml`` of the source tree, or the copy packaged with grag_jax."""
+    here = Path(__file__).resolve()
+    for candidate in (here.parents[2] / "configs" / "default.toml", here.parent / "default.toml"):
+        if candidate.is_file():
+            return candidate
+    return here.parents[2] / "configs" / "default.toml"
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def _coerce(value: Any, annotation: Any, key: str, source: str) -> Any:
+    origin = typing.get_origin(annotation)
+    if annotation is bool:
+        if isinstance(value, bool):
+            return value
+    elif annotation is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif annotation is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+    elif annotation is str:
+        if isinstance(value, str):
+            return value
+    elif origin is tuple:
+        args = typing.get_args(annotation)
+        if isinstance(value, list | tuple) and len(value) == len(args):
+            return tuple(_coerce(v, a, key, source) for v, a in zip(value, args, strict=True))
+    elif origin in (typing.Union, types.UnionType):
+        for arg in typing.get_args(annotation):
+            try:
+                return _coerce(value, arg, key, source)
+            except ConfigError:
+                continue
+    raise ConfigError(
+        f"{source}: key '{key}' expects {_describe(annotation)}, got {value!r} "
+        f"({type(value).__name__})"
+    )
+
+
+def _describe(annotation: Any) -> str:
+    if typing.get_origin(annotation) is tuple:
+        inner = ", ".join(_describe(a) for a in typing.get_args(annotation))
+        return f"a list of [{inner}]"
+    return getattr(annotation, "__name__", str(annotation))
+
+
+def _build(cls: type, data: Mapping[str, Any], prefix: str, source: str) -> Any:
+    types_ = _field_types(cls)
+    kwargs = {}
+    for key, value in data.items():
+        dotted = f"{prefix}{key}"
+        if key not in types_:
+            known = ", ".join(sorted(types_))
+            raise ConfigError(f"{source}: unknown key '{dotted}' (known here: {known})")
+        annotation = types_[key]
+        if dataclasses.is_dataclass(annotation):
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"{source}: '{dotted}' must be a table, got {value!r}")
+            kwargs[key] = _build(annotation, value, dotted + ".", source)
+        else:
+            kwargs[key] = _coerce(value, annotation, dotted, source)
+    config = cls(**kwargs)
+    _check(config, prefix, source)
+    return config
+
+
+def _check(config: Any, prefix: str, source: str) -> None:
+    """Value checks that types alone cannot express."""
+    problems = []
+    if isinstance(config, WindowConfig):
+        if config.size < 2:
+            problems.append(("size", "at least 2"))
+        if not 1 <= config.stride <= config.size:
+            problems.append(("stride", "between 1 and window.size"))
+        if config.steps < 1:
+            problems.append(("steps", "at least 1"))
+    if isinstance(config, OptimizerConfig):
+        if config.solver not in ("adamw", "bfgs", "levenberg_marquardt"):
+            problems.append(("solver", 'one of "adamw", "bfgs", "levenberg_marquardt"'))
+        for name in ("object_scale_clamp", "hand_scale_clamp"):
+            low, high = getattr(config, name)
+            if not 0 < low <= 1.0 <= high:
+                problems.append((name, "[low, high] with 0 < low <= 1 <= high"))
+    if isinstance(config, SoGConfig):
+        if config.num_neighbours < 1 or config.num_neighbours > config.max_image_gaussians:
+            problems.append(("num_neighbours", "between 1 and max_image_gaussians"))
+    for key, expected in problems:
+        raise ConfigError(f"{source}: key '{prefix}{key}' must be {expected}")
+
+
+def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> GragConfig:
+    """Load a TOML config (default: ``configs/default.toml``) and apply ``key=value`` overrides.
+
+    Overrides are dotted keys with TOML values: ``window.steps=50``,
+    ``optimizer.object_scale_clamp=[0.5, 2.0]``, ``optimizer.solver="bfgs"`` (quotes optional
+    for strings). A file may set any subset of keys; the rest keep the paper's defaults.
+    """
+    source = str(path) if path is not None else str(default_config_path())
+    file_path = Path(source)
+    if path is None and not file_path.is_file():
+        data: dict[str, Any] = {}
+    else:
+        try:
+            with open(file_path, "rb") as handle:
+                data = tomllib.load(handle)
+        except FileNotFoundError as err:
+            raise ConfigError(f"{source}: config file not found") from err
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"{source}: not valid TOML: {err}") from err
+    config = _build(GragConfig, data, "", source)
+    return apply_overrides(config, (_split_override(o) for o in overrides))
+
+
+def _split_override(text: str) -> tuple[str, Any]:
+    if "=" not in text:
+        raise ConfigError(f"override '{text}': expected key=value, e.g. window.steps=50")
+    key, raw = text.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # A bare word is a string: optimizer.solver=bfgs.
+    return key, value
+
+
+def apply_overrides(config: GragConfig, overrides: Iterable[tuple[str, Any]]) -> GragConfig:
+    """Apply ``(dotted_key, value)`` pairs, type-checked like file values."""
+    data = to_dict(config)
+    for key, value in overrides:
+        parts = key.split(".")
+        node = data
+        for part in parts[:-1]:
+            if part not in node or not isinstance(node[part], dict):
+                raise ConfigError(f"override: unknown key '{key}'")
+            node = node[part]
+        if parts[-1] not in node or isinstance(node[parts[-1]], dict):
+            raise ConfigError(f"override: unknown key '{key}'")
+        node[parts[-1]] = value
+    return _build(GragConfig, data, "", "override")
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """Plain nested dict of a config (tuples become lists, as in TOML)."""
+    out = {}
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if dataclasses.is_dataclass(value):
+            out[field.name] = to_dict(value)
+        elif isinstance(value, tuple):
+            out[field.name] = list(value)
+        else:
+            out[field.name] = value
+    return out
+
+
+def to_toml(config: GragConfig) -> str:
+    """Serialise a config to TOML text that `load_config` reads back to an equal config."""
+    lines = []
+    for section, values in to_dict(config).items():
+        lines.append(f"[{section}]")
+        for key, value in values.items():
+            lines.append(f"{key} = {_toml_value(value)}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)

@@ -1,0 +1,429 @@
+"""Reading and writing sequence folders (format version 1), a window at a time.
+
+`open_sequence` reads ``meta.json`` and the small per-frame tables (cameras, joints, contact,
+initialisation: about 1 KB a frame); images and depth are read only for the frames a caller
+asks for, and depth is memory-mapped, so peak memory is bounded by the window, not the video.
+`SequenceWriter` streams frames to disk and makes the folder visible (``meta.json``) only
+when every part is written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from . import _layout as L
+from ._io import FormatError, read_image, read_json, read_npz, write_json, write_npz, write_png
+from ._layout import FrameBatch, HandObjectState, SequenceMeta
+
+
+def _meta_from_json(path: Path, data: dict) -> SequenceMeta:
+    if not isinstance(data, dict):
+        raise FormatError(f"{path}: expected a JSON object")
+    if data.get("format") != L.FORMAT_NAME:
+        raise FormatError(
+            f"{path}: field 'format' must be {L.FORMAT_NAME!r}, got {data.get('format')!r}"
+        )
+    if data.get("version") != L.FORMAT_VERSION:
+        raise FormatError(
+            f"{path}: field 'version' must be {L.FORMAT_VERSION}, got {data.get('version')!r}"
+        )
+    fields = {f.name: f for f in dataclasses.fields(SequenceMeta)}
+    unknown = sorted(set(data) - set(fields) - {"format", "version"})
+    if unknown:
+        raise FormatError(f"{path}: unknown field(s) {unknown}")
+    kwargs = {k: v for k, v in data.items() if k in fields}
+    for key in ("num_frames", "width", "height"):
+        value = kwargs.get(key)
+        if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+            raise FormatError(f"{path}: field '{key}' must be a positive integer, got {value!r}")
+    fps = kwargs.get("fps")
+    if not isinstance(fps, int | float) or isinstance(fps, bool) or not fps > 0:
+        raise FormatError(f"{path}: field 'fps' must be a positive number, got {fps!r}")
+    choices = {
+        "hand_side": ("right", "left"),
+        "depth_kind": ("depth", "pointmap"),
+        "mask_kind": ("binary", "labels"),
+        "rgb_suffix": (".png", ".jpg", ".jpeg"),
+    }
+    for key, allowed in choices.items():
+        if key in kwargs and kwargs[key] not in allowed:
+            raise FormatError(
+                f"{path}: field '{key}' must be one of {allowed}, got {kwargs[key]!r}"
+            )
+    kwargs["fps"] = float(fps)
+    return SequenceMeta(**kwargs)
+
+
+def read_meta(root: str | Path) -> SequenceMeta:
+    """Read and check ``meta.json`` of a sequence folder."""
+    path = Path(root) / L.META_FILE
+    return _meta_from_json(path, read_json(path))
+
+
+def contact_flags(root: str | Path, meta: SequenceMeta) -> np.ndarray:
+    """Per-frame contact flags from ``contact.json``: explicit flags, or VLM intervals.
+
+    ``{"flags": [0, 1, ...]}`` gives one flag per frame. A VLM answer
+    ``{"contact_intervals": [{"start_sec", "end_sec"}], "no_contact_before_sec"}`` is converted
+    with the sequence fps, using ``meta.source["frame_times"]`` (seconds on the original
+    video's clock) when the importer recorded them.
+    """
+    from ..stages import contact_from_intervals, parse_contact_intervals
+
+    path = Path(root) / L.CONTACT_FILE
+    data = read_json(path)
+    if isinstance(data, dict) and "flags" in data:
+        flags = np.asarray(data["flags"], dtype=np.float32)
+        if flags.shape != (meta.num_frames,):
+            raise FormatError(
+                f"{path}: field 'flags' must have {meta.num_frames} entries, got {flags.shape}"
+            )
+        return flags
+    try:
+        intervals = parse_contact_intervals(data, source=str(path))
+    except ValueError as err:
+        raise FormatError(str(err)) from err
+    times = meta.source.get("frame_times") if isinstance(meta.source, dict) else None
+    if times is not None:
+        return contact_from_intervals(intervals, frame_times=np.asarray(times, float))
+    return contact_from_intervals(intervals, num_frames=meta.num_frames, fps=meta.fps)
+
+
+class SequenceReader:
+    """A sequence folder opened for reading; frames are loaded on demand.
+
+    Use `validate_sequence` first for a full report of problems; the reader itself checks only
+    what it touches, and raises `FormatError` naming the file and field.
+    """
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise FormatError(f"{self.root}: not a directory")
+        self.meta = read_meta(self.root)
+        cams = read_npz(self.root / L.CAMERAS_FILE)
+        self.K = np.asarray(cams["K"], np.float64)
+        self.R_wc = np.asarray(cams["R_wc"], np.float64)
+        self.t_wc = np.asarray(cams["t_wc"], np.float64)
+        joints = read_npz(self.root / L.JOINTS2D_FILE)
+        self.joints2d = np.asarray(joints["uv"], np.float32)
+        self.joints2d_conf = np.asarray(joints["conf"], np.float32)
+        self.contact = contact_flags(self.root, self.meta)
+        self._depth = None
+
+    @property
+    def num_frames(self) -> int:
+        return self.meta.num_frames
+
+    @property
+    def gaussians_path(self) -> Path:
+        """The object's Gaussian asset (3DGS PLY, object-local coordinates)."""
+        return self.root / L.GAUSSIANS_FILE
+
+    @property
+    def mesh_path(self) -> Path | None:
+        """The optional object mesh given as input."""
+        return None if self.meta.object_mesh is None else self.root / self.meta.object_mesh
+
+    @property
+    def gt_mesh_path(self) -> Path | None:
+        """The optional ground-truth object mesh."""
+        return None if self.meta.gt_object_mesh is None else self.root / self.meta.gt_object_mesh
+
+    def _depth_rows(self, start: int, count: int) -> np.ndarray:
+        name = L.DEPTH_FILE if self.meta.depth_kind == "depth" else L.POINTMAP_FILE
+        if self._depth is None:
+            self._depth = _NpyRows(self.root / name)
+        return self._depth.read(start, count)
+
+    def _masks(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        name = L.frame_name(index)
+        if self.meta.mask_kind == "labels":
+            labels = read_image(self.root / L.LABEL_DIR / name, color=False)
+            return labels == L.HOLD_LABELS["object"], labels == L.HOLD_LABELS[self.meta.hand_side]
+        obj = read_image(self.root / L.OBJECT_MASK_DIR / name, color=False)
+        hand = read_image(self.root / L.HAND_MASK_DIR / name, color=False)
+        return obj > 0, hand > 0
+
+    def depth(self, start: int, count: int) -> np.ndarray:
+        """(T, H, W) float32 z-depth in metres for frames ``start:start+count`` (0 = unknown)."""
+        stored = self._depth_rows(start, count).astype(np.float32, copy=False)
+        depth = stored[..., 2] if self.meta.depth_kind == "pointmap" else stored
+        return np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+
+    def frames(self, start: int, count: int) -> FrameBatch:
+        """Load ``count`` consecutive frames starting at ``start`` (clipped at the end)."""
+        stop = min(start + count, self.num_frames)
+        if not 0 <= start < stop:
+            raise IndexError(f"frames {start}:{start + count} outside 0:{self.num_frames}")
+        indices = np.arange(start, stop)
+        rgb = np.stack(
+            [
+                read_image(
+                    self.root / L.RGB_DIR / L.frame_name(i, self.meta.rgb_suffix), color=True
+                )
+                for i in indices
+            ]
+        )
+        masks = [self._masks(int(i)) for i in indices]
+        return FrameBatch(
+            indices=indices,
+            rgb=rgb,
+            object_mask=np.stack([m[0] for m in masks]),
+            hand_mask=np.stack([m[1] for m in masks]),
+            depth=self.depth(start, stop - start),
+            K=self.K[start:stop],
+            R_wc=self.R_wc[start:stop],
+            t_wc=self.t_wc[start:stop],
+            joints2d=self.joints2d[start:stop],
+            joints2d_conf=self.joints2d_conf[start:stop],
+            contact=self.contact[start:stop],
+        )
+
+    def windows(self, size: int, stride: int):
+        """Iterate ``(start, FrameBatch)`` over the sliding windows that cover the sequence."""
+        for start in window_starts(self.num_frames, size, stride):
+            yield start, self.frames(start, size)
+
+    def init(self) -> HandObjectState:
+        """The Stage 1–2 initialisation (``init.npz``)."""
+        return HandObjectState.from_arrays(read_npz(self.root / L.INIT_FILE))
+
+    def has_ground_truth(self) -> bool:
+        return (self.root / L.GT_FILE).is_file()
+
+    def ground_truth(self) -> HandObjectState | None:
+        """Ground truth (``gt/gt.npz``) when the sequence has it, else None."""
+        if not self.has_ground_truth():
+            return None
+        return HandObjectState.from_arrays(read_npz(self.root / L.GT_FILE))
+
+    def gt_hand_vertices(self, start: int = 0, count: int | None = None) -> np.ndarray | None:
+        """(T, V, 3) ground-truth world hand vertices when stored (memory-mapped)."""
+        path = self.root / L.GT_HAND_VERTICES_FILE
+        if not path.is_file():
+            return None
+        data = np.load(path, mmap_mode="r")
+        stop = self.num_frames if count is None else start + count
+        return np.asarray(data[start:stop])
+
+
+class _NpyRows:
+    """Read rows of a large ``.npy`` file with plain reads.
+
+    A memory map would be simpler, but every page it touches stays in the process's resident
+    set until the kernel needs it back; explicit reads keep resident memory at one window.
+    """
+
+    def __init__(self, path: Path):
+        self.path = path
+        with open(path, "rb") as handle:
+            major, _ = np.lib.format.read_magic(handle)
+            read_header = (
+                np.lib.format.read_array_header_1_0
+                if major == 1
+                else np.lib.format.read_array_header_2_0
+            )
+            shape, fortran, dtype = read_header(handle)
+            self.offset = handle.tell()
+        if fortran:
+            raise FormatError(f"{path}: Fortran-ordered arrays are not supported")
+        self.shape, self.dtype = shape, np.dtype(dtype)
+        self.row_items = int(np.prod(shape[1:], dtype=np.int64))
+
+    def read(self, start: int, count: int) -> np.ndarray:
+        count = max(0, min(count, self.shape[0] - start))
+        offset = self.offset + start * self.row_items * self.dtype.itemsize
+        data = np.fromfile(self.path, dtype=self.dtype, count=count * self.row_items, offset=offset)
+        if data.size != count * self.row_items:
+            raise FormatError(f"{self.path}: truncated (expected shape {self.shape})")
+        return data.reshape((count,) + tuple(self.shape[1:]))
+
+
+def window_starts(num_frames: int, size: int, stride: int) -> list[int]:
+    """Starts of the sliding windows: every ``stride`` frames while a window adds a new frame.
+
+    Consecutive windows share ``size - stride`` frames. The last window may be shorter than
+    ``size`` (the tracker pads it to the static shape).
+    """
+    overlap = size - stride
+    return list(range(0, max(num_frames - overlap, 1), stride))
+
+
+def open_sequence(root: str | Path) -> SequenceReader:
+    """Open a sequence folder for lazy, per-window reading."""
+    return SequenceReader(root)
+
+
+class SequenceWriter:
+    """Stream a sequence to disk frame by frame; the folder appears complete or not at all.
+
+    Everything is written into ``<root>.partial/``; `close` writes ``meta.json`` and renames
+    the folder into place. Use as a context manager; on an exception the partial folder is
+    removed.
+    """
+
+    def __init__(self, root: str | Path, meta: SequenceMeta, *, overwrite: bool = False):
+        self.root = Path(root)
+        self.meta = meta
+        if self.root.exists() and not overwrite:
+            raise FileExistsError(f"{self.root}: already exists (pass overwrite=True)")
+        self.tmp = self.root.with_name(self.root.name + ".partial")
+        if self.tmp.exists():
+            shutil.rmtree(self.tmp)
+        self.tmp.mkdir(parents=True)
+        self._written = np.zeros(meta.num_frames, bool)
+        shape = (meta.num_frames, meta.height, meta.width)
+        if meta.depth_kind == "pointmap":
+            shape = shape + (3,)
+        name = L.DEPTH_FILE if meta.depth_kind == "depth" else L.POINTMAP_FILE
+        self._depth = np.lib.format.open_memmap(
+            self.tmp / name, mode="w+", dtype=np.float32, shape=shape
+        )
+
+    def __enter__(self) -> SequenceWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    @property
+    def path(self) -> Path:
+        """Where files go until `close` (write extra files such as the asset here)."""
+        return self.tmp
+
+    def write_frame(
+        self,
+        index: int,
+        rgb: np.ndarray,
+        object_mask: np.ndarray,
+        hand_mask: np.ndarray,
+        depth: np.ndarray,
+    ) -> None:
+        """One frame: RGB uint8 (H, W, 3), boolean masks (H, W), depth (H, W) or pointmap."""
+        h, w = self.meta.height, self.meta.width
+        if rgb.shape != (h, w, 3) or object_mask.shape != (h, w) or hand_mask.shape != (h, w):
+            raise ValueError(f"frame {index}: expected images of {h}x{w}")
+        name = L.frame_name(index)
+        write_png(
+            self.tmp / L.RGB_DIR / L.frame_name(index, self.meta.rgb_suffix), rgb.astype(np.uint8)
+        )
+        if self.meta.mask_kind == "labels":
+            labels = np.zeros((h, w), np.uint8)
+            labels[object_mask.astype(bool)] = L.HOLD_LABELS["object"]
+            labels[hand_mask.astype(bool)] = L.HOLD_LABELS[self.meta.hand_side]
+            write_png(self.tmp / L.LABEL_DIR / name, labels)
+        else:
+            write_png(self.tmp / L.OBJECT_MASK_DIR / name, object_mask.astype(np.uint8) * 255)
+            write_png(self.tmp / L.HAND_MASK_DIR / name, hand_mask.astype(np.uint8) * 255)
+        self._depth[index] = np.asarray(depth, np.float32)
+        self._written[index] = True
+
+    def write_cameras(self, K: np.ndarray, R_wc: np.ndarray, t_wc: np.ndarray) -> None:
+        write_npz(self.tmp / L.CAMERAS_FILE, {"K": K, "R_wc": R_wc, "t_wc": t_wc})
+
+    def write_joints2d(self, uv: np.ndarray, conf: np.ndarray) -> None:
+        write_npz(
+            self.tmp / L.JOINTS2D_FILE,
+            {"uv": np.asarray(uv, np.float32), "conf": np.asarray(conf, np.float32)},
+        )
+
+    def write_contact(self, flags: np.ndarray | None = None, intervals: dict | None = None) -> None:
+        """Per-frame flags, or a VLM answer (``contact_intervals``, ``no_contact_before_sec``)."""
+        if (flags is None) == (intervals is None):
+            raise ValueError("give exactly one of flags or intervals")
+        data = intervals if intervals is not None else {"flags": [float(f) for f in flags]}
+        write_json(self.tmp / L.CONTACT_FILE, data)
+
+    def write_init(self, state: HandObjectState) -> None:
+        write_npz(self.tmp / L.INIT_FILE, state.to_arrays())
+
+    def write_ground_truth(
+        self, state: HandObjectState, hand_vertices: np.ndarray | None = None
+    ) -> None:
+        write_npz(self.tmp / L.GT_FILE, state.to_arrays())
+        if hand_vertices is not None:
+            np.save(self.tmp / L.GT_HAND_VERTICES_FILE, np.asarray(hand_vertices, np.float32))
+
+    def write_gaussians(self, cloud) -> None:
+        """The object's Gaussian asset as a 3DGS PLY (a `GaussianCloud`)."""
+        from ._gaussian_ply import write_gaussian_ply
+
+        (self.tmp / L.GAUSSIANS_FILE).parent.mkdir(parents=True, exist_ok=True)
+        write_gaussian_ply(self.tmp / L.GAUSSIANS_FILE, cloud)
+
+    def copy_file(self, source: str | Path, name: str) -> None:
+        """Copy a file (e.g. a mesh or a PLY) to ``name`` inside the sequence."""
+        target = self.tmp / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source, target)
+
+    def close(self) -> Path:
+        """Check every frame was written, write ``meta.json``, move the folder into place."""
+        missing = np.flatnonzero(~self._written)
+        if missing.size:
+            raise ValueError(f"{self.root}: frames never written: {missing[:10].tolist()}...")
+        self._depth.flush()
+        del self._depth
+        write_json(self.tmp / L.META_FILE, self.meta.to_json())
+        if self.root.exists():
+            shutil.rmtree(self.root)
+        os.replace(self.tmp, self.root)
+        return self.root
+
+    def abort(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def write_meta(root: str | Path, meta: SequenceMeta) -> None:
+    """Rewrite ``meta.json`` of an existing folder atomically."""
+    write_json(Path(root) / L.META_FILE, meta.to_json())
+
+
+def write_sequence(
+    root: str | Path,
+    meta: SequenceMeta,
+    *,
+    rgb: np.ndarray,
+    object_mask: np.ndarray,
+    hand_mask: np.ndarray,
+    depth: np.ndarray,
+    K: np.ndarray,
+    R_wc: np.ndarray,
+    t_wc: np.ndarray,
+    joints2d: np.ndarray,
+    joints2d_conf: np.ndarray,
+    init: HandObjectState,
+    gaussians,
+    contact: np.ndarray | None = None,
+    contact_intervals: dict | None = None,
+    ground_truth: HandObjectState | None = None,
+    gt_hand_vertices: np.ndarray | None = None,
+    files: dict[str, str | Path] | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Write a whole in-memory sequence (small sequences, tests); see `SequenceWriter`.
+
+    ``files`` maps names inside the sequence (e.g. ``"object/mesh.obj"``) to files to copy.
+    """
+    with SequenceWriter(root, meta, overwrite=overwrite) as writer:
+        for i in range(meta.num_frames):
+            writer.write_frame(i, rgb[i], object_mask[i], hand_mask[i], depth[i])
+        writer.write_cameras(K, R_wc, t_wc)
+        writer.write_joints2d(joints2d, joints2d_conf)
+        writer.write_contact(flags=contact, intervals=contact_intervals)
+        writer.write_init(init)
+        writer.write_gaussians(gaussians)
+        if ground_truth is not None:
+            writer.write_ground_truth(ground_truth, gt_hand_vertices)
+        for name, source in (files or {}).items():
+            writer.copy_file(source, name)
+    return Path(root)

@@ -1,0 +1,354 @@
+"""Validation of a sequence folder before any compute: every problem, each named precisely.
+
+`validate_sequence` never raises on bad data; it returns one `Problem` per thing that is
+wrong (missing file, wrong shape or dtype, frame counts that disagree, non-finite values,
+masks that are not binary, an invalid intrinsic matrix, a rotation that is not a rotation),
+each naming the file and the field. Images are read one at a time and depth is
+memory-mapped, so validating a long video does not hold it in memory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from . import _layout as L
+from ._io import FormatError, read_image, read_json, read_npz
+from ._layout import SequenceMeta
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """One thing wrong with a sequence folder."""
+
+    file: str
+    """Path relative to the sequence root."""
+    field: str
+    """Field (array key, JSON key, frame) within the file, or "" for the file itself."""
+    message: str
+    """What was found and what was expected."""
+
+    def __str__(self) -> str:
+        where = f"{self.file}: {self.field}" if self.field else self.file
+        return f"{where}: {self.message}"
+
+
+class SequenceInvalidError(ValueError):
+    """Raised by `require_valid`: the message lists every problem."""
+
+    def __init__(self, root: Path, problems: list[Problem]):
+        self.problems = problems
+        lines = "\n".join(f"  - {p}" for p in problems)
+        super().__init__(f"{root}: {len(problems)} problem(s) in the sequence:\n{lines}")
+
+
+_ROTATION_TOLERANCE = 1e-4
+
+
+class _Collector:
+    def __init__(self, root: Path):
+        self.root = root
+        self.problems: list[Problem] = []
+
+    def add(self, file: str, field: str, message: str) -> None:
+        self.problems.append(Problem(file, field, message))
+
+    def npz(self, name: str, required: bool = True) -> dict[str, np.ndarray] | None:
+        path = self.root / name
+        if not path.is_file():
+            if required:
+                self.add(name, "", "missing file")
+            return None
+        try:
+            return read_npz(path)
+        except FormatError as err:
+            self.add(name, "", str(err).split(": ", 1)[-1])
+            return None
+
+    def array(
+        self, name: str, arrays: dict, key: str, shape: tuple, *, kind: str = "f"
+    ) -> np.ndarray | None:
+        """Check presence, dtype kind, shape (None = any) and finiteness of one array."""
+        if key not in arrays:
+            self.add(name, key, f"missing array (expected shape {_shape_text(shape)})")
+            return None
+        value = arrays[key]
+        if value.dtype.kind not in ("f" if kind == "f" else "iuf" if kind == "n" else kind):
+            self.add(name, key, f"expected a floating-point array, got dtype {value.dtype}")
+            return None
+        if len(value.shape) != len(shape) or any(
+            e is not None and e != a for e, a in zip(shape, value.shape, strict=False)
+        ):
+            self.add(name, key, f"expected shape {_shape_text(shape)}, got {value.shape}")
+            return None
+        bad = ~np.isfinite(value)
+        if bad.any():
+            where = np.argwhere(bad)[0].tolist()
+            self.add(name, key, f"{int(bad.sum())} non-finite value(s), first at index {where}")
+            return None
+        return value
+
+
+def _shape_text(shape: tuple) -> str:
+    return "(" + ", ".join("?" if s is None else str(s) for s in shape) + ")"
+
+
+def _check_rotations(c: _Collector, name: str, key: str, rotations: np.ndarray) -> None:
+    eye = np.eye(3)
+    ortho = np.abs(rotations @ np.swapaxes(rotations, -1, -2) - eye).max(axis=(-2, -1))
+    det = np.linalg.det(rotations)
+    bad = np.flatnonzero((ortho > _ROTATION_TOLERANCE) | (np.abs(det - 1.0) > _ROTATION_TOLERANCE))
+    if bad.size:
+        c.add(
+            name,
+            key,
+            f"{bad.size} matri(ces) are not rotations (R R^T = I, det R = +1), first frame "
+            f"{int(bad[0])} (max |R R^T - I| {float(ortho[bad[0]]):.2e}, "
+            f"det {float(det[bad[0]]):.4f})",
+        )
+
+
+def _check_intrinsics(c: _Collector, K: np.ndarray, meta: SequenceMeta) -> None:
+    fx, fy = K[:, 0, 0], K[:, 1, 1]
+    bottom_ok = np.all(np.abs(K[:, 2] - np.array([0.0, 0.0, 1.0])) < 1e-9, axis=1)
+    lower_ok = np.abs(K[:, 1, 0]) < 1e-9
+    focal_ok = (fx > 0) & (fy > 0)
+    cx, cy = K[:, 0, 2], K[:, 1, 2]
+    centre_ok = (
+        (cx > -meta.width) & (cx < 2 * meta.width) & (cy > -meta.height) & (cy < 2 * meta.height)
+    )
+    bad = np.flatnonzero(~(bottom_ok & lower_ok & focal_ok & centre_ok))
+    if bad.size:
+        c.add(
+            L.CAMERAS_FILE,
+            "K",
+            f"{bad.size} invalid intrinsic matri(ces), first frame {int(bad[0])}: expected "
+            "[[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0 and the principal point "
+            f"near the {meta.width}x{meta.height} image",
+        )
+
+
+def _check_state(c: _Collector, name: str, arrays: dict, n: int, ground_truth: bool) -> None:
+    rot = c.array(name, arrays, "object_R", (n, 3, 3))
+    if rot is not None:
+        _check_rotations(c, name, "object_R", rot)
+    c.array(name, arrays, "object_t", (n, 3))
+    for key in ("object_scale", "hand_scale"):
+        value = c.array(name, arrays, key, ())
+        if value is not None and not float(value) > 0:
+            c.add(name, key, f"must be positive, got {float(value)}")
+    c.array(name, arrays, "hand_pose", (n, L.NUM_ARTICULATION))
+    c.array(name, arrays, "hand_global_orient", (n, 3))
+    c.array(name, arrays, "hand_transl", (n, 3))
+    c.array(name, arrays, "hand_betas", (L.NUM_BETAS,))
+    if ground_truth and "joints3d" in arrays:
+        c.array(name, arrays, "joints3d", (n, L.NUM_JOINTS, 3))
+
+
+def _check_images(c: _Collector, meta: SequenceMeta) -> None:
+    h, w = meta.height, meta.width
+    if meta.mask_kind == "labels":
+        folders = [(L.LABEL_DIR, "labels")]
+    else:
+        folders = [(L.OBJECT_MASK_DIR, "mask"), (L.HAND_MASK_DIR, "mask")]
+    allowed_labels = np.array(sorted(L.HOLD_LABELS.values()))
+    checks = [(L.RGB_DIR, "rgb")] + folders
+    for folder, kind in checks:
+        if not (c.root / folder).is_dir():
+            c.add(folder + "/", "", f"missing folder (expected {meta.num_frames} frames)")
+            continue
+        suffix = meta.rgb_suffix if kind == "rgb" else ".png"
+        missing = []
+        for i in range(meta.num_frames):
+            name = f"{folder}/{L.frame_name(i, suffix)}"
+            path = c.root / name
+            if not path.is_file():
+                missing.append(i)
+                continue
+            try:
+                image = read_image(path, color=None)
+            except FormatError:
+                c.add(name, "", "not a readable image")
+                continue
+            expected = (h, w, 3) if kind == "rgb" else (h, w)
+            shape = image.shape
+            if kind == "rgb" and image.ndim == 2:
+                shape = (*image.shape, 1)
+            if shape != expected:
+                c.add(
+                    name,
+                    "",
+                    f"expected an image of shape {expected}, got {image.shape}",
+                )
+                continue
+            if image.dtype != np.uint8:
+                c.add(name, "", f"expected 8-bit pixels, got {image.dtype}")
+                continue
+            if kind == "mask":
+                values = np.unique(image)
+                if not (np.isin(values, [0, 255]).all() or np.isin(values, [0, 1]).all()):
+                    c.add(
+                        name,
+                        "",
+                        f"mask is not binary: values {values[:8].tolist()} (expected 0 and 255)",
+                    )
+            elif kind == "labels":
+                values = np.unique(image)
+                extra = values[~np.isin(values, allowed_labels)]
+                if extra.size:
+                    c.add(
+                        name,
+                        "",
+                        f"label values {extra[:8].tolist()} are not HOLD's "
+                        f"{allowed_labels.tolist()}",
+                    )
+        if missing:
+            c.add(
+                folder + "/",
+                "",
+                f"{len(missing)} missing frame(s), first {L.frame_name(missing[0], suffix)}",
+            )
+        extra = sorted(
+            p.name
+            for p in (c.root / folder).iterdir()
+            if p.is_file()
+            and p.suffix == suffix
+            and p.stem.isdigit()
+            and int(p.stem) >= meta.num_frames
+        )
+        if extra:
+            c.add(
+                folder + "/",
+                "",
+                f"{len(extra)} frame(s) beyond num_frames={meta.num_frames}, first {extra[0]}",
+            )
+
+
+def _check_depth(c: _Collector, meta: SequenceMeta) -> None:
+    name = L.DEPTH_FILE if meta.depth_kind == "depth" else L.POINTMAP_FILE
+    path = c.root / name
+    if not path.is_file():
+        c.add(name, "", "missing file")
+        return
+    try:
+        data = np.load(path, mmap_mode="r")
+    except (ValueError, OSError) as err:
+        c.add(name, "", f"not a readable .npy array ({err})")
+        return
+    expected = (meta.num_frames, meta.height, meta.width) + (
+        (3,) if meta.depth_kind == "pointmap" else ()
+    )
+    if data.shape != expected:
+        c.add(name, "", f"expected shape {expected}, got {data.shape}")
+        return
+    if data.dtype.kind != "f":
+        c.add(name, "", f"expected float32 metres, got dtype {data.dtype}")
+        return
+    nonfinite = negative = 0
+    first = None
+    for start in range(0, meta.num_frames, 16):
+        chunk = np.asarray(data[start : start + 16])
+        bad = ~np.isfinite(chunk)
+        nonfinite += int(bad.sum())
+        z = chunk[..., 2] if meta.depth_kind == "pointmap" else chunk
+        negative += int((np.nan_to_num(z) < 0).sum())
+        if first is None and bad.any():
+            first = start + int(np.argwhere(bad)[0][0])
+    if nonfinite:
+        c.add(
+            name,
+            "",
+            f"{nonfinite} non-finite value(s), first in frame {first} (store 0 for unknown depth)",
+        )
+    if negative:
+        c.add(name, "", f"{negative} negative depth value(s) (expected z >= 0 metres)")
+
+
+def _check_contact(c: _Collector, meta: SequenceMeta) -> None:
+    from ._sequence import contact_flags
+
+    if not (c.root / L.CONTACT_FILE).is_file():
+        c.add(L.CONTACT_FILE, "", "missing file")
+        return
+    try:
+        data = read_json(c.root / L.CONTACT_FILE)
+        flags = contact_flags(c.root, meta)
+    except (FormatError, ValueError, TypeError) as err:
+        c.add(L.CONTACT_FILE, "", str(err).split(": ", 1)[-1])
+        return
+    if isinstance(data, dict) and "flags" in data and not np.isin(flags, [0.0, 1.0]).all():
+        c.add(L.CONTACT_FILE, "flags", "expected 0 or 1 for every frame")
+
+
+def validate_sequence(root: str | Path) -> list[Problem]:
+    """Every problem of a sequence folder (empty list: valid)."""
+    root = Path(root)
+    c = _Collector(root)
+    if not root.is_dir():
+        c.add(str(root), "", "not a directory")
+        return c.problems
+    try:
+        from ._sequence import read_meta
+
+        meta = read_meta(root)
+    except FormatError as err:
+        c.add(L.META_FILE, "", str(err).split(": ", 1)[-1])
+        return c.problems
+    n = meta.num_frames
+    _check_images(c, meta)
+    _check_depth(c, meta)
+
+    cams = c.npz(L.CAMERAS_FILE)
+    if cams is not None:
+        K = c.array(L.CAMERAS_FILE, cams, "K", (n, 3, 3))
+        if K is not None:
+            _check_intrinsics(c, K, meta)
+        R = c.array(L.CAMERAS_FILE, cams, "R_wc", (n, 3, 3))
+        if R is not None:
+            _check_rotations(c, L.CAMERAS_FILE, "R_wc", R)
+        c.array(L.CAMERAS_FILE, cams, "t_wc", (n, 3))
+
+    joints = c.npz(L.JOINTS2D_FILE)
+    if joints is not None:
+        c.array(L.JOINTS2D_FILE, joints, "uv", (n, L.NUM_JOINTS, 2))
+        conf = c.array(L.JOINTS2D_FILE, joints, "conf", (n, L.NUM_JOINTS))
+        if conf is not None and ((conf < 0) | (conf > 1)).any():
+            c.add(L.JOINTS2D_FILE, "conf", "confidences must lie in [0, 1]")
+
+    _check_contact(c, meta)
+
+    init = c.npz(L.INIT_FILE)
+    if init is not None:
+        _check_state(c, L.INIT_FILE, init, n, ground_truth=False)
+
+    gaussians = root / L.GAUSSIANS_FILE
+    if not gaussians.is_file():
+        c.add(L.GAUSSIANS_FILE, "", "missing file (the object's 3DGS PLY asset)")
+    else:
+        from ._gaussian_ply import read_gaussian_ply
+
+        try:
+            cloud = read_gaussian_ply(gaussians)
+            if int(cloud.means.shape[0]) == 0:
+                c.add(L.GAUSSIANS_FILE, "", "the asset has no Gaussians")
+        except ValueError as err:
+            c.add(L.GAUSSIANS_FILE, "", str(err).split(": ", 1)[-1])
+
+    for key in ("object_mesh", "gt_object_mesh"):
+        name = getattr(meta, key)
+        if name is not None and not (root / name).is_file():
+            c.add(L.META_FILE, key, f"names {name!r}, which is missing")
+
+    gt = c.npz(L.GT_FILE, required=False)
+    if gt is not None:
+        _check_state(c, L.GT_FILE, gt, n, ground_truth=True)
+    return c.problems
+
+
+def require_valid(root: str | Path) -> None:
+    """Raise `SequenceInvalidError` listing every problem, or return when the folder is valid."""
+    problems = validate_sequence(root)
+    if problems:
+        raise SequenceInvalidError(Path(root), problems)

@@ -1,0 +1,50 @@
+"""Geometry in JAX: SO(3), rigid transforms and pinhole cameras (OpenCV convention)."""
+
+from ._camera import (
+    MIN_DEPTH,
+    backproject,
+    make_intrinsics,
+    mean_focal,
+    project_camera_points,
+    project_points,
+)
+from ._rigid import compose_rigid, invert_rigid, to_homogeneous, transform_points
+from ._so3 import (
+    axis_angle_to_quat,
+    matrix_to_quat,
+    matrix_to_rotation_6d,
+    quat_conjugate,
+    quat_multiply,
+    quat_to_axis_angle,
+    quat_to_matrix,
+    rotation_6d_to_matrix,
+    rotation_angle_between,
+    skew,
+    so3_exp,
+    so3_log,
+)
+
+__all__ = [
+    "MIN_DEPTH",
+    "axis_angle_to_quat",
+    "backproject",
+    "compose_rigid",
+    "invert_rigid",
+    "make_intrinsics",
+    "matrix_to_quat",
+    "matrix_to_rotation_6d",
+    "mean_focal",
+    "project_camera_points",
+    "project_points",
+    "quat_conjugate",
+    "quat_multiply",
+    "quat_to_axis_angle",
+    "quat_to_matrix",
+    "rotation_6d_to_matrix",
+    "rotation_angle_between",
+    "skew",
+    "so3_exp",
+    "so3_log",
+    "to_homogeneous",
+    "transform_points",
+]

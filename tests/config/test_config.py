@@ -1,0 +1,110 @@
+"""Configuration: the paper's defaults, strict loading, overrides, TOML round trip."""
+
+import dataclasses
+
+import pytest
+
+from grag_jax.config import ConfigError, GragConfig, load_config, to_toml
+
+
+def test_default_file_equals_dataclass_defaults():
+    config = load_config()
+    assert config == GragConfig()
+    assert (config.window.size, config.window.stride, config.window.steps) == (8, 7, 100)
+    opt = config.optimizer
+    assert (opt.beta1, opt.beta2, opt.weight_decay) == (0.9, 0.95, 0.0)
+    assert opt.lr_object_translation == 2.5e-3 and opt.lr_hand_scale == 2e-4
+    assert opt.object_scale_clamp == (0.75, 2.0) and opt.hand_scale_clamp == (0.98, 1.04)
+    w = config.weights
+    assert (w.sog, w.joints2d, w.depth, w.silhouette, w.contact, w.smoothness, w.penetration) == (
+        0.05,
+        0.5,
+        1000.0,
+        100.0,
+        1000.0,
+        100.0,
+        5.0,
+    )
+    assert config.sog.num_object_gaussians == 2000 and config.sog.num_neighbours == 64
+    assert config.sog.sigma_color == 0.15 and config.sog.gamma == 1.75
+    q = config.quadtree
+    assert (q.max_depth, q.variance_threshold, q.min_cell, q.padding, q.min_valid_ratio) == (
+        6,
+        0.04,
+        8,
+        2,
+        1e-6,
+    )
+    assert config.keyframes.count == 4 and config.input.fps == 10.0
+
+
+def test_every_field_has_a_docstring_in_the_default_file():
+    text = open(load_config.__globals__["default_config_path"]()).read()
+    for section in dataclasses.fields(GragConfig):
+        assert f"[{section.name}]" in text
+        for field in dataclasses.fields(getattr(GragConfig(), section.name)):
+            assert f"\n{field.name} = " in text, field.name
+
+
+def test_config_is_frozen_and_hashable():
+    config = GragConfig()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        config.window.steps = 3
+    assert hash(config) == hash(GragConfig())
+
+
+def test_overrides_are_typed():
+    config = load_config(
+        overrides=[
+            "window.steps=50",
+            "optimizer.solver=bfgs",
+            "optimizer.object_scale_clamp=[0.5, 3]",
+            "weights.sog=1",
+        ]
+    )
+    assert config.window.steps == 50 and config.optimizer.solver == "bfgs"
+    assert config.optimizer.object_scale_clamp == (0.5, 3.0)
+    assert config.weights.sog == 1.0 and isinstance(config.weights.sog, float)
+    assert config.replace(**{"terms.sog": False}).terms.sog is False
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("window.stepz=3", "unknown key 'window.stepz'"),
+        ("nosection.x=1", "unknown key 'nosection.x'"),
+        ("window.steps=1.5", "'window.steps' expects int"),
+        ("terms.sog=1", "'terms.sog' expects bool"),
+        ("optimizer.solver=sgd", "'optimizer.solver' must be one of"),
+        ("window.stride=9", "'window.stride' must be between"),
+        ("window.steps", "expected key=value"),
+    ],
+)
+def test_bad_overrides_name_the_key(override, message):
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("(", r"\(")):
+        load_config(overrides=[override])
+
+
+def test_bad_file_names_the_file_and_key(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[weights]\nsog = 'a lot'\n")
+    with pytest.raises(ConfigError, match=r"bad.toml: key 'weights.sog' expects float"):
+        load_config(path)
+    path.write_text("[window]\nsize = 8\nwindow_size = 3\n")
+    with pytest.raises(ConfigError, match="unknown key 'window.window_size'"):
+        load_config(path)
+    path.write_text("[window\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(path)
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "missing.toml")
+
+
+def test_partial_file_keeps_defaults_and_toml_round_trips(tmp_path):
+    path = tmp_path / "partial.toml"
+    path.write_text("[window]\nsteps = 20\n")
+    config = load_config(path)
+    assert config.window.steps == 20 and config.weights == GragConfig().weights
+    dumped = tmp_path / "dumped.toml"
+    dumped.write_text(to_toml(config))
+    assert load_config(dumped) == config
