@@ -16,7 +16,9 @@ from collections.abc import Sequence
 from .. import __version__
 
 #: Subcommand modules, in the order ``--help`` lists them.
-_SUBCOMMANDS: tuple[str, ...] = ("_demo", "_validate", "_info", "_sog")
+_SUBCOMMANDS: tuple[str, ...] = (
+    "_demo", "_validate", "_info", "_track", "_sog", "_synth", "_eval", "_import", "_hand",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -39,7 +39,7 @@ class OptimizerConfig:
     """Stage 3 optimiser (paper, Supp. "Optimizer settings")."""
 
     solver: str = "adamw"
-    """"adamw" (the paper's) or an optimistix solver: "bfgs", "levenberg_marquardt"."""
+    """"adamw" (the paper's) or an optimistix solver: "bfgs", "nonlinear_cg"."""
     beta1: float = 0.9
     """AdamW first-moment decay."""
     beta2: float = 0.95
@@ -86,8 +86,9 @@ class WeightsConfig:
     """lambda_smooth, second differences of translations and angular velocity."""
     penetration: float = 5.0
     """lambda_pen inside L_contact = L_near + lambda_pen L_pen (paper, Supp.)."""
-    rotation_smoothness: float = 1.0
-    """lambda_R on the object angular acceleration; not given by the paper (our choice)."""
+    rotation_smoothness: float = 0.01
+    """lambda_R on the object angular acceleration (m^2/rad^2); not given by the paper: ours
+    weighs an angular acceleration like the linear one of a point 10 cm from the centre."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -272,8 +273,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
         if config.steps < 1:
             problems.append(("steps", "at least 1"))
     if isinstance(config, OptimizerConfig):
-        if config.solver not in ("adamw", "bfgs", "levenberg_marquardt"):
-            problems.append(("solver", 'one of "adamw", "bfgs", "levenberg_marquardt"'))
+        if config.solver not in ("adamw", "bfgs", "nonlinear_cg"):
+            problems.append(("solver", 'one of "adamw", "bfgs", "nonlinear_cg"'))
         for name in ("object_scale_clamp", "hand_scale_clamp"):
             low, high = getattr(config, name)
             if not 0 < low <= 1.0 <= high:

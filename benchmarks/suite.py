@@ -1,0 +1,128 @@
+"""The synthetic benchmark suite: a fixed list of sequences, generated on demand, and a runner.
+
+    python benchmarks/suite.py --out bench_output/suite            # generate + init-vs-GT table
+    python benchmarks/suite.py --out DIR --quick                   # 320x240, a third of the frames
+    python benchmarks/suite.py --out DIR --results RESULTS_DIR     # also score tracker outputs
+
+Sequences are written to ``DIR/<name>`` only when missing (the suite is deterministic: a seed per
+sequence), never committed. YCB entries need ``../shared/assets/ycb`` and are skipped, with a
+note, when it is absent. ``--results`` expects ``RESULTS_DIR/<name>/result.npz``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+@dataclass(frozen=True)
+class SuiteEntry:
+    name: str
+    object: str
+    frames: int
+    camera: str
+    occlusion: str
+    noise: str
+    seed: int
+    ycb: bool = False
+
+
+#: The fixed suite: procedural and YCB objects, short (30) and long (120 frames = 12 s at
+#: 10 fps), static and moving cameras, light and heavy occlusion.
+SUITE: tuple[SuiteEntry, ...] = (
+    SuiteEntry("box_static_light", "printed_box", 30, "static", "light", "medium", 101),
+    SuiteEntry("bottle_orbit_heavy", "bottle", 30, "orbit", "heavy", "medium", 102),
+    SuiteEntry("mug_handheld_light", "mug", 120, "handheld", "light", "medium", 103),
+    SuiteEntry("cracker_static_heavy", "003_cracker_box", 30, "static", "heavy", "medium", 201,
+               True),
+    SuiteEntry("mustard_orbit_light", "006_mustard_bottle", 120, "orbit", "light", "medium",
+               202, True),
+    SuiteEntry("bleach_handheld_heavy", "021_bleach_cleanser", 30, "handheld", "heavy",
+               "heavy", 203, True),
+    SuiteEntry("ycbmug_static_light", "025_mug", 30, "static", "light", "light", 204, True),
+    SuiteEntry("banana_orbit_heavy", "011_banana", 30, "orbit", "heavy", "medium", 205, True),
+)
+
+
+def generate(entry: SuiteEntry, out: Path, *, width: int, height: int, frames_div: int) -> Path:
+    from grag_jax.synth import SynthConfig, generate_sequence
+
+    path = out / entry.name
+    if (path / "meta.json").is_file():
+        return path
+    cfg = SynthConfig(object=entry.object, num_frames=max(8, entry.frames // frames_div),
+                      width=width, height=height, camera=entry.camera,
+                      occlusion=entry.occlusion, noise=entry.noise, seed=entry.seed)
+    return generate_sequence(cfg, path)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, help="folder for the generated sequences")
+    parser.add_argument("--only", nargs="*", default=None, help="entry names to run")
+    parser.add_argument("--quick", action="store_true",
+                        help="320x240 images and a third of the frames (a smoke run)")
+    parser.add_argument("--results", default=None,
+                        help="folder with <name>/result.npz tracker outputs to score too")
+    parser.add_argument("--icp-starts", type=int, default=8)
+    args = parser.parse_args(argv)
+
+    from grag_jax.evaluation import (
+        evaluate_sequence,
+        format_table,
+        load_result,
+        result_from_initialisation,
+        summarise,
+    )
+    from grag_jax.formats import validate_sequence
+    from grag_jax.synth import ycb_object_ids
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    width, height, div = (320, 240, 3) if args.quick else (640, 480, 1)
+    have_ycb = set(ycb_object_ids())
+    entries = [e for e in SUITE if args.only is None or e.name in args.only]
+    rows, reports = {}, {"init": [], "result": []}
+    for e in entries:
+        if e.ycb and e.object not in have_ycb:
+            print(f"skip {e.name}: YCB scan {e.object} not found (../shared/assets/ycb)")
+            continue
+        t0 = time.perf_counter()
+        seq = generate(e, out, width=width, height=height, frames_div=div)
+        problems = validate_sequence(seq)
+        if problems:
+            print(f"{e.name}: invalid sequence: {problems[:3]}")
+            return 1
+        t_gen = time.perf_counter() - t0
+        rep = evaluate_sequence(result_from_initialisation(seq), seq,
+                                icp_random_starts=args.icp_starts)
+        reports["init"].append(rep)
+        rows[f"{e.name} init"] = rep["summary"]
+        if args.results is not None:
+            rpath = Path(args.results) / e.name
+            if (rpath / "result.npz").is_file():
+                r2 = evaluate_sequence(load_result(rpath), seq, icp_random_starts=args.icp_starts)
+                reports["result"].append(r2)
+                rows[f"{e.name} result"] = r2["summary"]
+        print(f"{e.name}: {rep['num_frames']} frames, ready in {t_gen:.1f} s", flush=True)
+    if reports["init"]:
+        rows["mean init"] = summarise(reports["init"])
+    if reports["result"]:
+        rows["mean result"] = summarise(reports["result"])
+    table = format_table(rows)
+    print(table)
+    (out / "suite_report.json").write_text(json.dumps(
+        {"entries": [replace(e).__dict__ for e in entries], "rows": rows, "table": table},
+        indent=2, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,218 @@
+"""Score a tracking result against a sequence's ground truth; tables and means over sequences.
+
+Which point sets enter which metric (the protocol's choices for this project's data):
+
+- MPJPE: the 21 joints of the result against gt joints3d, wrist-relative, mm.
+- CD, F5, F10 (object shape, HOLD): on frame 0, the predicted object points (``object_points``
+  of the result, else the sequence's Gaussian asset means) posed by the predicted frame-0 pose
+  and scale, against the ground-truth mesh vertices posed by the true pose; similarity ICP
+  (1 cm threshold, cube-rotation and random restarts) first, so CD scores shape alone.
+- CD_h (HOLD): per frame, the same predicted points minus the predicted wrist against the true
+  mesh vertices minus the true wrist (3000 seeded points per side), averaged over frames.
+- CDev, MDev, MRRPE, ACC (ARCTIC): the predicted object "vertices" are the ground-truth mesh
+  vertices moved by the *predicted* pose and scale, which keeps the vertex correspondence these
+  metrics need (so they score pose, not shape). The object root is the mesh's bounding-box
+  centre. ACC_o is the topology-agnostic variant GraG uses (root trajectory), ACC_h the
+  root-relative hand vertices; both in camera coordinates, at the sequence's fps.
+- Object pose: geodesic rotation error (deg), translation error |t_pred - t_gt| (mm), scale
+  error |s_pred / s_gt - 1| (%).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import _metrics as M
+from ._result import TrackResult, hand_model_for
+
+__all__ = ["evaluate_sequence", "summarise", "format_table", "TABLE_COLUMNS", "write_report"]
+
+#: (key, header, format) of the readable table, in display order.
+TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("mpjpe_mm", "MPJPE[mm]", "{:.2f}"),
+    ("cd_sq_cm2", "CD[cm2]", "{:.3f}"),
+    ("cd_cm", "CD[cm]", "{:.3f}"),
+    ("f5_pct", "F5[%]", "{:.1f}"),
+    ("f10_pct", "F10[%]", "{:.1f}"),
+    ("cd_h_sq_cm2", "CDh[cm2]", "{:.2f}"),
+    ("cd_h_cm", "CDh[cm]", "{:.2f}"),
+    ("cdev_mm", "CDev[mm]", "{:.2f}"),
+    ("mdev_mm", "MDev[mm]", "{:.2f}"),
+    ("acc_h_ms2", "ACCh[m/s2]", "{:.2f}"),
+    ("acc_o_ms2", "ACCo[m/s2]", "{:.2f}"),
+    ("mrrpe_ho_mm", "MRRPE[mm]", "{:.1f}"),
+    ("rot_err_deg", "Rot[deg]", "{:.2f}"),
+    ("trans_err_mm", "Trans[mm]", "{:.1f}"),
+    ("scale_err_pct", "Scale[%]", "{:.1f}"),
+    ("success", "Success", "{:.0f}"),
+)
+
+
+def _nanmean(x) -> float:
+    x = np.asarray(x, dtype=np.float64)
+    return float(np.nanmean(x)) if x.size and np.any(np.isfinite(x)) else float("nan")
+
+
+def _to_camera(R_wc, t_wc, X):
+    return np.einsum("tij,t...j->t...i", R_wc, X) + t_wc.reshape((len(t_wc),) + (1,) * (
+        X.ndim - 2) + (3,))
+
+
+def evaluate_sequence(
+    result: TrackResult,
+    sequence: str | Path,
+    *,
+    icp_random_starts: int = 8,
+    mdev_min_frames: int = 15,
+    seed: int = 0,
+) -> dict:
+    """All metrics of ``result`` on ``sequence`` (which must hold ground truth).
+
+    Returns a dict with ``summary`` (scalars, units in the names) and ``per_frame`` (lists).
+    """
+    from ..formats import open_sequence, read_gaussian_ply
+    from ..synth._grasp import posed_hand
+    from ..synth._objects import load_textured_mesh
+
+    reader = open_sequence(sequence)
+    gt = reader.ground_truth()
+    if gt is None or gt.joints3d is None:
+        raise ValueError(f"{reader.root}: no ground truth (gt/gt.npz with joints3d) to score")
+    n = reader.num_frames
+    if result.num_frames != n:
+        raise ValueError(f"result has {result.num_frames} frames, {reader.root} has {n}")
+    if reader.gt_mesh_path is None:
+        raise ValueError(f"{reader.root}: meta.json names no gt_object_mesh")
+    gt_mesh = load_textured_mesh(reader.gt_mesh_path, texture_size=None)
+    x_gt = gt_mesh.vertices
+    pred_local = result.object_points
+    if pred_local is None:
+        pred_local = np.asarray(read_gaussian_ply(reader.gaussians_path).means, np.float64)
+
+    def pose(R, t, s, x):
+        return s * np.einsum("tij,pj->tpi", R, x) + t[:, None]
+
+    gt_obj = pose(gt.object_R, gt.object_t, gt.object_scale, x_gt)
+    pr_obj_corr = pose(result.object_R, result.object_t, result.object_scale, x_gt)
+    pr_pts = pose(result.object_R[:1], result.object_t[:1], result.object_scale, pred_local)
+
+    summary: dict[str, float] = {}
+    per_frame: dict[str, list] = {}
+
+    mp = M.mpjpe_mm(result.joints3d, gt.joints3d)
+    summary["mpjpe_mm"] = _nanmean(mp)
+    per_frame["mpjpe_mm"] = mp.tolist()
+
+    cd = M.object_chamfer_after_icp(pr_pts[0], gt_obj[0], seed=seed,
+                                    num_random_starts=icp_random_starts)
+    summary.update(cd_sq_cm2=cd.cd_sq_cm2, cd_cm=cd.cd_cm, f5_pct=cd.f5, f10_pct=cd.f10)
+
+    rng = np.random.default_rng(seed)
+    sub = rng.permutation(len(pred_local))[:3000]
+    pr_all = pose(result.object_R, result.object_t, result.object_scale, pred_local[sub])
+    cdh = M.hand_relative_chamfer(pr_all, result.joints3d[:, 0], gt_obj, gt.joints3d[:, 0])
+    cdh_sq = np.array([c.cd_sq_cm2 for c in cdh])
+    cdh_cm = np.array([c.cd_cm for c in cdh])
+    summary["cd_h_sq_cm2"] = _nanmean(cdh_sq)
+    summary["cd_h_cm"] = _nanmean(cdh_cm)
+    per_frame["cd_h_sq_cm2"] = cdh_sq.tolist()
+
+    # Object roots: bounding-box centre of the true mesh, moved by each pose.
+    root_local = 0.5 * (x_gt.min(0) + x_gt.max(0))
+    gt_root = pose(gt.object_R, gt.object_t, gt.object_scale, root_local[None])[:, 0]
+    pr_root = pose(result.object_R, result.object_t, result.object_scale, root_local[None])[:, 0]
+    mr = M.mrrpe_mm(result.joints3d[:, 0], pr_root, gt.joints3d[:, 0], gt_root)
+    summary["mrrpe_ho_mm"] = _nanmean(mr)
+    per_frame["mrrpe_ho_mm"] = mr.tolist()
+
+    R_wc, t_wc = reader.R_wc, reader.t_wc
+    fps = float(reader.meta.fps)
+    acc_o = M.acceleration_error_ms2(
+        _to_camera(R_wc, t_wc, pr_root[:, None]), _to_camera(R_wc, t_wc, gt_root[:, None]), fps
+    )
+    summary["acc_o_ms2"] = _nanmean(acc_o)
+
+    gt_hv = reader.gt_hand_vertices()
+    pr_hv = result.hand_vertices
+    if pr_hv is None:
+        model = hand_model_for(reader.meta)
+        if model is not None:
+            v, _ = posed_hand(model, result.hand_betas, result.hand_pose,
+                              result.hand_global_orient)
+            pr_hv = result.hand_scale * v + result.hand_transl[:, None]
+    if gt_hv is not None and pr_hv is not None and pr_hv.shape == gt_hv.shape:
+        gt_hv = np.asarray(gt_hv, np.float64)
+        gt_rel = _to_camera(R_wc, t_wc, gt_hv) - _to_camera(R_wc, t_wc, gt.joints3d[:, :1])
+        pr_rel = _to_camera(R_wc, t_wc, pr_hv) - _to_camera(R_wc, t_wc, result.joints3d[:, :1])
+        acc_h = M.acceleration_error_ms2(pr_rel, gt_rel, fps)
+        _, idx, contact = M.gt_hand_object_contacts(gt_hv, gt_obj)
+        cdev = M.contact_deviation_mm(pr_hv, pr_obj_corr, idx, contact)
+        mdev = M.motion_deviation_mm(pr_hv, pr_obj_corr, idx, contact, x_gt,
+                                     min_frames=mdev_min_frames)
+        summary["acc_h_ms2"] = _nanmean(acc_h)
+        summary["cdev_mm"] = _nanmean(cdev)
+        summary["mdev_mm"] = _nanmean(mdev)
+        per_frame["cdev_mm"] = cdev.tolist()
+    else:
+        summary.update(acc_h_ms2=math.nan, cdev_mm=math.nan, mdev_mm=math.nan)
+
+    rot = M.rotation_error_deg(result.object_R, gt.object_R)
+    tr = M.translation_error_mm(result.object_t, gt.object_t)
+    summary["rot_err_deg"] = _nanmean(rot)
+    summary["trans_err_mm"] = _nanmean(tr)
+    summary["scale_err_pct"] = M.scale_error_pct(result.object_scale, gt.object_scale)
+    per_frame["rot_err_deg"] = rot.tolist()
+    per_frame["trans_err_mm"] = tr.tolist()
+    summary["success"] = float(M.is_success(cdh_sq))
+    return {"sequence": str(reader.root), "num_frames": n, "summary": summary,
+            "per_frame": per_frame}
+
+
+def summarise(reports: list[dict]) -> dict:
+    """Mean of every summary metric over the *successful* sequences, plus the success rate (%).
+
+    As in HOLD and GraG, failed sequences count only in the success rate.
+    """
+    ok = [r for r in reports if r["summary"].get("success", 0.0) > 0]
+    keys = [k for k, _, _ in TABLE_COLUMNS if k != "success"]
+    mean = {k: _nanmean([r["summary"].get(k, math.nan) for r in ok]) for k in keys}
+    mean["success_rate_pct"] = 100.0 * len(ok) / max(len(reports), 1)
+    mean["num_sequences"] = len(reports)
+    return mean
+
+
+def format_table(rows: dict[str, dict], *, columns=TABLE_COLUMNS) -> str:
+    """A plain-text table: one row per name, one column per metric (units in the header)."""
+    names = list(rows)
+    width = max([len("sequence")] + [len(n) for n in names])
+    cols = "  ".join(h.rjust(max(len(h), 7)) for _, h, _ in columns)
+    head = "sequence".ljust(width) + "  " + cols
+    lines = [head, "-" * len(head)]
+    for name in names:
+        cells = []
+        for key, h, fmt in columns:
+            v = rows[name].get(key, math.nan)
+            if key == "success" and "success_rate_pct" in rows[name]:
+                v, fmt = rows[name]["success_rate_pct"], "{:.0f}%"
+            s = "nan" if v is None or (isinstance(v, float) and math.isnan(v)) else fmt.format(v)
+            cells.append(s.rjust(max(len(h), 7)))
+        lines.append(name.ljust(width) + "  " + "  ".join(cells))
+    return "\n".join(lines)
+
+
+def write_report(path: str | Path, reports: list[dict], names: list[str]) -> str:
+    """Write all reports and their mean as JSON to ``path``; return the readable table."""
+    rows = {name: r["summary"] for name, r in zip(names, reports, strict=True)}
+    if len(reports) > 1:
+        rows["mean (successful)"] = summarise(reports)
+    table = format_table(rows)
+    data = {"sequences": dict(zip(names, reports, strict=True)),
+            "mean": summarise(reports), "table": table}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2, default=float, allow_nan=True) + "\n")
+    return table

@@ -1,0 +1,150 @@
+"""What the tracker outputs (``result.npz``), and the initialisation seen as such a result."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["TrackResult", "load_result", "save_result", "result_from_initialisation",
+           "RESULT_FILE", "RESULT_KEYS"]
+
+RESULT_FILE = "result.npz"
+#: Required keys of result.npz and their per-frame shapes (None: one value per sequence).
+RESULT_KEYS = {
+    "object_R": (3, 3),
+    "object_t": (3,),
+    "object_scale": None,
+    "hand_pose": (45,),
+    "hand_global_orient": (3,),
+    "hand_transl": (3,),
+    "hand_betas": None,
+    "hand_scale": None,
+    "joints3d": (21, 3),
+}
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """Per-frame hand and object estimates in the sequence's world frame (metres).
+
+    Object: X_world = object_scale * object_R[t] @ x + object_t[t] for object-local x.
+    Hand: MANO-style parameters as in the sequence format, and the 21 world joints.
+    Optional: ``object_points`` [P, 3], the predicted object shape in object-local coordinates
+    (default: the sequence's Gaussian asset means), and ``hand_vertices`` [N, V, 3] world.
+    """
+
+    object_R: np.ndarray
+    object_t: np.ndarray
+    object_scale: float
+    hand_pose: np.ndarray
+    hand_global_orient: np.ndarray
+    hand_transl: np.ndarray
+    hand_betas: np.ndarray
+    hand_scale: float
+    joints3d: np.ndarray
+    object_points: np.ndarray | None = None
+    hand_vertices: np.ndarray | None = None
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.object_R.shape[0])
+
+
+def load_result(path: str | Path) -> TrackResult:
+    """Read ``result.npz`` (or a folder holding one), checking every key and shape."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / RESULT_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no tracking result here (expected {RESULT_FILE})")
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    missing = [k for k in RESULT_KEYS if k not in arrays]
+    if missing:
+        raise ValueError(f"{path}: missing keys {missing} (expected {list(RESULT_KEYS)})")
+    n = arrays["object_R"].shape[0] if arrays["object_R"].ndim == 3 else -1
+    for key, shape in RESULT_KEYS.items():
+        got = arrays[key].shape
+        if shape is None:
+            want = (10,) if key == "hand_betas" else ()
+            if got != want and not (key == "hand_betas" and got[-1:] == (10,)):
+                raise ValueError(f"{path}: field '{key}' has shape {got}, expected {want}")
+        elif got != (n,) + shape:
+            raise ValueError(f"{path}: field '{key}' has shape {got}, expected {(n,) + shape}")
+        if not np.all(np.isfinite(arrays[key])):
+            raise ValueError(f"{path}: field '{key}' has non-finite values")
+    betas = arrays["hand_betas"]
+    return TrackResult(
+        object_R=arrays["object_R"].astype(np.float64),
+        object_t=arrays["object_t"].astype(np.float64),
+        object_scale=float(arrays["object_scale"]),
+        hand_pose=arrays["hand_pose"].astype(np.float64),
+        hand_global_orient=arrays["hand_global_orient"].astype(np.float64),
+        hand_transl=arrays["hand_transl"].astype(np.float64),
+        hand_betas=(betas if betas.ndim == 1 else betas.reshape(-1, 10)[0]).astype(np.float64),
+        hand_scale=float(arrays["hand_scale"]),
+        joints3d=arrays["joints3d"].astype(np.float64),
+        object_points=arrays.get("object_points"),
+        hand_vertices=arrays.get("hand_vertices"),
+    )
+
+
+def save_result(path: str | Path, result: TrackResult) -> Path:
+    """Write a TrackResult as ``result.npz`` (a folder gets ``result.npz`` inside)."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path / RESULT_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {k: np.asarray(getattr(result, k)) for k in RESULT_KEYS}
+    for k in ("object_points", "hand_vertices"):
+        if getattr(result, k) is not None:
+            arrays[k] = np.asarray(getattr(result, k))
+    np.savez(path, **arrays)
+    return path
+
+
+def hand_model_for(meta):
+    """The hand model a sequence's parameters refer to, when grag_jax can build it."""
+    from ..hand import default_hand
+
+    if meta.hand_model == "procedural":
+        return default_hand(meta.hand_side)
+    return None
+
+
+def result_from_initialisation(sequence) -> TrackResult:
+    """The sequence's Stage 1-2 initialisation as a TrackResult ("before" tracking).
+
+    ``sequence`` is a folder or an open ``SequenceReader``; joints and vertices come from the
+    hand model named in meta.json (the built-in procedural hand).
+    """
+    from ..formats import open_sequence
+    from ..synth._grasp import posed_hand
+
+    reader = open_sequence(sequence) if isinstance(sequence, str | Path) else sequence
+    init = reader.init()
+    model = hand_model_for(reader.meta)
+    if model is None:
+        raise ValueError(
+            f"{reader.root}: hand_model {reader.meta.hand_model!r} cannot be evaluated without "
+            "the model; give a result.npz with joints3d instead"
+        )
+    verts, joints = posed_hand(model, init.hand_betas, init.hand_pose, init.hand_global_orient)
+    s = float(init.hand_scale)
+    # hand_forward's convention: world = s * MANO(...) + transl.
+    verts = s * verts + init.hand_transl[:, None]
+    joints = s * joints + init.hand_transl[:, None]
+    return TrackResult(
+        object_R=np.asarray(init.object_R, np.float64),
+        object_t=np.asarray(init.object_t, np.float64),
+        object_scale=float(init.object_scale),
+        hand_pose=np.asarray(init.hand_pose, np.float64),
+        hand_global_orient=np.asarray(init.hand_global_orient, np.float64),
+        hand_transl=np.asarray(init.hand_transl, np.float64),
+        hand_betas=np.asarray(init.hand_betas, np.float64),
+        hand_scale=s,
+        joints3d=joints,
+        hand_vertices=verts,
+    )

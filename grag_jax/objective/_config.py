@@ -1,0 +1,103 @@
+"""Static switches and dynamic weights of the Stage 3 objective.
+
+Two kinds of settings, kept apart on purpose:
+
+* :class:`ObjectiveConfig` is a frozen (hashable) dataclass of *static* choices: which terms
+  exist, which variant of a term is used. Changing one changes the traced program, so it
+  recompiles. This is how the paper's ablations are run (drop a term, swap the projection).
+* :class:`LossWeights` is an ``eqx.Module`` whose leaves are *dynamic* scalars: the lambdas of
+  the paper plus the colour bandwidth and lambda_R. Changing a value never recompiles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+__all__ = ["KNN_MODES", "SOG_NORMALISATIONS", "LossWeights", "ObjectiveConfig"]
+
+#: ``"table"``: per-frame neighbour table on a pixel grid, looked up at every evaluation;
+#: ``"exact"``: true k nearest neighbours by ``lax.top_k`` at every evaluation (slow; reference).
+KNN_MODES = ("table", "exact")
+#: ``"none"``: E_t in pixel^2 as the paper writes it; ``"self"``: E_t / sum_i E_ii, in [0, 1].
+SOG_NORMALISATIONS = ("none", "self")
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectiveConfig:
+    """Static structure of the objective (hashable; part of the compiled program).
+
+    Attributes:
+        use_sog, use_silhouette, use_depth, use_joints2d, use_contact, use_smoothness: term
+            switches; a switched-off term is not traced at all and reports 0 in the breakdown.
+        use_visibility_gate: the hand-mask gate v_j of the SoG term (the paper's "w/o
+            visibility gate" ablation switches it off). The same switch gates the silhouette
+            boundaries by the other mask.
+        anisotropic: EWA footprint (sigma^2 A A^T) with the general 2x2 overlap instead of the
+            isotropic f_bar s rho / z footprint (paper, supplementary 10.5).
+        knn_mode: see :data:`KNN_MODES`.
+        num_neighbours: image Gaussians per object Gaussian in ``"exact"`` mode (the table
+            carries its own count, fixed when the data is preprocessed).
+        sog_normalisation: see :data:`SOG_NORMALISATIONS`.
+        contour_grid: cells per side of the occupancy grid that finds the object contour.
+        exact_contact_distance: L_near by brute force over all object Gaussians (the paper's
+            min over the object surface) rather than by the object SDF grid.
+    """
+
+    use_sog: bool = True
+    use_silhouette: bool = True
+    use_depth: bool = True
+    use_joints2d: bool = True
+    use_contact: bool = True
+    use_smoothness: bool = True
+    use_visibility_gate: bool = True
+    anisotropic: bool = False
+    knn_mode: str = "table"
+    num_neighbours: int = 64
+    sog_normalisation: str = "none"
+    contour_grid: int = 24
+    exact_contact_distance: bool = True
+
+    def __post_init__(self):
+        if self.knn_mode not in KNN_MODES:
+            raise ValueError(f"ObjectiveConfig.knn_mode must be one of {KNN_MODES}, "
+                             f"got {self.knn_mode!r}")
+        if self.sog_normalisation not in SOG_NORMALISATIONS:
+            raise ValueError(f"ObjectiveConfig.sog_normalisation must be one of "
+                             f"{SOG_NORMALISATIONS}, got {self.sog_normalisation!r}")
+        if self.num_neighbours < 1:
+            raise ValueError(f"ObjectiveConfig.num_neighbours must be >= 1, "
+                             f"got {self.num_neighbours}")
+        if self.contour_grid < 4:
+            raise ValueError(f"ObjectiveConfig.contour_grid must be >= 4, got {self.contour_grid}")
+
+    def replace(self, **changes) -> ObjectiveConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _scalar(value) -> Array:
+    return jnp.asarray(value, dtype=jnp.result_type(float))
+
+
+class LossWeights(eqx.Module):
+    """Dynamic weights (every leaf a scalar array; new values never recompile).
+
+    Defaults are the paper's: lambda_sog 0.05, sil 100, depth 1000, j2d 0.5, contact 1000,
+    smooth 100, lambda_pen 5, sigma_c 0.15. ``rotation_smoothness`` (lambda_R) is ours: the
+    paper names it without a value. We use 0.01 m^2/rad^2, which weighs an angular
+    acceleration like the linear acceleration of a point 10 cm from the object centre (the
+    size of a hand-held object), so rotation and translation jitter count alike.
+    """
+
+    sog: Float[Array, ""] = eqx.field(default=0.05, converter=_scalar)
+    silhouette: Float[Array, ""] = eqx.field(default=100.0, converter=_scalar)
+    depth: Float[Array, ""] = eqx.field(default=1000.0, converter=_scalar)
+    joints2d: Float[Array, ""] = eqx.field(default=0.5, converter=_scalar)
+    contact: Float[Array, ""] = eqx.field(default=1000.0, converter=_scalar)
+    smoothness: Float[Array, ""] = eqx.field(default=100.0, converter=_scalar)
+    penetration: Float[Array, ""] = eqx.field(default=5.0, converter=_scalar)
+    sigma_color: Float[Array, ""] = eqx.field(default=0.15, converter=_scalar)
+    rotation_smoothness: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)

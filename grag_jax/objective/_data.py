@@ -1,0 +1,200 @@
+"""Per-window preprocessed data: everything the objective reads that does not depend on y.
+
+:func:`preprocess_window` runs once per window on the host (NumPy, OpenCV, SciPy) and returns a
+:class:`WindowData` of fixed shapes, so all windows of a sequence share one compiled objective.
+A window shorter than ``window_length`` (the end of a sequence) is padded by repeating its last
+frame with ``valid = False``; every term ignores invalid frames.
+"""
+
+from __future__ import annotations
+
+import cv2
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from ..sog import ImageSoG, build_image_sogs
+from ._neighbours import build_neighbour_table
+
+__all__ = ["WindowData", "pointmap_median_depths", "preprocess_window", "signed_distance_transform"]
+
+
+class WindowData(eqx.Module):
+    """Preprocessed per-frame arrays of one window (leading axis T = frames).
+
+    Masks are not stored: a pixel is inside mask x exactly when ``Phi^x < 0`` (see
+    :func:`signed_distance_transform`), which is how the visibility gate reads the hand mask.
+    """
+
+    intrinsics: Float[Array, "T 3 3"]
+    rotation_wc: Float[Array, "T 3 3"]
+    translation_wc: Float[Array, "T 3"]
+    image_sog: ImageSoG  # leaves [T, M, ...]
+    neighbour_table: Int[Array, "T GY GX k"]
+    object_sdt: Float[Array, "T H W"]
+    hand_sdt: Float[Array, "T H W"]
+    mask_pixels: Float[Array, "T 2"]  # (object, hand) mask pixel counts
+    depth_median: Float[Array, "T 2"]  # pointmap median depth in the (object, hand) masks
+    depth_valid: Bool[Array, "T 2"]
+    joints2d: Float[Array, "T 21 2"]
+    joints2d_conf: Float[Array, "T 21"]
+    contact: Float[Array, " T"]
+    valid: Bool[Array, " T"]
+    frozen: Bool[Array, " T"]
+    object_rotation_ref: Float[Array, "T 3 3"]
+    hand_orient_ref: Float[Array, "T 3"]
+    neighbour_cell: int = eqx.field(static=True, default=8)
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.valid.shape[-1])
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(height, width) in pixels."""
+        return int(self.object_sdt.shape[-2]), int(self.object_sdt.shape[-1])
+
+
+def signed_distance_transform(mask: ArrayLike) -> np.ndarray:
+    """Signed Euclidean distance to the mask boundary in pixels: negative inside, positive out.
+
+    The boundary lies between pixel centres, so the smallest magnitudes are 0.5 (exact
+    ``cv2.DIST_L2``, ``DIST_MASK_PRECISE``): outside ``d_to_mask - 0.5``, inside
+    ``-(d_to_background - 0.5)``. An empty mask gives +inf-free all-positive distances to
+    nothing, so it returns zeros (callers switch the term off by the mask pixel count); a full
+    mask measures the inside distance to the image border.
+    """
+    mask = np.asarray(mask, bool)
+    if mask.ndim != 2:
+        raise ValueError(f"signed distance transform: expected a 2D mask, got shape {mask.shape}")
+    if not mask.any():
+        return np.zeros(mask.shape, np.float32)
+    inside = mask.astype(np.uint8)
+    if mask.all():
+        padded = np.pad(inside, 1)
+        d_in = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+        return -(d_in - 0.5).astype(np.float32)
+    d_out = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d_in = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return np.where(mask, -(d_in - 0.5), d_out - 0.5).astype(np.float32)
+
+
+def pointmap_median_depths(depth: ArrayLike, mask: ArrayLike) -> tuple[float, bool]:
+    """Median z-depth of valid (finite, > 0) pointmap pixels inside a mask, and whether any."""
+    depth = np.asarray(depth)
+    sel = np.asarray(mask, bool) & np.isfinite(depth) & (depth > 0)
+    if not sel.any():
+        return 0.0, False
+    return float(np.median(depth[sel])), True
+
+
+def _field(frames, name):
+    if isinstance(frames, dict):
+        if name not in frames:
+            raise ValueError(f"preprocess_window: frames lack the field {name!r}")
+        return np.asarray(frames[name])
+    if not hasattr(frames, name):
+        raise ValueError(f"preprocess_window: frames lack the field {name!r}")
+    return np.asarray(getattr(frames, name))
+
+
+def preprocess_window(
+    frames,
+    object_rotation_ref: Float[ArrayLike, "T 3 3"],
+    hand_orient_ref: Float[ArrayLike, "T 3"],
+    *,
+    window_length: int | None = None,
+    frozen: ArrayLike | None = None,
+    max_image_gaussians: int = 1024,
+    num_neighbours: int = 64,
+    neighbour_cell: int = 8,
+    quadtree_kwargs: dict | None = None,
+    dtype=np.float32,
+) -> WindowData:
+    """Preprocess a window of frames (a ``FrameBatch`` or a dict with its field names).
+
+    ``frames`` carries rgb [T,H,W,3] uint8, object_mask and hand_mask [T,H,W] bool, depth
+    [T,H,W] (metres, 0 = invalid), K, R_wc, t_wc, joints2d [T,21,2], joints2d_conf [T,21] and
+    contact [T]. ``object_rotation_ref`` / ``hand_orient_ref`` are the rotations around which
+    the window's rotation variables are deltas (normally the initial poses). ``frozen`` marks
+    frames held fixed, normally ``[True, False, ...]`` for every window after the first (the
+    frame shared with the previous window; see docs/OBJECTIVE.md).
+    """
+    rgb = _field(frames, "rgb")
+    obj_mask = _field(frames, "object_mask").astype(bool)
+    hand_mask = _field(frames, "hand_mask").astype(bool)
+    depth = _field(frames, "depth")
+    t = rgb.shape[0]
+    if rgb.ndim != 4 or rgb.shape[-1] != 3:
+        raise ValueError(f"preprocess_window: rgb must be (T, H, W, 3), got {rgb.shape}")
+    h, w = rgb.shape[1:3]
+    for name, arr in (("object_mask", obj_mask), ("hand_mask", hand_mask), ("depth", depth)):
+        if arr.shape != (t, h, w):
+            raise ValueError(f"preprocess_window: {name} must be ({t}, {h}, {w}), got {arr.shape}")
+    length = t if window_length is None else int(window_length)
+    if not 1 <= t <= length:
+        raise ValueError(f"preprocess_window: {t} frames do not fit a window of {length}")
+    fields = {
+        "intrinsics": (_field(frames, "K"), (3, 3)),
+        "rotation_wc": (_field(frames, "R_wc"), (3, 3)),
+        "translation_wc": (_field(frames, "t_wc"), (3,)),
+        "joints2d": (_field(frames, "joints2d"), (21, 2)),
+        "joints2d_conf": (_field(frames, "joints2d_conf"), (21,)),
+        "contact": (_field(frames, "contact"), ()),
+        "object_rotation_ref": (np.asarray(object_rotation_ref), (3, 3)),
+        "hand_orient_ref": (np.asarray(hand_orient_ref), (3,)),
+    }
+    for name, (arr, shape) in fields.items():
+        if arr.shape != (t, *shape):
+            raise ValueError(f"preprocess_window: {name} must be {(t, *shape)}, got {arr.shape}")
+    sogs, _ = build_image_sogs(
+        rgb, obj_mask, max_gaussians=max_image_gaussians, dtype=dtype, **(quadtree_kwargs or {})
+    )
+    tables = np.stack([
+        build_neighbour_table(sogs.means[i], sogs.valid[i], h, w, k=num_neighbours,
+                              cell=neighbour_cell)
+        for i in range(t)
+    ])
+    obj_sdt = np.stack([signed_distance_transform(m) for m in obj_mask])
+    hand_sdt = np.stack([signed_distance_transform(m) for m in hand_mask])
+    med = [[pointmap_median_depths(depth[i], m[i]) for m in (obj_mask, hand_mask)]
+           for i in range(t)]
+    depth_median = np.array([[v for v, _ in row] for row in med])
+    depth_valid = np.array([[ok for _, ok in row] for row in med])
+    mask_pixels = np.stack([obj_mask.sum(axis=(1, 2)), hand_mask.sum(axis=(1, 2))], axis=-1)
+    frozen_arr = np.zeros(t, bool) if frozen is None else np.asarray(frozen, bool)[:t]
+    if frozen_arr.shape != (t,):
+        raise ValueError(f"preprocess_window: frozen must have {t} entries, got {frozen_arr.shape}")
+
+    def pad(a):
+        a = np.asarray(a)
+        if length == t:
+            return a
+        return np.concatenate([a, np.repeat(a[-1:], length - t, axis=0)], axis=0)
+
+    valid = np.concatenate([np.ones(t, bool), np.zeros(length - t, bool)])
+    f = lambda a: jnp.asarray(pad(a).astype(dtype))
+    return WindowData(
+        intrinsics=f(fields["intrinsics"][0]),
+        rotation_wc=f(fields["rotation_wc"][0]),
+        translation_wc=f(fields["translation_wc"][0]),
+        image_sog=ImageSoG(
+            means=f(sogs.means), sigmas=f(sogs.sigmas), colors=f(sogs.colors),
+            counts=f(sogs.counts), valid=jnp.asarray(pad(sogs.valid)),
+        ),
+        neighbour_table=jnp.asarray(pad(tables)),
+        object_sdt=f(obj_sdt),
+        hand_sdt=f(hand_sdt),
+        mask_pixels=f(mask_pixels),
+        depth_median=f(depth_median),
+        depth_valid=jnp.asarray(pad(depth_valid)),
+        joints2d=f(fields["joints2d"][0]),
+        joints2d_conf=f(fields["joints2d_conf"][0]),
+        contact=f(fields["contact"][0]),
+        valid=jnp.asarray(valid),
+        frozen=jnp.asarray(pad(frozen_arr)),
+        object_rotation_ref=f(fields["object_rotation_ref"][0]),
+        hand_orient_ref=f(fields["hand_orient_ref"][0]),
+        neighbour_cell=int(neighbour_cell),
+    )

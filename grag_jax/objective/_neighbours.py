@@ -1,0 +1,79 @@
+"""Which image Gaussians each projected object Gaussian is compared with (the paper's 64-NN).
+
+The paper lets every projected object Gaussian consider its 64 nearest image Gaussians but does
+not say how the neighbour sets follow the moving pose. Exact k-NN at every evaluation costs a
+dense (2000 x 1024) distance matrix and a ``top_k`` per frame, about 0.3 s for an 8-frame
+window on a 2-core CPU: far too slow for 100 steps. Since the image SoG of a frame is fixed,
+we precompute once per frame, on the host, a *neighbour table*: for every ``cell x cell`` pixel
+block of the image, the k image Gaussians nearest to the block centre. At every evaluation an
+object Gaussian looks up the list of the block its projected centre falls in, so the sets stay
+current as the pose moves, at the cost of one gather. A query is at most ``cell / sqrt(2)`` px
+from the point whose exact neighbours it receives, which only changes the farthest members of
+a 64-element set, where overlaps are negligible. Queries outside the image use the nearest
+border block. ``knn_mode="exact"`` (``ObjectiveConfig``) recomputes the true k-NN instead.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float, Int
+from scipy.spatial import cKDTree
+
+__all__ = ["build_neighbour_table", "lookup_neighbours"]
+
+
+def build_neighbour_table(
+    means: Float[ArrayLike, "M 2"],
+    valid: ArrayLike,
+    height: int,
+    width: int,
+    *,
+    k: int = 64,
+    cell: int = 8,
+) -> Int[np.ndarray, "GY GX k"]:
+    """Host-side table of the ``k`` valid image Gaussians nearest to each block centre.
+
+    Entries beyond the number of valid Gaussians point at an invalid (padding) slot, so their
+    contributions are masked by the image SoG's ``valid`` flag; with no valid Gaussian at all
+    every entry is 0 (invalid too, or the only slot). ``k`` is clipped to ``M``.
+    """
+    means = np.asarray(means, np.float64)
+    valid = np.asarray(valid, bool)
+    m = means.shape[0]
+    if means.ndim != 2 or means.shape[1] != 2 or valid.shape != (m,):
+        raise ValueError(f"neighbour table: expected means (M, 2) and valid (M,), got "
+                         f"{means.shape} and {valid.shape}")
+    if cell < 1 or k < 1:
+        raise ValueError(f"neighbour table: cell and k must be >= 1, got cell={cell}, k={k}")
+    k = min(k, m)
+    gy, gx = -(-height // cell), -(-width // cell)
+    table = np.zeros((gy, gx, k), np.int32)
+    idx_valid = np.flatnonzero(valid)
+    if idx_valid.size == 0:
+        return table
+    invalid = np.flatnonzero(~valid)
+    filler = int(invalid[0]) if invalid.size else 0
+    cu = (np.arange(gx) + 0.5) * cell - 0.5
+    cv = (np.arange(gy) + 0.5) * cell - 0.5
+    centres = np.stack(np.meshgrid(cu, cv, indexing="xy"), axis=-1).reshape(-1, 2)
+    kk = min(k, idx_valid.size)
+    _, nn = cKDTree(means[idx_valid]).query(centres, k=kk)
+    nn = np.asarray(nn).reshape(gy, gx, kk)
+    table[..., :kk] = idx_valid[nn]
+    table[..., kk:] = filler
+    return table
+
+
+def lookup_neighbours(
+    table: Int[ArrayLike, "GY GX k"], uv: Float[ArrayLike, "N 2"], cell: int
+) -> Int[Array, "N k"]:
+    """Neighbour lists of projected points from a table (no gradient: a discrete choice)."""
+    table = jnp.asarray(table)
+    gy, gx = table.shape[:2]
+    uv = jax.lax.stop_gradient(jnp.asarray(uv))
+    uv = jnp.where(jnp.isfinite(uv), uv, 0.0)
+    col = jnp.clip(jnp.floor((uv[..., 0] + 0.5) / cell), 0, gx - 1).astype(jnp.int32)
+    row = jnp.clip(jnp.floor((uv[..., 1] + 0.5) / cell), 0, gy - 1).astype(jnp.int32)
+    return table[row, col]

@@ -1,0 +1,196 @@
+"""The Stage 3 objective of one window: a pure, differentiable ``fn(y, args) -> scalar``.
+
+    f(y) = sum_t valid_t [ -lambda_sog E_t + lambda_sil L_sil,t + lambda_depth L_depth,t
+                           + lambda_j2d L_j2d,t + lambda_contact L_contact,t ]
+           + lambda_smooth L_smooth
+
+(paper eq. 1 with lambda_sog in front of E_t as in the paper's weight table). ``y`` is a
+:class:`WindowVariables`, ``args`` an :class:`ObjectiveArgs` bundling the window's data, the
+static models and the dynamic :class:`LossWeights`; its ``config`` is static, so every term
+switch is a compile-time choice and every weight a runtime value. The signature is
+optimistix's, and ``eqx.filter_value_and_grad(stage3_objective)(y, args)`` is the intended
+use; both arguments may carry a leading window axis under ``jax.vmap``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..geometry import project_points, transform_points
+from ..hand import HandModel, HandOutput, hand_capsules, hand_sdf, silhouette_weights
+from ..sog import ObjectSoG
+from ._config import LossWeights, ObjectiveConfig
+from ._contact import near_distance_sq, object_sdf_world, penetration
+from ._data import WindowData
+from ._depth import depth_frame_loss, rendered_median_depth
+from ._joints import joints2d_frame_loss
+from ._object_shape import ObjectShape
+from ._sampling import in_image, pixel_lookup
+from ._silhouette import boundary_mean_abs, object_contour
+from ._smoothness import smoothness_loss
+from ._sog_term import project_object_gaussians, sog_energy
+from ._variables import (
+    WindowVariables,
+    freeze_frames,
+    hand_world,
+    object_points_world,
+    object_pose,
+)
+
+__all__ = ["TERM_NAMES", "ObjectiveArgs", "stage3_objective", "stage3_objective_with_terms"]
+
+#: Keys of the per-term breakdown, in the paper's order.
+TERM_NAMES = ("sog", "silhouette", "depth", "joints2d", "contact", "smoothness")
+
+
+class ObjectiveArgs(eqx.Module):
+    """Everything the objective reads besides y. Only ``config`` is static."""
+
+    data: WindowData
+    object_sog: ObjectSoG
+    object_shape: ObjectShape
+    hand: HandModel
+    hand_betas: Float[Array, " 10"]
+    weights: LossWeights = eqx.field(default_factory=LossWeights)
+    config: ObjectiveConfig = eqx.field(static=True, default_factory=ObjectiveConfig)
+
+    def replace(self, **changes) -> ObjectiveArgs:
+        """A copy with some fields replaced (also the static ``config``)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _vertex_normals(vertices: Array, faces) -> Array:
+    """Area-weighted vertex normals (no gradient: used for front-facing tests only)."""
+    v = jax.lax.stop_gradient(vertices)
+    f = jnp.asarray(faces)
+    fn = jnp.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    n = jnp.zeros_like(v).at[f.reshape(-1)].add(jnp.repeat(fn, 3, axis=0))
+    return n
+
+
+def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights, frame):
+    """Unweighted per-frame values of the data terms (a dict of scalars)."""
+    d, rot, trans, scale, pts, verts, joints = frame
+    sog, shape, hand = args.object_sog, args.object_shape, args.hand
+    height, width = d.object_sdt.shape
+    need_object_view = cfg.use_sog or cfg.use_silhouette or cfg.use_depth
+    need_hand_view = cfg.use_silhouette or cfg.use_depth
+    out = {}
+    if need_object_view:
+        uv, footprint, z, in_front = project_object_gaussians(
+            pts, scale * sog.radii, d.intrinsics, d.rotation_wc, d.translation_wc,
+            anisotropic=cfg.anisotropic and cfg.use_sog,
+        )
+        inside = in_image(uv, height, width)
+        hand_occ = inside & (pixel_lookup(d.hand_sdt, uv) < 0)
+        gate = in_front & ~hand_occ if cfg.use_visibility_gate else in_front
+    if need_hand_view:
+        uvh, zh, fronth = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, verts)
+        insideh = in_image(uvh, height, width)
+        obj_occ = insideh & (pixel_lookup(d.object_sdt, uvh) < 0)
+    if cfg.use_sog:
+        img = d.image_sog
+        energy, e_self = sog_energy(
+            uv, footprint, gate, sog.colors, img.means, img.sigmas, img.colors, img.valid,
+            weights.sigma_color,
+            neighbour_table=d.neighbour_table if cfg.knn_mode == "table" else None,
+            neighbour_cell=d.neighbour_cell, num_neighbours=cfg.num_neighbours,
+            anisotropic=cfg.anisotropic,
+        )
+        if cfg.sog_normalisation == "self":
+            energy = jnp.where(e_self > 0, energy / jnp.maximum(e_self, 1e-12), 0.0)
+        out["sog"] = energy
+    if cfg.use_silhouette:
+        contour = object_contour(uv, in_front, cfg.contour_grid) & inside
+        if cfg.use_visibility_gate:
+            contour = contour & ~hand_occ
+        l_obj = boundary_mean_abs(d.object_sdt, uv, contour.astype(uv.dtype))
+        sil_w = silhouette_weights(verts, hand, d.rotation_wc, d.translation_wc)
+        # Contour-generator vertices include inner contours (a finger over the palm); keeping
+        # those on the outline of the projected vertex footprint leaves the outer silhouette.
+        keep = fronth & insideh & object_contour(uvh, fronth, cfg.contour_grid)
+        if cfg.use_visibility_gate:
+            keep = keep & ~obj_occ
+        l_hand = boundary_mean_abs(d.hand_sdt, uvh, jnp.where(keep, sil_w, 0.0))
+        out["silhouette"] = (jnp.where(d.mask_pixels[0] > 0, l_obj, 0.0)
+                             + jnp.where(d.mask_pixels[1] > 0, l_hand, 0.0))
+    if cfg.use_depth:
+        cam = transform_points(d.rotation_wc, d.translation_wc, pts)
+        normals = jax.lax.stop_gradient(shape.normals @ (d.rotation_wc @ rot).T)
+        facing = jnp.sum(normals * jax.lax.stop_gradient(cam), axis=-1) < 0
+        obj_in_mask = inside & (pixel_lookup(d.object_sdt, uv) < 0)
+        z_o, has_o = rendered_median_depth(z, gate & facing, obj_in_mask)
+        camh = transform_points(d.rotation_wc, d.translation_wc, jax.lax.stop_gradient(verts))
+        nh = _vertex_normals(verts, hand.faces) @ d.rotation_wc.T
+        facingh = jnp.sum(nh * camh, axis=-1) < 0
+        hand_in_mask = insideh & (pixel_lookup(d.hand_sdt, uvh) < 0)
+        z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
+        out["depth"] = depth_frame_loss(z_o, has_o, z_h, has_h, d.depth_median, d.depth_valid,
+                                        d.contact)
+    if cfg.use_joints2d:
+        out["joints2d"] = joints2d_frame_loss(joints, d.intrinsics, d.rotation_wc,
+                                              d.translation_wc, d.joints2d, d.joints2d_conf)
+    if cfg.use_contact:
+        ids = hand.contact_ids
+        if len(ids) == 0:
+            near = jnp.zeros((), pts.dtype)
+        elif cfg.exact_contact_distance:
+            near = near_distance_sq(verts[jnp.asarray(ids)], pts, trans)
+        else:
+            near = jnp.mean(object_sdf_world(shape, rot, trans, scale, verts[jnp.asarray(ids)])
+                            ** 2)
+        pen_hand = penetration(object_sdf_world(shape, rot, trans, scale, verts))
+        caps = hand_capsules(hand, HandOutput(vertices=verts, joints=joints))
+        pen_obj = penetration(hand_sdf(caps, pts))
+        out["contact"] = d.contact * (near + weights.penetration * (pen_hand + pen_obj))
+    return out
+
+
+def stage3_objective_with_terms(
+    y: WindowVariables, args: ObjectiveArgs
+) -> tuple[Float[Array, ""], dict[str, Float[Array, ""]]]:
+    """Total objective and its weighted terms (``TERM_NAMES``; 0 for switched-off terms).
+
+    ``terms["sog"]`` is ``-lambda_sog sum_t E_t`` (negative: the energy is maximised).
+    """
+    cfg, d, w = args.config, args.data, args.weights
+    y = freeze_frames(y, d.frozen)
+    rot, trans, scale = object_pose(y, d.object_rotation_ref)
+    pts = object_points_world(rot, trans, scale, args.object_sog.means)
+    need_hand = cfg.use_silhouette or cfg.use_depth or cfg.use_joints2d or cfg.use_contact
+    if need_hand:
+        verts, joints = hand_world(y, d.hand_orient_ref, args.hand, args.hand_betas)
+    else:
+        t = d.valid.shape[0]
+        verts = jnp.zeros((t, 1, 3), pts.dtype)
+        joints = jnp.zeros((t, 21, 3), pts.dtype)
+    per_frame = jax.vmap(lambda fr: _frame_terms(cfg, args, w, fr))(
+        (d, rot, trans, jnp.broadcast_to(scale, d.valid.shape), pts, verts, joints)
+    )
+    valid = d.valid.astype(pts.dtype)
+    total_of = lambda key: jnp.sum(valid * per_frame[key]) if key in per_frame else None
+    zero = jnp.zeros((), pts.dtype)
+    terms = {}
+    terms["sog"] = -w.sog * total_of("sog") if cfg.use_sog else zero
+    terms["silhouette"] = w.silhouette * total_of("silhouette") if cfg.use_silhouette else zero
+    terms["depth"] = w.depth * total_of("depth") if cfg.use_depth else zero
+    terms["joints2d"] = w.joints2d * total_of("joints2d") if cfg.use_joints2d else zero
+    terms["contact"] = w.contact * total_of("contact") if cfg.use_contact else zero
+    if cfg.use_smoothness:
+        terms["smoothness"] = w.smoothness * smoothness_loss(
+            y.hand_translation, trans, rot, d.valid, w.rotation_smoothness
+        )
+    else:
+        terms["smoothness"] = zero
+    total = sum(terms[k] for k in TERM_NAMES)
+    return total, terms
+
+
+def stage3_objective(y: WindowVariables, args: ObjectiveArgs) -> Float[Array, ""]:
+    """The scalar objective (optimistix signature ``fn(y, args)``)."""
+    return stage3_objective_with_terms(y, args)[0]

@@ -1,0 +1,44 @@
+"""Smoothness term: second differences of translations and of object orientation.
+
+    L_smooth = sum_t |D2 tau^h_t|^2 + |D2 tau^o_t|^2 + lambda_R |D omega^o_t|^2
+
+``omega_t = log(R_{t+1} R_t^T)`` is the rotational velocity between consecutive frames (what
+consecutive quaternions induce); its first difference is the angular acceleration, the
+rotational counterpart of D2 tau (the paper's "object angular acceleration"). A difference is
+counted only when all frames it involves are valid; frozen frames take part (with no gradient
+of their own), which is what ties a window to the previous one.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from ..geometry import so3_log
+
+__all__ = ["smoothness_loss"]
+
+
+def _second_difference(x: Array) -> Array:
+    return x[2:] - 2.0 * x[1:-1] + x[:-2]
+
+
+def smoothness_loss(
+    hand_translation: Float[ArrayLike, "T 3"],
+    object_translation: Float[ArrayLike, "T 3"],
+    object_rotation: Float[ArrayLike, "T 3 3"],
+    valid: Bool[ArrayLike, " T"],
+    lambda_r,
+) -> Float[Array, ""]:
+    """L_smooth of one window (0 for fewer than 3 frames)."""
+    valid = jnp.asarray(valid, bool)
+    if valid.shape[0] < 3:
+        return jnp.zeros((), jnp.result_type(float))
+    ok = valid[2:] & valid[1:-1] & valid[:-2]
+    th = _second_difference(jnp.asarray(hand_translation))
+    to = _second_difference(jnp.asarray(object_translation))
+    rot = jnp.asarray(object_rotation)
+    omega = so3_log(rot[1:] @ jnp.swapaxes(rot[:-1], -1, -2))
+    domega = omega[1:] - omega[:-1]
+    per = jnp.sum(th**2, -1) + jnp.sum(to**2, -1) + lambda_r * jnp.sum(domega**2, -1)
+    return jnp.sum(jnp.where(ok, per, 0.0))

@@ -1,0 +1,174 @@
+"""SoG alignment energy E_t of one frame (paper eq. 3-5 and supplementary 10.4-10.5).
+
+    E_t = sum_i min( sum_j v_j E_ij , E_ii ),   E_ij = d(c_i, c_j) * overlap(B_i, B_j)
+
+(the formulas of ``_overlap``, written out inline here for speed; the tests check the two agree).
+
+i runs over the valid image Gaussians, j over the object Gaussians among whose neighbour lists
+i appears (each object Gaussian considers k image Gaussians). The sum over j is a scatter-add
+of the (N, k) pair energies into the M image Gaussians. ``v_j`` is the visibility gate: 1 when
+the Gaussian is in front of the camera and the hand mask is 0 at ``round(mu2D_j)`` (positions
+outside the image count as unoccluded: the hand mask is 0 there). E_t is in pixel^2 (it
+approaches the visible image-SoG area sum_i pi sigma_i^2 at a perfect fit); the optional
+normalisation divides by that area.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from ..geometry import MIN_DEPTH, mean_focal, project_camera_points, transform_points
+from ..sog import knn_image_gaussians
+from ._neighbours import lookup_neighbours
+from ._overlap import ewa_footprint, self_overlap
+
+__all__ = ["project_object_gaussians", "sog_energy"]
+
+
+def project_object_gaussians(
+    means_world: Float[ArrayLike, "N 3"],
+    std3d: Float[ArrayLike, " N"],
+    intrinsics: Float[ArrayLike, "3 3"],
+    rotation_wc: Float[ArrayLike, "3 3"],
+    translation_wc: Float[ArrayLike, " 3"],
+    *,
+    anisotropic: bool = False,
+):
+    """Project posed object Gaussians (world means, world standard deviations s * rho).
+
+    Returns ``(uv [N,2], footprint, z [N], in_front [N])``: footprint is the isotropic
+    variance ``(f_bar std / z)^2`` [N], or the packed EWA covariance [N,3] when anisotropic.
+    Points behind the camera get a footprint computed at depth 1, finite and masked later.
+    """
+    cam = transform_points(rotation_wc, translation_wc, means_world)
+    uv, z, in_front = project_camera_points(intrinsics, cam, MIN_DEPTH)
+    z_safe = jnp.where(in_front, z, 1.0)
+    if anisotropic:
+        footprint = ewa_footprint(cam, intrinsics[0, 0], intrinsics[1, 1], std3d, z_safe)
+    else:
+        footprint = (mean_focal(intrinsics) * std3d / z_safe) ** 2
+    return uv, footprint, z, in_front
+
+
+def sog_energy(
+    uv: Float[ArrayLike, "N 2"],
+    footprint: Float[ArrayLike, "N ..."],
+    gate: Bool[ArrayLike, " N"],
+    object_colors: Float[ArrayLike, "N 3"],
+    image_means: Float[ArrayLike, "M 2"],
+    image_sigmas: Float[ArrayLike, " M"],
+    image_colors: Float[ArrayLike, "M 3"],
+    image_valid: Bool[ArrayLike, " M"],
+    sigma_color,
+    *,
+    neighbour_table: Int[ArrayLike, "GY GX k"] | None = None,
+    neighbour_cell: int = 8,
+    num_neighbours: int = 64,
+    anisotropic: bool = False,
+) -> tuple[Float[Array, ""], Float[Array, ""]]:
+    """``(E_t, sum_i E_ii)`` of one frame; E_t is unnormalised (pixel^2).
+
+    With ``neighbour_table`` the neighbour lists come from the table (see ``_neighbours``),
+    otherwise from the exact k-NN of the projected centres. ``gate`` is v_j (in front of the
+    camera and, with the visibility gate, not covered by the hand mask).
+    """
+    uv = jnp.asarray(uv)
+    image_valid = jnp.asarray(image_valid, bool)
+    gate = jnp.asarray(gate, bool)
+    if neighbour_table is not None:
+        idx = lookup_neighbours(neighbour_table, uv, neighbour_cell)
+        pair_ok = image_valid[idx]
+    else:
+        idx, pair_ok = knn_image_gaussians(uv, image_means, image_valid, k=num_neighbours)
+        pair_ok = pair_ok & image_valid[idx]
+    # One gather of a structure-of-arrays block [6, N, k] and plain elementwise arithmetic:
+    # XLA's CPU backend is several times slower on [N, k, 2|3] layouts reduced over the
+    # minor axis than on separate planes. Image data and colours are constants of the
+    # optimisation: only uv and the footprint carry gradients.
+    planes = jax.lax.stop_gradient(jnp.concatenate([
+        jnp.asarray(image_means).T,
+        (jnp.asarray(image_sigmas) ** 2)[None],
+        jnp.asarray(image_colors).T,
+    ], axis=0)[:, idx])
+    object_colors = jax.lax.stop_gradient(jnp.asarray(object_colors))
+    sigma_color = jax.lax.stop_gradient(sigma_color)
+    dr = planes[3] - object_colors[:, 0:1]
+    dg = planes[4] - object_colors[:, 1:2]
+    db = planes[5] - object_colors[:, 2:3]
+    colour = (dr * dr + dg * dg + db * db) / (sigma_color * sigma_color)
+    ok = pair_ok & gate[:, None]
+    e_self = jnp.where(image_valid, self_overlap(jnp.asarray(image_sigmas) ** 2), 0.0)
+    e_self = jax.lax.stop_gradient(e_self)
+    if anisotropic:
+        summed = _anisotropic_sums(uv, footprint, planes[:3], colour, ok, idx, e_self.shape[0])
+        energy = jnp.sum(jnp.minimum(summed, e_self))
+    else:
+        energy = _isotropic_energy(uv, footprint, planes[:3], colour, ok, idx, e_self)
+    return energy, jnp.sum(e_self)
+
+
+
+def _scatter(pair: Array, idx: Array, m: int) -> Array:
+    return jnp.zeros((m,), pair.dtype).at[idx.reshape(-1)].add(pair.reshape(-1))
+
+
+def _isotropic_pairs(uv, var_j, planes, colour, ok):
+    du = planes[0] - uv[:, 0:1]
+    dv = planes[1] - uv[:, 1:2]
+    var_i = planes[2]
+    vj = var_j[:, None]
+    var_sum = var_i + vj
+    dist2 = du * du + dv * dv
+    # d(c_i, c_j) * overlap, the two exponentials merged into one.
+    pair = jnp.where(ok, 2.0 * jnp.pi * var_i * vj / var_sum
+                     * jnp.exp(-0.5 * dist2 / var_sum - colour), 0.0)
+    return pair, du, dv, dist2, var_sum, vj
+
+
+@jax.custom_jvp
+def _isotropic_energy(uv, var_j, planes, colour, ok, idx, e_self):
+    """sum_i min(sum_j E_ij, E_ii) for the isotropic overlap (invalid i have E_ii = 0).
+
+    The custom JVP evaluates the derivative in closed form: with w_ij = [S_i < E_ii] E_ij,
+    dE/du_j = sum_i w_ij (mu_i - u_j) / s2, dE/dvar_j = sum_i w_ij (1/var_j - 1/s2 +
+    |d|^2 / (2 s2^2)), s2 = var_i + var_j. It is linear in the tangents of uv and var_j, so
+    reverse mode transposes it into three fused reductions over the neighbours; generic
+    autodiff of the same expression is about 4x slower on CPU. The remaining inputs are
+    constants (their tangents are ignored; callers pass them through stop_gradient).
+    """
+    pair = _isotropic_pairs(uv, var_j, planes, colour, ok)[0]
+    return jnp.sum(jnp.minimum(_scatter(pair, idx, e_self.shape[0]), e_self))
+
+
+@_isotropic_energy.defjvp
+def _isotropic_energy_jvp(primals, tangents):
+    uv, var_j, planes, colour, ok, idx, e_self = primals
+    t_uv, t_var = tangents[0], tangents[1]
+    pair, du, dv, dist2, var_sum, vj = _isotropic_pairs(uv, var_j, planes, colour, ok)
+    summed = _scatter(pair, idx, e_self.shape[0])
+    energy = jnp.sum(jnp.minimum(summed, e_self))
+    active = (summed < e_self).astype(pair.dtype)
+    w = active[idx] * pair
+    inv = 1.0 / var_sum
+    c_u = jnp.sum(w * du * inv, axis=-1)
+    c_v = jnp.sum(w * dv * inv, axis=-1)
+    c_var = jnp.sum(w * (1.0 / vj - inv + 0.5 * dist2 * inv * inv), axis=-1)
+    tangent = jnp.sum(c_u * t_uv[:, 0] + c_v * t_uv[:, 1] + c_var * t_var)
+    return energy, tangent
+
+
+def _anisotropic_sums(uv, cov_j, planes, colour, ok, idx, m):
+    """sum_j E_ij with the general 2x2 overlap (plain autodiff; the ablation variant)."""
+    du = planes[0] - uv[:, 0:1]
+    dv = planes[1] - uv[:, 1:2]
+    var_i = planes[2]
+    a, b, c = (cov_j[:, q : q + 1] for q in range(3))
+    sa, sc = a + var_i, c + var_i
+    det_sum = sa * sc - b * b
+    det_j = jnp.maximum(a * c - b * b, 1e-12)
+    maha = (sc * du * du - 2.0 * b * du * dv + sa * dv * dv) / det_sum
+    pair = jnp.where(ok, 2.0 * jnp.pi * var_i * jnp.sqrt(det_j / det_sum)
+                     * jnp.exp(-0.5 * maha - colour), 0.0)
+    return _scatter(pair, idx, m)

@@ -1,0 +1,141 @@
+"""The variables y of one window and how they pose the object and the hand.
+
+Rotations are optimised as 3-vector deltas in the tangent space around a fixed reference per
+frame (the initial pose, stored in :class:`~grag_jax.objective.WindowData`):
+``R = so3_exp(delta) @ R_ref``. The map is smooth with an invertible differential for
+``|delta| < 2 pi``, so there is no singularity near the initial pose (delta = 0), whatever the
+reference is; axis-angle of the absolute rotation would have one at 180 degrees, Euler angles
+at gimbal lock. The hand's global orientation uses the same delta, applied about the posed
+wrist (MANO rotates about its root joint), so the exported MANO parameters are
+``global_orient = log(exp(delta) exp(orient_ref))`` with ``transl`` unchanged.
+
+Frames marked ``frozen`` in the data (the frame a window shares with the previous one) keep
+their values: their per-frame entries pass through ``stop_gradient``, so their gradient is
+exactly zero and AdamW (weight decay 0) leaves them where the previous window put them, while
+the smoothness term still ties the new frames to them. The two scales are shared by the whole
+window (and, carried from window to window, by the sequence).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+from ..geometry import so3_exp, so3_log, transform_points
+from ..hand import hand_forward
+
+__all__ = [
+    "WindowVariables",
+    "freeze_frames",
+    "hand_world",
+    "object_pose",
+    "object_points_world",
+    "window_parameters",
+]
+
+
+class WindowVariables(eqx.Module):
+    """Optimisation variables of one window (leading axis T = frames; scales are scalars)."""
+
+    object_rotation: Float[Array, "T 3"]  # tangent delta around WindowData.object_rotation_ref
+    object_translation: Float[Array, "T 3"]
+    object_scale: Float[Array, ""]
+    hand_pose: Float[Array, "T 45"]  # MANO articulation, axis-angle, flat-hand convention
+    hand_orient: Float[Array, "T 3"]  # tangent delta around WindowData.hand_orient_ref
+    hand_translation: Float[Array, "T 3"]
+    hand_scale: Float[Array, ""]
+
+    @classmethod
+    def initial(
+        cls,
+        object_translation: Float[ArrayLike, "T 3"],
+        object_scale,
+        hand_pose: Float[ArrayLike, "T 45"],
+        hand_translation: Float[ArrayLike, "T 3"],
+        hand_scale,
+        dtype=None,
+    ) -> WindowVariables:
+        """Variables at the reference pose (zero rotation deltas)."""
+        dtype = dtype or jnp.result_type(float)
+        ot = jnp.asarray(object_translation, dtype)
+        t = ot.shape[0]
+        for name, arr, shape in (
+            ("object_translation", ot, (t, 3)),
+            ("hand_pose", np.asarray(hand_pose), (t, 45)),
+            ("hand_translation", np.asarray(hand_translation), (t, 3)),
+        ):
+            if arr.shape != shape:
+                raise ValueError(f"WindowVariables.initial: {name} must be {shape}, "
+                                 f"got {arr.shape}")
+        return cls(
+            object_rotation=jnp.zeros((t, 3), dtype),
+            object_translation=ot,
+            object_scale=jnp.asarray(object_scale, dtype),
+            hand_pose=jnp.asarray(hand_pose, dtype),
+            hand_orient=jnp.zeros((t, 3), dtype),
+            hand_translation=jnp.asarray(hand_translation, dtype),
+            hand_scale=jnp.asarray(hand_scale, dtype),
+        )
+
+
+def freeze_frames(y: WindowVariables, frozen: Bool[ArrayLike, " T"]) -> WindowVariables:
+    """``stop_gradient`` on the per-frame entries of frozen frames (values unchanged)."""
+    frozen = jnp.asarray(frozen, bool)
+
+    def per_frame(a):
+        mask = frozen.reshape((-1,) + (1,) * (a.ndim - 1))
+        return jnp.where(mask, jax.lax.stop_gradient(a), a)
+
+    return eqx.tree_at(
+        lambda v: (v.object_rotation, v.object_translation, v.hand_pose, v.hand_orient,
+                   v.hand_translation),
+        y,
+        replace_fn=per_frame,
+    )
+
+
+def object_pose(y: WindowVariables, rotation_ref: Float[ArrayLike, "T 3 3"]):
+    """Per-frame object rotation ``exp(delta) R_ref`` [T,3,3], translation [T,3], scale."""
+    rot = so3_exp(y.object_rotation) @ jnp.asarray(rotation_ref)
+    return rot, y.object_translation, y.object_scale
+
+
+def object_points_world(rotation, translation, scale, points_local: Float[ArrayLike, "N 3"]):
+    """``X_w = s R x + t`` for every frame: [T,N,3]."""
+    return transform_points(rotation, translation, scale * jnp.asarray(points_local)[None])
+
+
+def hand_world(y: WindowVariables, orient_ref: Float[ArrayLike, "T 3"], hand, betas):
+    """Posed hand vertices [T,V,3] and joints [T,21,3] in the world frame."""
+
+    def one(pose, ref, transl, delta):
+        out = hand_forward(hand, betas, pose, ref, transl, y.hand_scale)
+        wrist = out.joints[0]
+        rot = so3_exp(delta)
+        verts = (out.vertices - wrist) @ rot.T + wrist
+        joints = (out.joints - wrist) @ rot.T + wrist
+        return verts, joints
+
+    return jax.vmap(one)(y.hand_pose, jnp.asarray(orient_ref), y.hand_translation, y.hand_orient)
+
+
+def window_parameters(y: WindowVariables, rotation_ref, orient_ref) -> dict[str, np.ndarray]:
+    """Absolute per-frame parameters in the sequence-format conventions (host NumPy).
+
+    ``object_R`` [T,3,3], ``object_t`` [T,3], ``object_scale``, ``hand_pose`` [T,45],
+    ``hand_global_orient`` [T,3] (axis-angle), ``hand_transl`` [T,3], ``hand_scale``.
+    """
+    rot, trans, scale = object_pose(y, rotation_ref)
+    hand_rot = so3_exp(y.hand_orient) @ so3_exp(jnp.asarray(orient_ref))
+    return {
+        "object_R": np.asarray(rot),
+        "object_t": np.asarray(trans),
+        "object_scale": float(scale),
+        "hand_pose": np.asarray(y.hand_pose),
+        "hand_global_orient": np.asarray(so3_log(hand_rot)),
+        "hand_transl": np.asarray(y.hand_translation),
+        "hand_scale": float(y.hand_scale),
+    }

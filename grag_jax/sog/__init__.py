@@ -1,0 +1,58 @@
+"""Sum-of-Gaussians representations: image SoG (quadtree), object SoG (FPS), association."""
+
+from ..formats._gaussian_ply import (
+    GaussianCloud,
+    GaussianPlyError,
+    read_gaussian_ply,
+    write_gaussian_ply,
+)
+from ._image import (
+    ImageSoG,
+    QuadtreeLeaves,
+    SoGOverflowError,
+    build_image_sog,
+    build_image_sogs,
+    quadtree_leaves,
+)
+from ._knn import knn_image_gaussians, project_object_sog
+from ._object import (
+    ObjectSoG,
+    farthest_point_sampling,
+    gaussian_cloud_from_mesh,
+    gaussian_cloud_from_object_sog,
+    object_sog_from_gaussians,
+    object_sog_from_mesh,
+)
+from ._render import (
+    draw_quadtree,
+    image_sog_panel,
+    rasterize_gaussians,
+    rasterize_image_sog,
+    render_object_sog,
+)
+
+__all__ = [
+    "GaussianCloud",
+    "GaussianPlyError",
+    "ImageSoG",
+    "ObjectSoG",
+    "QuadtreeLeaves",
+    "SoGOverflowError",
+    "build_image_sog",
+    "build_image_sogs",
+    "draw_quadtree",
+    "farthest_point_sampling",
+    "gaussian_cloud_from_mesh",
+    "gaussian_cloud_from_object_sog",
+    "image_sog_panel",
+    "knn_image_gaussians",
+    "object_sog_from_gaussians",
+    "object_sog_from_mesh",
+    "project_object_sog",
+    "quadtree_leaves",
+    "rasterize_gaussians",
+    "rasterize_image_sog",
+    "read_gaussian_ply",
+    "render_object_sog",
+    "write_gaussian_ply",
+]

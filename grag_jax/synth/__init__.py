@@ -1,0 +1,70 @@
+"""Synthetic hand-object sequences with exact ground truth (see docs/SYNTH.md).
+
+Procedural or scanned textured objects, a grasp synthesised on the hand model, reach / grasp /
+manipulate / release motion, a static or moving camera, a numpy z-buffer renderer, and
+configurable Stage 1-2 errors on everything the tracker receives.
+"""
+
+from ._generate import (
+    CONTACT_THRESHOLD,
+    SynthConfig,
+    SynthScene,
+    build_scene,
+    generate_sequence,
+    render_frame,
+)
+from ._grasp import Grasp, SurfaceSDF, hand_frame, posed_hand, principal_axes, synthesize_grasp
+from ._montage import HAND_BONES, draw_frame, sequence_montage
+from ._noise import NOISE_LEVELS, NoiseLevel, noise_level, smooth_noise
+from ._objects import (
+    PROCEDURAL_OBJECTS,
+    TexturedMesh,
+    load_object,
+    load_textured_mesh,
+    make_bottle,
+    make_mug,
+    make_printed_box,
+    ycb_object_ids,
+    ycb_root,
+)
+from ._raster import Backdrop, RenderMesh, RenderResult, render_scene, vertex_normals
+from ._trajectory import camera_path, look_at, phase_schedule
+
+__all__ = [
+    "CONTACT_THRESHOLD",
+    "HAND_BONES",
+    "NOISE_LEVELS",
+    "PROCEDURAL_OBJECTS",
+    "Backdrop",
+    "Grasp",
+    "NoiseLevel",
+    "RenderMesh",
+    "RenderResult",
+    "SurfaceSDF",
+    "SynthConfig",
+    "SynthScene",
+    "TexturedMesh",
+    "build_scene",
+    "camera_path",
+    "draw_frame",
+    "generate_sequence",
+    "hand_frame",
+    "load_object",
+    "load_textured_mesh",
+    "look_at",
+    "make_bottle",
+    "make_mug",
+    "make_printed_box",
+    "noise_level",
+    "phase_schedule",
+    "posed_hand",
+    "principal_axes",
+    "render_frame",
+    "render_scene",
+    "sequence_montage",
+    "smooth_noise",
+    "synthesize_grasp",
+    "vertex_normals",
+    "ycb_object_ids",
+    "ycb_root",
+]

@@ -1,0 +1,39 @@
+"""The tracker: windowed Stage 3 optimisation over whole sequences, batches and devices."""
+
+from ._checkpoint import CheckpointStore, fingerprint
+from ._models import (
+    SequenceModels,
+    load_hand_model,
+    load_sequence_models,
+    loss_weights,
+    objective_config,
+)
+from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
+from ._output import read_result, write_result
+from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count
+from ._track import MODES, SequenceTracker, SequenceResult, track_sequence, track_sequences
+
+__all__ = [
+    "MODES",
+    "CheckpointStore",
+    "ScaleBounds",
+    "SequenceModels",
+    "SequenceTracker",
+    "SequenceResult",
+    "WindowTask",
+    "fingerprint",
+    "learning_rates",
+    "load_hand_model",
+    "load_sequence_models",
+    "loss_weights",
+    "objective_config",
+    "optimise_window",
+    "optimise_window_optimistix",
+    "read_result",
+    "solve_tasks",
+    "stack_tasks",
+    "trace_count",
+    "track_sequence",
+    "track_sequences",
+    "write_result",
+]

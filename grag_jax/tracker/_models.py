@@ -1,0 +1,105 @@
+"""Per-sequence static inputs of the objective: object SoG and shape, hand model, settings.
+
+Built once per sequence on the host from the sequence folder and the config, then reused by
+every window.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from ..config import GragConfig
+from ..formats import SequenceReader, read_gaussian_ply
+from ..hand import HandModel, default_hand
+from ..objective import LossWeights, ObjectiveConfig, build_object_shape
+from ..objective._object_shape import ObjectShape
+from ..sog import ObjectSoG, object_sog_from_gaussians
+
+__all__ = ["SequenceModels", "load_hand_model", "load_sequence_models", "loss_weights",
+           "objective_config"]
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceModels:
+    """What the objective needs of a sequence besides its per-window data."""
+
+    object_sog: ObjectSoG
+    object_shape: ObjectShape
+    hand: HandModel
+    hand_betas: jnp.ndarray
+
+
+def objective_config(config: GragConfig) -> ObjectiveConfig:
+    """The objective's static switches from the config's ``[terms]`` and ``[sog]``."""
+    terms = config.terms
+    return ObjectiveConfig(
+        use_sog=terms.sog,
+        use_silhouette=terms.silhouette,
+        use_depth=terms.depth,
+        use_joints2d=terms.joints2d,
+        use_contact=terms.contact,
+        use_smoothness=terms.smoothness,
+        anisotropic=terms.anisotropic,
+        num_neighbours=config.sog.num_neighbours,
+    )
+
+
+def loss_weights(config: GragConfig) -> LossWeights:
+    """The objective's dynamic weights from the config's ``[weights]`` and ``[sog]``."""
+    w = config.weights
+    return LossWeights(
+        sog=w.sog,
+        silhouette=w.silhouette,
+        depth=w.depth,
+        joints2d=w.joints2d,
+        contact=w.contact,
+        smoothness=w.smoothness,
+        penetration=w.penetration,
+        sigma_color=config.sog.sigma_color,
+        rotation_smoothness=w.rotation_smoothness,
+    )
+
+
+def load_hand_model(name: str, side: str) -> HandModel:
+    """The hand model a sequence's parameters refer to (``meta.hand_model``).
+
+    ``"procedural"`` is grag_jax's built-in hand; a path ending in ``.pkl`` is a MANO file,
+    one ending in ``.glb``/``.gltf`` a rigged glTF hand.
+    """
+    if name == "procedural" or name.startswith("procedural-"):
+        return default_hand(side)
+    from .. import hand as hand_module
+
+    if name.endswith(".pkl"):
+        return hand_module.load_mano_pkl(name, side=side)
+    if name.endswith((".glb", ".gltf")):
+        return hand_module.load_gltf_hand(name)
+    raise ValueError(
+        f"meta.json: field 'hand_model' is {name!r}; expected 'procedural' or a path to a "
+        "MANO .pkl or a glTF .glb/.gltf hand"
+    )
+
+
+def load_sequence_models(
+    reader: SequenceReader, config: GragConfig, hand: HandModel | None = None
+) -> SequenceModels:
+    """Object SoG (FPS of the asset), object shape (SDF grid), hand model and betas."""
+    cloud = read_gaussian_ply(reader.gaussians_path)
+    threshold = config.sog.opacity_threshold or None
+    sog = object_sog_from_gaussians(
+        cloud, num_gaussians=config.sog.num_object_gaussians, gamma=config.sog.gamma,
+        opacity_threshold=threshold,
+    )
+    dtype = jnp.result_type(float)
+    sog = ObjectSoG(
+        means=jnp.asarray(sog.means, dtype), radii=jnp.asarray(sog.radii, dtype),
+        colors=jnp.asarray(sog.colors, dtype),
+    )
+    shape = build_object_shape(np.asarray(sog.means), dtype=np.dtype(dtype))
+    if hand is None:
+        hand = load_hand_model(reader.meta.hand_model, reader.meta.hand_side)
+    betas = jnp.asarray(reader.init().hand_betas, dtype)
+    return SequenceModels(object_sog=sog, object_shape=shape, hand=hand, hand_betas=betas)

@@ -1,0 +1,146 @@
+"""One window's optimisation: AdamW with per-variable learning rates inside ``lax.scan``.
+
+The paper's optimiser (Supp. "Optimizer settings"): AdamW, betas (0.9, 0.95), weight decay 0,
+no gradient clipping, a learning rate per variable, and after every step the two shared
+scales clamped to a range around their initial values. The learning rates and clamp bounds
+are dynamic (arrays in the pytree), so changing them never recompiles; the number of steps is
+static. ``optimise_window`` is pure and vmappable over a leading window (or sequence) axis.
+
+Alternatives from optimistix (``solver="bfgs"`` or ``"nonlinear_cg"``) run the same
+``fn(y, args)``; their scales are clamped once, at the end (optimistix has no per-step hook).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optax
+from jaxtyping import Array, Float
+
+from ..config import OptimizerConfig
+from ..objective import ObjectiveArgs, WindowVariables, stage3_objective
+
+__all__ = [
+    "ScaleBounds",
+    "learning_rates",
+    "optimise_window",
+    "optimise_window_optimistix",
+]
+
+
+class ScaleBounds(eqx.Module):
+    """Clamp ranges of the shared scales (absolute values, computed from the initial ones)."""
+
+    object_low: Float[Array, ""]
+    object_high: Float[Array, ""]
+    hand_low: Float[Array, ""]
+    hand_high: Float[Array, ""]
+
+    @classmethod
+    def around(cls, object_scale, hand_scale, config: OptimizerConfig) -> ScaleBounds:
+        """``[low, high] x initial`` for each scale, as the paper clamps them."""
+        ol, oh = config.object_scale_clamp
+        hl, hh = config.hand_scale_clamp
+        object_scale = jnp.asarray(object_scale)
+        hand_scale = jnp.asarray(hand_scale)
+        return cls(ol * object_scale, oh * object_scale, hl * hand_scale, hh * hand_scale)
+
+    def apply(self, y: WindowVariables) -> WindowVariables:
+        return eqx.tree_at(
+            lambda v: (v.object_scale, v.hand_scale),
+            y,
+            (
+                jnp.clip(y.object_scale, self.object_low, self.object_high),
+                jnp.clip(y.hand_scale, self.hand_low, self.hand_high),
+            ),
+        )
+
+
+def learning_rates(config: OptimizerConfig, like: WindowVariables) -> WindowVariables:
+    """A pytree shaped like the variables holding each variable's learning rate (scalars)."""
+    dtype = like.object_translation.dtype
+    lr = lambda value: jnp.asarray(value, dtype)
+    return WindowVariables(
+        object_rotation=lr(config.lr_object_rotation),
+        object_translation=lr(config.lr_object_translation),
+        object_scale=lr(config.lr_object_scale),
+        hand_pose=lr(config.lr_hand_articulation),
+        hand_orient=lr(config.lr_hand_orientation),
+        hand_translation=lr(config.lr_hand_translation),
+        hand_scale=lr(config.lr_hand_scale),
+    )
+
+
+def _adamw(beta1: float, beta2: float, weight_decay: Float[Array, ""]):
+    """AdamW without the learning rate (applied per leaf afterwards); decay is decoupled."""
+    return optax.chain(
+        optax.scale_by_adam(b1=beta1, b2=beta2, eps=1e-8),
+        optax.add_decayed_weights(weight_decay),
+    )
+
+
+def optimise_window(
+    y0: WindowVariables,
+    args: ObjectiveArgs,
+    rates: WindowVariables,
+    bounds: ScaleBounds,
+    *,
+    steps: int,
+    beta1: float = 0.9,
+    beta2: float = 0.95,
+    weight_decay: float | Array = 0.0,
+) -> tuple[WindowVariables, Float[Array, " steps"]]:
+    """Run ``steps`` AdamW steps from ``y0``; return the final variables and loss per step.
+
+    ``loss[k]`` is the objective at the variables before step k (so ``loss[0]`` is the
+    initial value); the returned variables are those after the last step and clamp.
+    ``steps``, ``beta1`` and ``beta2`` are static (Python numbers); the rest is traced.
+    """
+    optimiser = _adamw(beta1, beta2, jnp.asarray(weight_decay, y0.object_translation.dtype))
+    value_and_grad = eqx.filter_value_and_grad(stage3_objective)
+
+    def step(carry, _):
+        y, state = carry
+        loss, grads = value_and_grad(y, args)
+        updates, state = optimiser.update(grads, state, y)
+        updates = jax.tree.map(lambda u, lr: -lr * u, updates, rates)
+        y = bounds.apply(optax.apply_updates(y, updates))
+        return (y, state), loss
+
+    (y, _), history = jax.lax.scan(step, (y0, optimiser.init(y0)), None, length=steps)
+    return y, history
+
+
+def optimise_window_optimistix(
+    y0: WindowVariables,
+    args: ObjectiveArgs,
+    rates: WindowVariables,
+    bounds: ScaleBounds,
+    *,
+    solver: str,
+    max_steps: int,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+) -> tuple[WindowVariables, Float[Array, " 2"]]:
+    """Minimise with an optimistix solver; returns the variables and [initial, final] loss.
+
+    The solver works on dimensionless ``z`` with ``y = y0 + rates * z``: one unit of every
+    leaf is one AdamW step's worth of change, so the quasi-Newton methods start from a
+    well-scaled problem (metres, radians and scales differ by orders of magnitude).
+    """
+    import optimistix as optx
+
+    if solver == "bfgs":
+        method = optx.BFGS(rtol=rtol, atol=atol)
+    elif solver == "nonlinear_cg":
+        method = optx.NonlinearCG(rtol=rtol, atol=atol)
+    else:
+        raise ValueError(f"unknown optimistix solver {solver!r} (use 'bfgs' or 'nonlinear_cg')")
+    unscale = lambda z: jax.tree.map(lambda a, lr, dz: a + lr * dz, y0, rates, z)
+    scaled = lambda z, a: stage3_objective(unscale(z), a)
+    z0 = jax.tree.map(jnp.zeros_like, y0)
+    solution = optx.minimise(scaled, method, z0, args, max_steps=max_steps, throw=False)
+    y = bounds.apply(unscale(solution.value))
+    history = jnp.stack([stage3_objective(y0, args), stage3_objective(y, args)])
+    return y, history

@@ -1,0 +1,143 @@
+"""Batched window solves: one compiled program for every window of every sequence.
+
+A *task* is one window of one sequence: its initial variables, preprocessed data, the
+sequence's object SoG and shape, the hand betas and the scale clamp bounds. Tasks are stacked
+along a leading axis and solved with ``vmap``: the windows of a sequence in parallel mode, the
+sequences of a batch, or both. The stacked axis is sharded over ``jax.devices()`` when there
+are several, so a dataset spreads over all GPUs of a machine (or all hosts under
+``jax.distributed``). The batch size is kept constant (padded), so the program compiles once.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from ..config import GragConfig
+from ..hand import HandModel
+from ..objective import LossWeights, ObjectiveArgs, ObjectiveConfig, WindowData
+from ..objective._object_shape import ObjectShape
+from ..objective import WindowVariables
+from ..sog import ObjectSoG
+from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
+
+__all__ = ["WindowTask", "solve_tasks", "stack_tasks", "trace_count"]
+
+_TRACES = {"count": 0}
+
+
+def trace_count() -> int:
+    """How many times the window solver has been traced (compiled) in this process."""
+    return _TRACES["count"]
+
+
+class WindowTask(eqx.Module):
+    """One window's inputs (everything that differs between windows and sequences)."""
+
+    y0: WindowVariables
+    data: WindowData
+    object_sog: ObjectSoG
+    object_shape: ObjectShape
+    hand_betas: jax.Array
+    bounds: ScaleBounds
+
+
+def _pad_shape_grid(shape: ObjectShape, dims: tuple[int, int, int]) -> ObjectShape:
+    """Pad an SDF grid at its far end to ``dims`` by edge replication (same values as the
+    clamped lookup would read there), so grids of different objects stack."""
+    sdf = np.asarray(shape.sdf)
+    pad = [(0, d - s) for s, d in zip(sdf.shape, dims, strict=True)]
+    if not any(p[1] for p in pad):
+        return shape
+    return eqx.tree_at(lambda s: s.sdf, shape, jnp.asarray(np.pad(sdf, pad, mode="edge")))
+
+
+def stack_tasks(tasks: Sequence[WindowTask], size: int | None = None) -> WindowTask:
+    """Stack tasks along a new leading axis, padded to ``size`` by repeating the last one."""
+    tasks = list(tasks)
+    size = len(tasks) if size is None else size
+    if not 0 < len(tasks) <= size:
+        raise ValueError(f"stack_tasks: {len(tasks)} tasks for a batch of {size}")
+    n_gauss = {int(t.object_sog.means.shape[0]) for t in tasks}
+    if len(n_gauss) > 1:
+        raise ValueError(
+            f"sequences in one batch must have the same number of object Gaussians; got "
+            f"{sorted(n_gauss)} (set sog.num_object_gaussians no larger than the smallest asset)"
+        )
+    dims = tuple(int(max(t.object_shape.sdf.shape[a] for t in tasks)) for a in range(3))
+    tasks = [eqx.tree_at(lambda t: t.object_shape, t, _pad_shape_grid(t.object_shape, dims))
+             for t in tasks]
+    tasks = tasks + [tasks[-1]] * (size - len(tasks))
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *tasks)
+
+
+def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
+    args = ObjectiveArgs(
+        data=task.data, object_sog=task.object_sog, object_shape=task.object_shape,
+        hand=hand, hand_betas=task.hand_betas, weights=weights, config=objective_config,
+    )
+    if opt["solver"] == "adamw":
+        return optimise_window(
+            task.y0, args, rates, task.bounds, steps=opt["steps"], beta1=opt["beta1"],
+            beta2=opt["beta2"], weight_decay=opt["weight_decay"],
+        )
+    return optimise_window_optimistix(
+        task.y0, args, rates, task.bounds, solver=opt["solver"], max_steps=opt["max_steps"]
+    )
+
+
+@functools.partial(eqx.filter_jit, donate="none")
+def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items):
+    _TRACES["count"] += 1
+    opt = dict(opt_items)
+    return jax.vmap(lambda t: _solve_one(t, hand, weights, rates, objective_config, opt))(tasks)
+
+
+def _shard(tree, num_devices: int):
+    """Place the leading axis of every array leaf across all devices."""
+    mesh = Mesh(np.asarray(jax.devices()[:num_devices]), ("batch",))
+    sharding = NamedSharding(mesh, PartitionSpec("batch"))
+    return jax.tree.map(
+        lambda a: jax.device_put(a, sharding) if eqx.is_array(a) else a, tree
+    )
+
+
+def solve_tasks(
+    tasks: WindowTask,
+    hand: HandModel,
+    weights: LossWeights,
+    config: GragConfig,
+    objective_config: ObjectiveConfig,
+) -> tuple[WindowVariables, jax.Array]:
+    """Solve a stacked batch of tasks; returns stacked variables and loss histories.
+
+    With several devices the batch (whose size must then be a multiple of the device count;
+    `stack_tasks` pads) is sharded along its leading axis.
+    """
+    opt = config.optimizer
+    opt_items = (
+        ("solver", opt.solver), ("steps", config.window.steps), ("beta1", opt.beta1),
+        ("beta2", opt.beta2), ("weight_decay", opt.weight_decay),
+        ("max_steps", opt.max_steps_optimistix),
+    )
+    rates = learning_rates(opt, jax.tree.map(lambda a: a[0], tasks.y0))
+    batch = int(tasks.hand_betas.shape[0])
+    devices = len(jax.devices())
+    if devices > 1 and batch % devices == 0:
+        tasks = _shard(tasks, devices)
+    y, history = _solve_batch(tasks, hand, weights, rates, objective_config, opt_items)
+    return jax.block_until_ready((y, history))
+
+
+def scale_bounds(config: GragConfig, object_scale: float, hand_scale: float) -> ScaleBounds:
+    """Clamp bounds around the sequence's *initial* scales (paper: x initialisation)."""
+    dtype = jnp.result_type(float)
+    return ScaleBounds.around(
+        jnp.asarray(object_scale, dtype), jnp.asarray(hand_scale, dtype), config.optimizer
+    )

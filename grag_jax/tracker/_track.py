@@ -1,0 +1,374 @@
+"""The sequence driver: sliding windows over whole videos, sequential or parallel, batched.
+
+Windows of ``window.size`` frames start every ``window.stride`` frames (8 and 7: one frame
+overlaps). Every window has the same static shape (a short last window is padded with
+invalid frames), so a whole sequence, and a whole batch of sequences, compiles once.
+
+*Sequential* (the paper's): window k starts from window k-1's result. The shared frame keeps
+the previous window's values (it is frozen: zero gradient) and anchors the smoothness term;
+the new frames start from the Stage 1–2 initialisation corrected by the offset that window
+k-1 found at the shared frame (rotation left-multiplied, translations added), and the shared
+scales are carried over. *Parallel*: every window starts from the initialisation at once
+(vmapped in chunks), and the results are reconciled: the shared scales become the median of
+the windows' scales, and each overlapping frame the average of its two estimates
+(quaternion average for rotations).
+
+Finished windows are checkpointed (see `CheckpointStore`); an interrupted run resumes and
+produces the same result as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..config import GragConfig, to_toml
+from ..formats import (
+    HandObjectState,
+    SequenceReader,
+    open_sequence,
+    require_valid,
+    window_starts,
+)
+from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
+from ..hand import hand_forward
+from ..objective import WindowVariables, preprocess_window
+from ..objective._variables import window_parameters
+from ._checkpoint import CheckpointStore, fingerprint
+from ._models import SequenceModels, load_sequence_models, loss_weights, objective_config
+from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks
+
+__all__ = ["MODES", "SequenceTracker", "SequenceResult", "track_sequence", "track_sequences"]
+
+MODES = ("sequential", "parallel")
+_PER_FRAME_KEYS = ("object_R", "object_t", "hand_pose", "hand_global_orient", "hand_transl")
+
+
+@dataclasses.dataclass
+class SequenceResult:
+    """Tracked parameters of a whole sequence (host arrays), in the sequence conventions."""
+
+    state: HandObjectState
+    loss_history: np.ndarray
+    """(windows, steps) objective value before each step of each window."""
+    window_starts: np.ndarray
+    timings: dict
+
+
+class SequenceTracker:
+    """Tracking state of one sequence: current estimates, checkpoints and window inputs."""
+
+    def __init__(
+        self,
+        sequence: str | Path,
+        out: str | Path | None,
+        config: GragConfig,
+        *,
+        mode: str = "sequential",
+        restart: bool = False,
+        models: SequenceModels | None = None,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        require_valid(sequence)
+        self.reader: SequenceReader = open_sequence(sequence)
+        self.config = config
+        self.mode = mode
+        self.out = None if out is None else Path(out)
+        self.models = models or load_sequence_models(self.reader, config)
+        self.init = self.reader.init()
+        n = self.reader.num_frames
+        self.starts = window_starts(n, config.window.size, config.window.stride)
+        self.estimate = {k: np.array(getattr(self.init, k), np.float64) for k in _PER_FRAME_KEYS}
+        self.object_scale = float(self.init.object_scale)
+        self.hand_scale = float(self.init.hand_scale)
+        self.bounds = scale_bounds(config, self.init.object_scale, self.init.hand_scale)
+        self.histories: dict[int, np.ndarray] = {}
+        self.window_scales: dict[int, tuple[float, float]] = {}
+        self.store = None
+        if self.out is not None:
+            meta_text = (self.reader.root / "meta.json").read_text()
+            key = fingerprint(to_toml(config), meta_text, mode, str(n))
+            self.store = CheckpointStore(self.out / "checkpoints", key, restart=restart)
+
+    @property
+    def num_windows(self) -> int:
+        return len(self.starts)
+
+    def window_slice(self, k: int) -> slice:
+        start = self.starts[k]
+        return slice(start, min(start + self.config.window.size, self.reader.num_frames))
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _warm_start(self, k: int) -> None:
+        """Sequential mode: move the new frames of window k by window k-1's correction."""
+        sl = self.window_slice(k)
+        anchor = sl.start
+        new = np.arange(anchor + 1, sl.stop)
+        if new.size == 0:
+            return
+        est, init = self.estimate, self.init
+        d_rot = est["object_R"][anchor] @ init.object_R[anchor].T
+        est["object_R"][new] = d_rot @ init.object_R[new]
+        est["object_t"][new] = init.object_t[new] + (est["object_t"][anchor] - init.object_t[anchor])
+        est["hand_transl"][new] = init.hand_transl[new] + (
+            est["hand_transl"][anchor] - init.hand_transl[anchor])
+        est["hand_pose"][new] = init.hand_pose[new] + (
+            est["hand_pose"][anchor] - init.hand_pose[anchor])
+        r_anchor = np.asarray(so3_exp(est["hand_global_orient"][anchor]))
+        r_init = np.asarray(so3_exp(init.hand_global_orient[anchor]))
+        d_hand = r_anchor @ r_init.T
+        est["hand_global_orient"][new] = np.asarray(
+            so3_log(d_hand @ np.asarray(so3_exp(init.hand_global_orient[new]))))
+
+    def task(self, k: int, *, from_init: bool = False) -> WindowTask:
+        """Window k's inputs. ``from_init``: start from the initialisation (parallel mode)."""
+        size = self.config.window.size
+        sl = self.window_slice(k)
+        t = sl.stop - sl.start
+        if from_init:
+            src = {key: np.asarray(getattr(self.init, key), np.float64) for key in _PER_FRAME_KEYS}
+            object_scale, hand_scale = float(self.init.object_scale), float(self.init.hand_scale)
+            frozen = None
+        else:
+            if k > 0:
+                self._warm_start(k)
+            src = self.estimate
+            object_scale, hand_scale = self.object_scale, self.hand_scale
+            frozen = np.arange(t) == 0 if k > 0 else None
+        frames = self.reader.frames(sl.start, t)
+        q = self.config.quadtree
+        data = preprocess_window(
+            frames,
+            src["object_R"][sl],
+            src["hand_global_orient"][sl],
+            window_length=size,
+            frozen=frozen,
+            max_image_gaussians=self.config.sog.max_image_gaussians,
+            num_neighbours=self.config.sog.num_neighbours,
+            quadtree_kwargs=dict(max_depth=q.max_depth, variance_threshold=q.variance_threshold,
+                                 min_cell=q.min_cell, padding=q.padding,
+                                 min_valid_ratio=q.min_valid_ratio),
+            dtype=np.dtype(jnp.result_type(float)),
+        )
+        pad = lambda a: np.concatenate([a, np.repeat(a[-1:], size - t, axis=0)]) if t < size else a
+        y0 = WindowVariables.initial(
+            pad(src["object_t"][sl]), object_scale, pad(src["hand_pose"][sl]),
+            pad(src["hand_transl"][sl]), hand_scale,
+        )
+        return WindowTask(
+            y0=y0, data=data, object_sog=self.models.object_sog,
+            object_shape=self.models.object_shape, hand_betas=self.models.hand_betas,
+            bounds=self.bounds,
+        )
+
+    # -- results ----------------------------------------------------------------------------
+    def window_arrays(self, k: int, y: WindowVariables, data, history) -> dict[str, np.ndarray]:
+        """Window k's result for its real frames, as stored in its checkpoint."""
+        sl = self.window_slice(k)
+        t = sl.stop - sl.start
+        params = window_parameters(y, data.object_rotation_ref, data.hand_orient_ref)
+        out = {key: np.asarray(params[key])[:t] for key in _PER_FRAME_KEYS}
+        out["object_scale"] = np.asarray(params["object_scale"])
+        out["hand_scale"] = np.asarray(params["hand_scale"])
+        out["loss_history"] = np.asarray(history)
+        out["start"] = np.asarray(sl.start)
+        return out
+
+    def accept(self, k: int, arrays: dict[str, np.ndarray], *, save: bool = True) -> None:
+        """Take window k's result into the estimates (and checkpoint it)."""
+        sl = self.window_slice(k)
+        if int(arrays["start"]) != sl.start:
+            raise RuntimeError(f"checkpoint of window {k} starts at {int(arrays['start'])}, "
+                               f"expected {sl.start}")
+        if self.mode == "sequential":
+            for key in _PER_FRAME_KEYS:
+                self.estimate[key][sl] = arrays[key]
+            self.object_scale = float(arrays["object_scale"])
+            self.hand_scale = float(arrays["hand_scale"])
+        self.histories[k] = arrays["loss_history"]
+        self.window_scales[k] = (float(arrays["object_scale"]), float(arrays["hand_scale"]))
+        if self.mode == "parallel":
+            self._parallel_results = getattr(self, "_parallel_results", {})
+            self._parallel_results[k] = arrays
+        if save and self.store is not None:
+            self.store.save(k, arrays)
+
+    def resume(self) -> list[int]:
+        """Load finished windows from checkpoints (sequential: only a leading run of them)."""
+        if self.store is None:
+            return []
+        done = []
+        for k in range(self.num_windows):
+            if not self.store.has(k):
+                if self.mode == "sequential":
+                    break
+                continue
+            self.accept(k, self.store.load(k), save=False)
+            done.append(k)
+        return done
+
+    def reconcile(self) -> None:
+        """Parallel mode: median scales, overlapping frames averaged between windows."""
+        results = self._parallel_results
+        self.object_scale = float(np.median([results[k]["object_scale"] for k in results]))
+        self.hand_scale = float(np.median([results[k]["hand_scale"] for k in results]))
+        n = self.reader.num_frames
+        sums = {key: np.zeros_like(self.estimate[key]) for key in _PER_FRAME_KEYS}
+        quats = np.zeros((n, 4))
+        hand_quats = np.zeros((n, 4))
+        counts = np.zeros(n)
+        for k in sorted(results):
+            sl = self.window_slice(k)
+            arr = results[k]
+            for key in ("object_t", "hand_pose", "hand_transl"):
+                sums[key][sl] += arr[key]
+            q = np.asarray(matrix_to_quat(arr["object_R"]))
+            qh = np.asarray(matrix_to_quat(so3_exp(arr["hand_global_orient"])))
+            # Align signs with what is accumulated so far (q and -q are one rotation).
+            for acc, qq in ((quats, q), (hand_quats, qh)):
+                sign = np.where(np.sum(acc[sl] * qq, axis=1, keepdims=True) < 0, -1.0, 1.0)
+                acc[sl] += sign * qq
+            counts[sl] += 1
+        c = counts[:, None]
+        for key in ("object_t", "hand_pose", "hand_transl"):
+            self.estimate[key] = sums[key] / c
+        self.estimate["object_R"] = np.asarray(quat_to_matrix(quats / np.linalg.norm(quats, axis=1, keepdims=True)))
+        hq = hand_quats / np.linalg.norm(hand_quats, axis=1, keepdims=True)
+        self.estimate["hand_global_orient"] = np.asarray(so3_log(quat_to_matrix(hq)))
+
+    def result(self, timings: dict) -> SequenceResult:
+        """The whole sequence's result, with 3D joints from the hand model."""
+        est = self.estimate
+        betas = self.models.hand_betas
+
+        @jax.jit
+        def joints_of(pose, orient, transl, scale):
+            return jax.vmap(lambda p, o, t: hand_forward(self.models.hand, betas, p, o, t, scale).joints)(
+                pose, orient, transl)
+
+        joints = np.concatenate([
+            np.asarray(joints_of(est["hand_pose"][i:i + 256], est["hand_global_orient"][i:i + 256],
+                                 est["hand_transl"][i:i + 256], self.hand_scale))
+            for i in range(0, self.reader.num_frames, 256)
+        ])
+        state = HandObjectState(
+            object_R=est["object_R"], object_t=est["object_t"], object_scale=self.object_scale,
+            hand_pose=est["hand_pose"], hand_global_orient=est["hand_global_orient"],
+            hand_transl=est["hand_transl"], hand_betas=np.asarray(betas, np.float64),
+            hand_scale=self.hand_scale, joints3d=joints,
+        )
+        history = np.stack([self.histories[k] for k in range(self.num_windows)])
+        return SequenceResult(state=state, loss_history=history,
+                           window_starts=np.asarray(self.starts), timings=timings)
+
+
+def track_sequences(
+    trackers: Sequence[SequenceTracker],
+    *,
+    parallel_chunk: int = 8,
+    progress: Callable[[int, int, float], None] | None = None,
+    stop_after: int | None = None,
+) -> list[SequenceResult] | None:
+    """Track several sequences together (one compiled program for all their windows).
+
+    Sequential mode advances all sequences window by window in lockstep (vmapped over the
+    sequences); parallel mode solves ``parallel_chunk`` windows (of any sequences) per call.
+    ``progress(done, total, loss)`` is called after each solve. ``stop_after`` ends the run
+    after that many solves (returns None), which is how tests interrupt a run.
+    """
+    if not trackers:
+        return []
+    config = trackers[0].config
+    modes = {t.mode for t in trackers}
+    if len(modes) != 1:
+        raise ValueError("all sequences of a batch must use the same mode")
+    mode = modes.pop()
+    hand = trackers[0].models.hand
+    weights = loss_weights(config)
+    ocfg = objective_config(config)
+    for t in trackers:
+        t.resume()
+    total = sum(t.num_windows for t in trackers)
+    done = sum(len(t.histories) for t in trackers)
+    timings = {"solve_seconds": [], "prepare_seconds": 0.0}
+    solves = 0
+    t_start = time.perf_counter()
+
+    def run(batch_tasks: list[WindowTask], size: int):
+        t0 = time.perf_counter()
+        stacked = stack_tasks(batch_tasks, size)
+        y, hist = solve_tasks(stacked, hand, weights, config, ocfg)
+        timings["solve_seconds"].append(time.perf_counter() - t0)
+        return stacked, y, hist
+
+    if mode == "sequential":
+        for k in range(max(t.num_windows for t in trackers)):
+            active = [t for t in trackers if k < t.num_windows and k not in t.histories]
+            if not active:
+                continue
+            t0 = time.perf_counter()
+            tasks = [t.task(k) for t in active]
+            timings["prepare_seconds"] += time.perf_counter() - t0
+            stacked, y, hist = run(tasks, len(trackers))
+            for i, t in enumerate(active):
+                yi, di = jax.tree.map(lambda a, i=i: a[i], (y, stacked.data))
+                t.accept(k, t.window_arrays(k, yi, di, hist[i]))
+            done += len(active)
+            solves += 1
+            if progress is not None:
+                progress(done, total, float(np.mean([h[i][-1] for i, h in enumerate([hist] * len(active))])))
+            if stop_after is not None and solves >= stop_after:
+                return None
+    else:
+        pending = [(t, k) for t in trackers for k in range(t.num_windows) if k not in t.histories]
+        chunk = max(1, parallel_chunk)
+        for c in range(0, len(pending), chunk):
+            part = pending[c:c + chunk]
+            t0 = time.perf_counter()
+            tasks = [t.task(k, from_init=True) for t, k in part]
+            timings["prepare_seconds"] += time.perf_counter() - t0
+            stacked, y, hist = run(tasks, chunk)
+            for i, (t, k) in enumerate(part):
+                yi, di = jax.tree.map(lambda a, i=i: a[i], (y, stacked.data))
+                t.accept(k, t.window_arrays(k, yi, di, hist[i]))
+            done += len(part)
+            solves += 1
+            if progress is not None:
+                progress(done, total, float(np.mean(np.asarray(hist)[: len(part), -1])))
+            if stop_after is not None and solves >= stop_after:
+                return None
+        for t in trackers:
+            t.reconcile()
+    solve = timings["solve_seconds"]
+    summary = {
+        "total_seconds": time.perf_counter() - t_start,
+        "prepare_seconds": timings["prepare_seconds"],
+        "first_solve_seconds": solve[0] if solve else 0.0,
+        "steady_solve_seconds": float(np.median(solve[1:])) if len(solve) > 1 else None,
+        "solves": len(solve),
+        "windows": total,
+    }
+    return [t.result(summary) for t in trackers]
+
+
+def track_sequence(
+    sequence: str | Path,
+    out: str | Path | None = None,
+    config: GragConfig | None = None,
+    *,
+    mode: str = "sequential",
+    **kwargs,
+) -> SequenceResult | None:
+    """Track one sequence; see `track_sequences`. Writes nothing when ``out`` is None."""
+    config = config or GragConfig()
+    tracker = SequenceTracker(sequence, out, config, mode=mode,
+                              restart=kwargs.pop("restart", False))
+    results = track_sequences([tracker], **kwargs)
+    return None if results is None else results[0]

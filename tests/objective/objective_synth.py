@@ -1,0 +1,176 @@
+"""Shared helpers of the objective tests: finite differences and small synthetic scenes."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+
+def fd_check(fn, x, *, num_dirs=3, eps=1e-6, rtol=1e-5, atol=1e-7, seed=0):
+    """Compare ``grad(fn)(x) . v`` with central differences along random unit directions.
+
+    ``fn`` maps a pytree of float64 arrays to a scalar. Returns the list of (ad, fd) pairs.
+    """
+    flat, unravel = ravel_pytree(x)
+    f = lambda z: fn(unravel(z))
+    g = jax.grad(f)(flat)
+    assert np.all(np.isfinite(np.asarray(g))), "non-finite gradient"
+    rng = np.random.default_rng(seed)
+    pairs = []
+    for _ in range(num_dirs):
+        v = rng.normal(size=flat.shape)
+        v /= np.linalg.norm(v)
+        v = jnp.asarray(v, flat.dtype)
+        fd = (f(flat + eps * v) - f(flat - eps * v)) / (2 * eps)
+        ad = jnp.dot(g, v)
+        np.testing.assert_allclose(float(ad), float(fd), rtol=rtol, atol=atol)
+        pairs.append((float(ad), float(fd)))
+    return pairs
+
+
+def box_surface_points(n_side=12, size=(0.08, 0.06, 0.04)):
+    """Points on the surface of a box (object-local), colours by face, and radii (host)."""
+    hx, hy, hz = (s / 2 for s in size)
+    palette = np.array([[0.9, 0.1, 0.1], [0.1, 0.8, 0.2], [0.1, 0.2, 0.9],
+                        [0.9, 0.8, 0.1], [0.8, 0.2, 0.8], [0.1, 0.8, 0.8]])
+    pts, cols = [], []
+    g = (np.arange(n_side) + 0.5) / n_side * 2 - 1
+    a, b = np.meshgrid(g, g, indexing="ij")
+    a, b = a.ravel(), b.ravel()
+    for axis in range(3):
+        for sgn in (-1.0, 1.0):
+            p = np.zeros((a.size, 3))
+            others = [i for i in range(3) if i != axis]
+            half = np.array([hx, hy, hz])
+            p[:, axis] = sgn * half[axis]
+            p[:, others[0]] = a * half[others[0]]
+            p[:, others[1]] = b * half[others[1]]
+            pts.append(p)
+            # a checker of two shades per face gives the quadtree texture to split on
+            shade = np.where((np.floor((a + 1) * 2) + np.floor((b + 1) * 2)) % 2 == 0, 1.0, 0.6)
+            cols.append(palette[2 * axis + (sgn > 0)][None] * shade[:, None])
+    pts = np.concatenate(pts)
+    cols = np.concatenate(cols)
+    spacing = 2 * max(hx, hy, hz) / n_side
+    radii = np.full(len(pts), 0.6 * spacing)
+    return pts, cols, radii
+
+
+def look_at_camera(width=160, height=120, f=150.0):
+    """Intrinsics and an identity world-to-camera (camera at the world origin)."""
+    k = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+    return k, np.eye(3), np.zeros(3)
+
+
+def rotation(axis_angle):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(np.asarray(axis_angle, float)).as_matrix()
+
+
+def rasterise_mesh_mask(vertices_world, faces, k, r_wc, t_wc, height, width):
+    """Binary mask of a triangle mesh seen by a pinhole camera (host, OpenCV fillPoly)."""
+    import cv2
+
+    cam = np.asarray(vertices_world) @ np.asarray(r_wc).T + np.asarray(t_wc)
+    uv = cam[:, :2] / cam[:, 2:3] * np.diag(k)[:2] + k[:2, 2]
+    mask = np.zeros((height, width), np.uint8)
+    tris = np.round(uv[np.asarray(faces)] * 16).astype(np.int32)
+    cv2.fillPoly(mask, list(tris), 1, lineType=cv2.LINE_8, shift=4)
+    return mask.astype(bool)
+
+
+def make_window(
+    num_frames=3,
+    height=120,
+    width=160,
+    n_side=8,
+    hand_offset=(0.11, 0.0, 0.05),
+    occlude=False,
+    contact=1.0,
+    dtype=np.float64,
+    config=None,
+):
+    """A small synthetic window: a coloured box and the default hand, seen by a fixed camera.
+
+    Returns ``(y_true, args)``; the data is rendered from ``y_true`` (image SoG from a splat of
+    the object SoG, masks from projected geometry, joints from the true hand), so every data
+    term is at (or near) its optimum at ``y_true``.
+    """
+    import cv2
+
+    from grag_jax.hand import default_hand, hand_forward
+    from grag_jax.objective import (
+        LossWeights,
+        ObjectiveArgs,
+        ObjectiveConfig,
+        WindowVariables,
+        build_object_shape,
+        preprocess_window,
+    )
+    from grag_jax.sog import ObjectSoG, render_object_sog
+
+    pts, cols, radii = box_surface_points(n_side=n_side)
+    sog = ObjectSoG(means=jnp.asarray(pts, dtype), radii=jnp.asarray(radii, dtype),
+                    colors=jnp.asarray(cols, dtype))
+    shape = build_object_shape(pts, grid_size=24, dtype=dtype)
+    hand = default_hand("right")
+    betas = jnp.zeros(10, dtype)
+    k, r_wc, t_wc = look_at_camera(width, height)
+    t = num_frames
+    obj_rot = np.stack([rotation([0.3 + 0.05 * i, 0.5, 0.1]) for i in range(t)])
+    obj_t = np.stack([[0.0 + 0.004 * i, 0.01, 0.42] for i in range(t)])
+    hand_pose = np.zeros((t, 45))
+    hand_orient = np.tile(np.array([0.0, 0.0, np.pi / 2]), (t, 1))
+    rest = hand_forward(hand, betas, jnp.zeros(45), jnp.asarray(hand_orient[0]), jnp.zeros(3))
+    wrist = np.asarray(rest.joints[0])
+    hand_t = np.stack([obj_t[i] + np.asarray(hand_offset) - wrist for i in range(t)])
+    frames = {k_: [] for k_ in ("rgb", "object_mask", "hand_mask", "depth", "K", "R_wc", "t_wc",
+                                "joints2d", "joints2d_conf", "contact")}
+    for i in range(t):
+        rgb, alpha = render_object_sog(sog, k, r_wc, t_wc, obj_rot[i], obj_t[i], 1.0,
+                                       height=height, width=width)
+        # the silhouette of a box is the convex hull of its projected surface points
+        cam = np.asarray(pts) @ obj_rot[i].T + obj_t[i]
+        puv = cam[:, :2] / cam[:, 2:3] * np.diag(k)[:2] + k[:2, 2]
+        hull = cv2.convexHull(np.round(puv * 16).astype(np.int32))
+        obj_mask = np.zeros((height, width), np.uint8)
+        cv2.fillConvexPoly(obj_mask, hull, 1, lineType=cv2.LINE_8, shift=4)
+        obj_mask = obj_mask.astype(bool)
+        del alpha
+        out = hand_forward(hand, betas, jnp.asarray(hand_pose[i]), jnp.asarray(hand_orient[i]),
+                           jnp.asarray(hand_t[i]))
+        hmask = rasterise_mesh_mask(np.asarray(out.vertices), hand.faces, k, r_wc, t_wc,
+                                    height, width)
+        if occlude:
+            ys, xs = np.nonzero(obj_mask)
+            cy, cx = int(ys.mean()), int(xs.mean())
+            hmask = hmask.copy()
+            hmask[cy - 6: cy + 6, :] = True
+        obj_mask = obj_mask & ~hmask
+        obj_z = (np.asarray(pts) @ obj_rot[i].T + obj_t[i])[:, 2]
+        depth = np.zeros((height, width), np.float32)
+        depth[obj_mask] = np.median(obj_z) - 0.01
+        depth[hmask] = float(np.median(np.asarray(out.vertices)[:, 2]))
+        j = np.asarray(out.joints)
+        uv = j[:, :2] / j[:, 2:3] * np.diag(k)[:2] + k[:2, 2]
+        frames["rgb"].append(np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8))
+        frames["object_mask"].append(obj_mask)
+        frames["hand_mask"].append(hmask)
+        frames["depth"].append(depth)
+        frames["K"].append(k)
+        frames["R_wc"].append(r_wc)
+        frames["t_wc"].append(t_wc)
+        frames["joints2d"].append(uv)
+        frames["joints2d_conf"].append(np.ones(21))
+        frames["contact"].append(contact)
+    frames = {k_: np.stack(v) for k_, v in frames.items()}
+    data = preprocess_window(frames, obj_rot, hand_orient, max_image_gaussians=256,
+                             num_neighbours=32, dtype=dtype)
+    y = WindowVariables.initial(obj_t, 1.0, hand_pose, hand_t, 1.0, dtype=dtype)
+    args = ObjectiveArgs(data=data, object_sog=sog, object_shape=shape, hand=hand,
+                         hand_betas=betas, weights=LossWeights(),
+                         config=config or ObjectiveConfig(num_neighbours=32))
+    return y, args, frames

@@ -1,0 +1,157 @@
+"""Building blocks: sampling, neighbour table, signed distance transform, median, contour."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+from objective_synth import fd_check
+
+from grag_jax.objective import (
+    boundary_mean_abs,
+    build_neighbour_table,
+    in_image,
+    lookup_neighbours,
+    masked_median,
+    object_contour,
+    pixel_lookup,
+    pointmap_median_depths,
+    rendered_median_depth,
+    sample_bilinear,
+    signed_distance_transform,
+)
+from grag_jax.sog import knn_image_gaussians
+
+
+def test_bilinear_is_exact_on_affine_maps_and_differentiable():
+    h, w = 7, 9
+    vv, uu = np.mgrid[0:h, 0:w]
+    image = jnp.asarray(2.0 * uu - 3.0 * vv + 1.0)
+    uv = jnp.array([[1.3, 2.7], [0.0, 0.0], [7.9, 5.2], [8.0, 6.0]])
+    np.testing.assert_allclose(np.asarray(sample_bilinear(image, uv)),
+                               2 * uv[:, 0] - 3 * uv[:, 1] + 1, rtol=1e-12)
+    check_grads(lambda p: sample_bilinear(image, p), (jnp.array([[1.3, 2.7], [4.2, 3.6]]),),
+                order=1)
+    # outside the image: the nearest border value, finite gradient
+    out = sample_bilinear(image, jnp.array([[-5.0, 20.0]]))
+    assert float(out[0]) == float(image[h - 1, 0])
+    g = jax.grad(lambda p: sample_bilinear(image, p).sum())(jnp.array([[-5.0, 20.0]]))
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_pixel_lookup_and_in_image_round_to_nearest_pixel():
+    mask = jnp.zeros((4, 5), bool).at[2, 3].set(True)
+    uv = jnp.array([[3.4, 1.6], [2.6, 2.4], [-0.6, 0.0], [4.4, 3.4], [4.6, 0.0]])
+    assert np.asarray(pixel_lookup(mask, uv)).tolist() == [True, True, False, False, False]
+    assert np.asarray(in_image(uv, 4, 5)).tolist() == [True, True, False, True, False]
+
+
+def test_signed_distance_transform_of_a_disk():
+    h, w, r = 64, 80, 15.0
+    vv, uu = np.mgrid[0:h, 0:w]
+    dist = np.hypot(uu - 40.0, vv - 30.0)
+    mask = dist <= r
+    sdt = signed_distance_transform(mask)
+    assert sdt.dtype == np.float32
+    assert np.all(sdt[mask] < 0) and np.all(sdt[~mask] > 0)
+    assert np.abs(sdt).min() == pytest.approx(0.5)
+    # the zero level set is the disk's edge to within a pixel
+    np.testing.assert_allclose(sdt[~mask], (dist - r)[~mask], atol=1.0)
+    np.testing.assert_allclose(sdt[mask], (dist - r)[mask], atol=1.0)
+
+
+def test_signed_distance_transform_degenerate_masks():
+    assert np.all(signed_distance_transform(np.zeros((5, 6), bool)) == 0)
+    full = signed_distance_transform(np.ones((5, 6), bool))
+    assert np.all(full < 0) and full[2, 3] == pytest.approx(-2.5)
+    with pytest.raises(ValueError, match="2D mask"):
+        signed_distance_transform(np.zeros((2, 3, 4), bool))
+
+
+def test_pointmap_median_ignores_invalid_depth():
+    depth = np.array([[0.0, 1.0, 2.0], [np.nan, 3.0, 10.0]])
+    mask = np.array([[True, True, True], [True, True, False]])
+    assert pointmap_median_depths(depth, mask) == (2.0, True)
+    assert pointmap_median_depths(depth, np.zeros_like(mask)) == (0.0, False)
+
+
+def test_neighbour_table_matches_exact_knn_at_cell_centres_and_nearby():
+    rng = np.random.default_rng(0)
+    m, k, cell, h, w = 300, 16, 8, 96, 128
+    means = rng.uniform([0, 0], [w, h], size=(m, 2))
+    valid = np.ones(m, bool)
+    valid[-20:] = False
+    table = build_neighbour_table(means, valid, h, w, k=k, cell=cell)
+    assert table.shape == (12, 16, k)
+    centre = np.array([[3 * cell + cell / 2 - 0.5, 5 * cell + cell / 2 - 0.5]])
+    exact, _ = knn_image_gaussians(centre, means, valid, k=k)
+    got = lookup_neighbours(table, jnp.asarray(centre), cell)
+    assert set(np.asarray(got[0]).tolist()) == set(np.asarray(exact[0]).tolist())
+    assert np.all(valid[np.asarray(table)])
+    # random queries: most of the exact set is found (only the fringe differs)
+    q = rng.uniform([0, 0], [w, h], size=(50, 2))
+    exact, _ = knn_image_gaussians(q, means, valid, k=k)
+    got = lookup_neighbours(table, jnp.asarray(q), cell)
+    overlap = np.mean([len(set(a) & set(b)) / k for a, b in
+                       zip(np.asarray(exact).tolist(), np.asarray(got).tolist(), strict=True)])
+    assert overlap > 0.8
+
+
+def test_neighbour_table_with_few_valid_gaussians_points_to_padding():
+    means = np.array([[5.0, 5.0], [20.0, 5.0], [0.0, 0.0], [0.0, 0.0]])
+    valid = np.array([True, True, False, False])
+    table = build_neighbour_table(means, valid, 16, 32, k=4, cell=8)
+    assert table.shape == (2, 4, 4)
+    assert np.all(np.sort(table[..., :2], axis=-1) == [0, 1])
+    assert np.all(~valid[table[..., 2:]])
+    empty = build_neighbour_table(means, np.zeros(4, bool), 16, 32, k=4, cell=8)
+    assert np.all(empty == 0)
+
+
+def test_masked_median_matches_numpy_and_is_safe_when_empty():
+    x = jnp.array([5.0, 1.0, 4.0, 2.0, 9.0, 7.0])
+    for mask in ([1, 1, 1, 1, 1, 1], [1, 0, 1, 1, 0, 1], [0, 0, 0, 1, 0, 0]):
+        m = np.asarray(mask, bool)
+        med, has = masked_median(x, jnp.asarray(m))
+        assert bool(has) and float(med) == np.median(np.asarray(x)[m])
+    med, has = masked_median(x, jnp.zeros(6, bool))
+    assert float(med) == 0.0 and not bool(has)
+    g = jax.grad(lambda v: masked_median(v, jnp.zeros(6, bool))[0])(x)
+    assert np.all(np.asarray(g) == 0)
+    m = jnp.asarray([1, 0, 1, 1, 0, 1], bool)
+    check_grads(lambda v: masked_median(v, m)[0], (x,), order=1)
+    # falls back to all visible points when none is in the mask
+    med, has = rendered_median_depth(x, jnp.ones(6, bool), jnp.zeros(6, bool))
+    assert bool(has) and float(med) == np.median(np.asarray(x))
+
+
+def test_object_contour_selects_the_rim_of_a_projected_disk():
+    rng = np.random.default_rng(1)
+    # projected centres of a sphere's surface samples: a filled disk, dense at the rim
+    p = rng.normal(size=(2000, 3))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    uv = jnp.asarray(50.0 * p[:, :2] + 100.0)
+    ok = jnp.ones(2000, bool).at[:10].set(False)
+    contour = np.asarray(object_contour(uv, ok, grid=24))
+    r = np.hypot(p[:, 0], p[:, 1])
+    assert contour.sum() > 50
+    assert np.all(r[contour] > 0.75)
+    assert not np.any(contour[:10])
+    # nearly all of the outermost points are found
+    outer = (r > 0.99) & np.asarray(ok)
+    assert contour[outer].mean() > 0.9
+    # nothing valid: nothing selected, finite
+    assert not np.any(np.asarray(object_contour(uv, jnp.zeros(2000, bool))))
+
+
+def test_boundary_mean_abs_values_and_gradients():
+    h, w = 20, 30
+    vv, uu = np.mgrid[0:h, 0:w]
+    sdt = jnp.asarray(uu - 10.5, jnp.float64)
+    uv = jnp.array([[12.0, 5.0], [8.0, 6.0], [15.0, 3.0]])
+    wts = jnp.array([1.0, 1.0, 0.0])
+    np.testing.assert_allclose(float(boundary_mean_abs(sdt, uv, wts)), 2.0, atol=1e-3)
+    assert float(boundary_mean_abs(sdt, uv, jnp.zeros(3))) == 0.0
+    fd_check(lambda p: boundary_mean_abs(sdt, p, wts), uv + 0.1)
+    g = jax.grad(lambda p: boundary_mean_abs(sdt, p, jnp.zeros(3)))(uv)
+    assert np.all(np.asarray(g) == 0)

@@ -1,0 +1,124 @@
+"""A small generated sequence: format, ground truth consistency, noise, and evaluation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from grag_jax.formats import open_sequence, validate_sequence
+from grag_jax.synth import SurfaceSDF, SynthConfig, generate_sequence, load_textured_mesh
+
+
+@pytest.fixture(scope="module")
+def clean_seq(tmp_path_factory):
+    cfg = SynthConfig(object="bottle", num_frames=6, width=160, height=120, noise="none",
+                      seed=3, camera="orbit", num_gaussians=1500)
+    return generate_sequence(cfg, tmp_path_factory.mktemp("synth") / "bottle")
+
+
+@pytest.fixture(scope="module")
+def noisy_seq(tmp_path_factory):
+    cfg = SynthConfig(object="printed_box", num_frames=6, width=160, height=120,
+                      noise="medium", seed=1, occlusion="heavy", num_gaussians=1500)
+    return generate_sequence(cfg, tmp_path_factory.mktemp("synth") / "box")
+
+
+def test_sequences_validate(clean_seq, noisy_seq):
+    assert validate_sequence(clean_seq) == []
+    assert validate_sequence(noisy_seq) == []
+
+
+def test_joints2d_are_projections_of_gt_joints(clean_seq):
+    rd = open_sequence(clean_seq)
+    gt = rd.ground_truth()
+    xc = np.einsum("tij,tkj->tki", rd.R_wc, gt.joints3d) + rd.t_wc[:, None]
+    uv = xc[..., :2] / xc[..., 2:] * rd.K[:, None, [0, 1], [0, 1]] + rd.K[:, None, :2, 2]
+    np.testing.assert_allclose(rd.joints2d, uv, atol=1e-3)
+    assert np.all(rd.joints2d_conf > 0)
+
+
+def test_masks_and_depth_agree_with_the_meshes(clean_seq):
+    rd = open_sequence(clean_seq)
+    gt = rd.ground_truth()
+    mesh = load_textured_mesh(rd.gt_mesh_path, texture_size=None)
+    sdf = SurfaceSDF(mesh.vertices, mesh.faces, num_samples=200000)
+    hv = rd.gt_hand_vertices()
+    from grag_jax.hand import default_hand
+
+    faces = default_hand(rd.meta.hand_side).faces
+    fb = rd.frames(0, rd.num_frames)
+    for t in range(rd.num_frames):
+        for mask, kind in ((fb.object_mask[t], "object"), (fb.hand_mask[t], "hand")):
+            if mask.sum() == 0:
+                continue
+            vv, uu = np.nonzero(mask)
+            z = fb.depth[t][mask].astype(np.float64)
+            K = fb.K[t]
+            pc = np.stack([(uu - K[0, 2]) / K[0, 0] * z, (vv - K[1, 2]) / K[1, 1] * z, z], 1)
+            pw = (pc - fb.t_wc[t]) @ fb.R_wc[t]
+            if kind == "object":
+                local = (pw - gt.object_t[t]) @ gt.object_R[t] / gt.object_scale
+                # On the object's surface (sample spacing of the SDF ~1 mm).
+                assert np.percentile(np.abs(sdf(local)), 95) < 1.5e-3
+            else:
+                hand_sdf = SurfaceSDF(hv[t], faces, num_samples=100000)
+                assert np.percentile(np.abs(hand_sdf(pw)), 95) < 1.5e-3
+        # Projected object vertices that are in front of everything fall inside the mask.
+        xw = mesh.vertices @ gt.object_R[t].T * gt.object_scale + gt.object_t[t]
+        xc = xw @ fb.R_wc[t].T + fb.t_wc[t]
+        u = np.round(xc[:, 0] / xc[:, 2] * fb.K[t, 0, 0] + fb.K[t, 0, 2]).astype(int)
+        v = np.round(xc[:, 1] / xc[:, 2] * fb.K[t, 1, 1] + fb.K[t, 1, 2]).astype(int)
+        ok = (u >= 0) & (u < 160) & (v >= 0) & (v < 120)
+        u, v, zc = u[ok], v[ok], xc[ok, 2]
+        visible = np.abs(fb.depth[t][v, u] - zc) < 1e-3
+        assert visible.sum() > 50
+        assert fb.object_mask[t][v[visible], u[visible]].mean() > 0.97
+
+
+def test_hand_parameters_reproduce_vertices_and_contact(clean_seq):
+    from grag_jax.hand import default_hand
+    from grag_jax.synth import posed_hand
+
+    rd = open_sequence(clean_seq)
+    gt = rd.ground_truth()
+    v, j = posed_hand(default_hand(rd.meta.hand_side), gt.hand_betas, gt.hand_pose,
+                      gt.hand_global_orient)
+    v = gt.hand_scale * v + gt.hand_transl[:, None]
+    np.testing.assert_allclose(v, rd.gt_hand_vertices(), atol=2e-6)
+    phase = np.asarray(rd.meta.source["phase"])
+    assert gt.contact[phase == 2].all()  # holding the object while manipulating it
+    assert gt.contact[0] == 0  # not yet touching at the start of the reach
+    np.testing.assert_array_equal(rd.contact, gt.contact)  # noise "none"
+
+
+def test_noise_levels_corrupt_inputs(noisy_seq):
+    rd = open_sequence(noisy_seq)
+    gt, init = rd.ground_truth(), rd.init()
+    err = abs(init.object_scale / gt.object_scale - 1.0)
+    assert 0.10 <= err <= 0.30
+    assert np.abs(init.hand_transl - gt.hand_transl).max() > 1e-3
+    assert np.any(rd.joints2d_conf < 1.0)
+
+
+def test_evaluation_ground_truth_is_perfect_and_init_is_not(noisy_seq):
+    from grag_jax.evaluation import TrackResult, evaluate_sequence, result_from_initialisation
+
+    rd = open_sequence(noisy_seq)
+    gt = rd.ground_truth()
+    mesh = load_textured_mesh(rd.gt_mesh_path, texture_size=None)
+    perfect = TrackResult(gt.object_R, gt.object_t, gt.object_scale, gt.hand_pose,
+                          gt.hand_global_orient, gt.hand_transl, gt.hand_betas, gt.hand_scale,
+                          gt.joints3d, object_points=mesh.vertices)
+    s = evaluate_sequence(perfect, noisy_seq, icp_random_starts=0)["summary"]
+    assert s["mpjpe_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert s["cd_sq_cm2"] == pytest.approx(0.0, abs=1e-9) and s["f10_pct"] == 100.0
+    # HOLD's CD_h compares two independent 3000-point subsets, so even the truth scores the
+    # subsampling floor (about the squared vertex spacing), not zero.
+    assert s["cd_h_sq_cm2"] < 0.3
+    assert s["mrrpe_ho_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert s["rot_err_deg"] == pytest.approx(0.0, abs=1e-4)
+    i = evaluate_sequence(result_from_initialisation(noisy_seq), noisy_seq,
+                          icp_random_starts=0)["summary"]
+    assert i["mpjpe_mm"] > 1.0 and i["cd_h_sq_cm2"] > 3 * s["cd_h_sq_cm2"]
+    assert i["scale_err_pct"] >= 10.0
+    assert i["success"] == 1.0
