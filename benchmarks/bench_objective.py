@@ -44,9 +44,11 @@ def build_window(frames=8, num_object=2000, num_image=1024, k=64, height=480, wi
     p = rng.normal(size=(num_object, 3))
     p /= np.linalg.norm(p, axis=1, keepdims=True)
     means = p * np.array([0.06, 0.04, 0.03])
-    sog = ObjectSoG(means=jnp.asarray(means, jnp.float32),
-                    radii=jnp.full(num_object, 0.004, jnp.float32),
-                    colors=jnp.asarray(rng.uniform(size=(num_object, 3)), jnp.float32))
+    sog = ObjectSoG(
+        means=jnp.asarray(means, jnp.float32),
+        radii=jnp.full(num_object, 0.004, jnp.float32),
+        colors=jnp.asarray(rng.uniform(size=(num_object, 3)), jnp.float32),
+    )
     shape = build_object_shape(means, grid_size=40)
     hand = default_hand("right")
     betas = jnp.zeros(10, jnp.float32)
@@ -69,21 +71,31 @@ def build_window(frames=8, num_object=2000, num_image=1024, k=64, height=480, wi
         tables.append(build_neighbour_table(mu, np.ones(num_image, bool), height, width, k=k))
         centre = 0.5 * (lo + hi)
         rad = 0.5 * (hi - lo)
-        osdt.append(signed_distance_transform(
-            ((uu - centre[0]) / rad[0]) ** 2 + ((vv - centre[1]) / rad[1]) ** 2 <= 1))
-        hsdt.append(signed_distance_transform(
-            (np.abs(uu - centre[0] - 90) < 40) & (np.abs(vv - centre[1]) < 80)))
+        osdt.append(
+            signed_distance_transform(
+                ((uu - centre[0]) / rad[0]) ** 2 + ((vv - centre[1]) / rad[1]) ** 2 <= 1
+            )
+        )
+        hsdt.append(
+            signed_distance_transform(
+                (np.abs(uu - centre[0] - 90) < 40) & (np.abs(vv - centre[1]) < 80)
+            )
+        )
     f32 = lambda a: jnp.asarray(np.asarray(a), jnp.float32)
     data = WindowData(
         intrinsics=f32(np.tile(kmat, (frames, 1, 1))),
         rotation_wc=f32(np.tile(np.eye(3), (frames, 1, 1))),
         translation_wc=f32(np.zeros((frames, 3))),
-        image_sog=ImageSoG(means=f32(img_means), sigmas=f32(img_sig),
-                           colors=f32(rng.uniform(size=(frames, num_image, 3))),
-                           counts=f32(np.ones((frames, num_image))),
-                           valid=jnp.ones((frames, num_image), bool)),
+        image_sog=ImageSoG(
+            means=f32(img_means),
+            sigmas=f32(img_sig),
+            colors=f32(rng.uniform(size=(frames, num_image, 3))),
+            counts=f32(np.ones((frames, num_image))),
+            valid=jnp.ones((frames, num_image), bool),
+        ),
         neighbour_table=jnp.asarray(np.stack(tables)),
-        object_sdt=f32(osdt), hand_sdt=f32(hsdt),
+        object_sdt=f32(osdt),
+        hand_sdt=f32(hsdt),
         mask_pixels=f32(np.full((frames, 2), 1000.0)),
         depth_median=f32(np.tile([0.45, 0.47], (frames, 1))),
         depth_valid=jnp.ones((frames, 2), bool),
@@ -95,10 +107,16 @@ def build_window(frames=8, num_object=2000, num_image=1024, k=64, height=480, wi
         object_rotation_ref=f32(obj_r),
         hand_orient_ref=f32(hand_orient),
     )
-    y = WindowVariables.initial(obj_t, 1.0, np.zeros((frames, 45)), hand_t, 1.0,
-                                dtype=jnp.float32)
-    args = ObjectiveArgs(data=data, object_sog=sog, object_shape=shape, hand=hand,
-                         hand_betas=betas, weights=LossWeights(), config=ObjectiveConfig())
+    y = WindowVariables.initial(obj_t, 1.0, np.zeros((frames, 45)), hand_t, 1.0, dtype=jnp.float32)
+    args = ObjectiveArgs(
+        data=data,
+        object_sog=sog,
+        object_shape=shape,
+        hand=hand,
+        hand_betas=betas,
+        weights=LossWeights(),
+        config=ObjectiveConfig(),
+    )
     return y, args
 
 
@@ -117,7 +135,8 @@ def time_value_and_grad(y, args, repeats):
         times.append(time.perf_counter() - t0)
     value, grads = out
     finite = bool(np.isfinite(float(value))) and all(
-        bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(grads))
+        bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(grads)
+    )
     return {
         "compile_s": round(compile_s, 3),
         "step_min_ms": round(1e3 * min(times), 3),

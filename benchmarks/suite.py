@@ -3,6 +3,8 @@
     python benchmarks/suite.py --out bench_output/suite            # generate + init-vs-GT table
     python benchmarks/suite.py --out DIR --quick                   # 320x240, a third of the frames
     python benchmarks/suite.py --out DIR --results RESULTS_DIR     # also score tracker outputs
+    python benchmarks/suite.py --out DIR --results RESULTS_DIR --track [--mode parallel]
+                                                                    # track first, then score
 
 Sequences are written to ``DIR/<name>`` only when missing (the suite is deterministic: a seed per
 sequence), never committed. YCB entries need ``../shared/assets/ycb`` and are skipped, with a
@@ -63,6 +65,19 @@ def generate(entry: SuiteEntry, out: Path, *, width: int, height: int, frames_di
     return generate_sequence(cfg, path)
 
 
+def track_into(seq: Path, out: Path, mode: str, overrides: list[str]) -> dict:
+    """Track ``seq`` with the paper's settings (plus overrides) into ``out``; return timings."""
+    from grag_jax.config import load_config
+    from grag_jax.tracker import track_sequence, write_result
+
+    config = load_config(overrides=overrides)
+    result = track_sequence(seq, out, config, mode=mode, restart=True)
+    write_result(out, result, config, extra={"sequence": str(seq), "mode": mode})
+    print(f"{seq.name}: tracked {result.timings['windows']} windows in "
+          f"{result.timings['total_seconds']:.1f} s", flush=True)
+    return result.timings
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="folder for the generated sequences")
@@ -72,6 +87,11 @@ def main(argv=None) -> int:
     parser.add_argument("--results", default=None,
                         help="folder with <name>/result.npz tracker outputs to score too")
     parser.add_argument("--icp-starts", type=int, default=8)
+    parser.add_argument("--track", action="store_true",
+                        help="run the tracker on each sequence into --results/<name> first")
+    parser.add_argument("--mode", default="sequential", choices=("sequential", "parallel"))
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        help="config override for --track (repeatable)")
     args = parser.parse_args(argv)
 
     from grag_jax.evaluation import (
@@ -107,6 +127,8 @@ def main(argv=None) -> int:
         rows[f"{e.name} init"] = rep["summary"]
         if args.results is not None:
             rpath = Path(args.results) / e.name
+            if args.track:
+                track_into(seq, rpath, args.mode, args.overrides)
             if (rpath / "result.npz").is_file():
                 r2 = evaluate_sequence(load_result(rpath), seq, icp_random_starts=args.icp_starts)
                 reports["result"].append(r2)

@@ -31,8 +31,10 @@ def register(subparsers) -> None:
         help="with --sequence, project under the ground-truth pose instead of the initial one",
     )
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--width", type=int, default=640,
+                   help="picture width in pixels for --asset (default 640)")
+    p.add_argument("--height", type=int, default=480,
+                   help="picture height in pixels for --asset (default 480)")
     p.add_argument("--num-gaussians", type=int, default=2000, help="object SoG size")
     p.add_argument("--gamma", type=float, default=1.75, help="object SoG radius factor")
     p.add_argument("--max-gaussians", type=int, default=1024, help="image SoG capacity")

@@ -43,8 +43,10 @@ class ObjectiveConfig:
             carries its own count, fixed when the data is preprocessed).
         sog_normalisation: see :data:`SOG_NORMALISATIONS`.
         contour_grid: cells per side of the occupancy grid that finds the object contour.
-        exact_contact_distance: L_near by brute force over all object Gaussians (the paper's
-            min over the object surface) rather than by the object SDF grid.
+        exact_contact_distance: L_near as the exact nearest-centre distance over all object
+            Gaussians (the paper's min over the object surface) instead of phi_O^2 read from
+            the object SDF grid (the default: the same distance up to trilinear interpolation,
+            about 15 ms cheaper per 8-frame window on CPU).
     """
 
     use_sog: bool = True
@@ -59,18 +61,22 @@ class ObjectiveConfig:
     num_neighbours: int = 64
     sog_normalisation: str = "none"
     contour_grid: int = 24
-    exact_contact_distance: bool = True
+    exact_contact_distance: bool = False
 
     def __post_init__(self):
         if self.knn_mode not in KNN_MODES:
-            raise ValueError(f"ObjectiveConfig.knn_mode must be one of {KNN_MODES}, "
-                             f"got {self.knn_mode!r}")
+            raise ValueError(
+                f"ObjectiveConfig.knn_mode must be one of {KNN_MODES}, got {self.knn_mode!r}"
+            )
         if self.sog_normalisation not in SOG_NORMALISATIONS:
-            raise ValueError(f"ObjectiveConfig.sog_normalisation must be one of "
-                             f"{SOG_NORMALISATIONS}, got {self.sog_normalisation!r}")
+            raise ValueError(
+                f"ObjectiveConfig.sog_normalisation must be one of "
+                f"{SOG_NORMALISATIONS}, got {self.sog_normalisation!r}"
+            )
         if self.num_neighbours < 1:
-            raise ValueError(f"ObjectiveConfig.num_neighbours must be >= 1, "
-                             f"got {self.num_neighbours}")
+            raise ValueError(
+                f"ObjectiveConfig.num_neighbours must be >= 1, got {self.num_neighbours}"
+            )
         if self.contour_grid < 4:
             raise ValueError(f"ObjectiveConfig.contour_grid must be >= 4, got {self.contour_grid}")
 

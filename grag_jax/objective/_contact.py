@@ -1,14 +1,15 @@
 """Contact term: contact-zone attraction and two-sided penetration, gated by the contact flag.
 
     L_near = sum_t c_t mean_{v in C_t} min_y |v - y|^2
-    L_pen  = sum_t c_t ( mean_{v in V(H_t)} max(0, -phi_O(v))^2 + mean_{y in V(O_t)} max(0, -phi_H(y))^2 )
-    L_contact = L_near + lambda_pen L_pen                                   (metres^2)
+    L_pen  = sum_t c_t ( mean_{v in V(H_t)} max(0, -phi_O(v))^2
+                         + mean_{y in V(O_t)} max(0, -phi_H(y))^2 )
+    L_contact = L_near + lambda_pen L_pen                              (metres^2)
 
 The object surface V(O_t) is the set of posed object-Gaussian centres (the SoG samples the
 asset's surface). ``min_y`` is exact over those centres (``exact_contact_distance``) or read
-from the object SDF grid (``phi_O^2``, cheaper). phi_O is the object's signed distance grid
-(``ObjectShape``) scaled by s: ``phi_O(v) = s * sdf(R^T (v - t) / s)``. phi_H is the hand's
-capsule SDF (``grag_jax.hand.hand_sdf``).
+from the object SDF grid (``phi_O^2``, the default, cheaper). phi_O is the object's signed
+distance grid (``ObjectShape``) scaled by s: ``phi_O(v) = s * sdf(R^T (v - t) / s)``. phi_H is
+the hand's capsule SDF (``grag_jax.hand.hand_sdf``).
 """
 
 from __future__ import annotations

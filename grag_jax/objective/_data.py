@@ -61,8 +61,8 @@ def signed_distance_transform(mask: ArrayLike) -> np.ndarray:
 
     The boundary lies between pixel centres, so the smallest magnitudes are 0.5 (exact
     ``cv2.DIST_L2``, ``DIST_MASK_PRECISE``): outside ``d_to_mask - 0.5``, inside
-    ``-(d_to_background - 0.5)``. An empty mask gives +inf-free all-positive distances to
-    nothing, so it returns zeros (callers switch the term off by the mask pixel count); a full
+    ``-(d_to_background - 0.5)``. An empty mask has no boundary to measure to: it returns
+    zeros (callers switch the term off by the mask pixel count, and "inside" is empty); a full
     mask measures the inside distance to the image border.
     """
     mask = np.asarray(mask, bool)
@@ -151,15 +151,19 @@ def preprocess_window(
     sogs, _ = build_image_sogs(
         rgb, obj_mask, max_gaussians=max_image_gaussians, dtype=dtype, **(quadtree_kwargs or {})
     )
-    tables = np.stack([
-        build_neighbour_table(sogs.means[i], sogs.valid[i], h, w, k=num_neighbours,
-                              cell=neighbour_cell)
-        for i in range(t)
-    ])
+    tables = np.stack(
+        [
+            build_neighbour_table(
+                sogs.means[i], sogs.valid[i], h, w, k=num_neighbours, cell=neighbour_cell
+            )
+            for i in range(t)
+        ]
+    )
     obj_sdt = np.stack([signed_distance_transform(m) for m in obj_mask])
     hand_sdt = np.stack([signed_distance_transform(m) for m in hand_mask])
-    med = [[pointmap_median_depths(depth[i], m[i]) for m in (obj_mask, hand_mask)]
-           for i in range(t)]
+    med = [
+        [pointmap_median_depths(depth[i], m[i]) for m in (obj_mask, hand_mask)] for i in range(t)
+    ]
     depth_median = np.array([[v for v, _ in row] for row in med])
     depth_valid = np.array([[ok for _, ok in row] for row in med])
     mask_pixels = np.stack([obj_mask.sum(axis=(1, 2)), hand_mask.sum(axis=(1, 2))], axis=-1)
@@ -180,8 +184,11 @@ def preprocess_window(
         rotation_wc=f(fields["rotation_wc"][0]),
         translation_wc=f(fields["translation_wc"][0]),
         image_sog=ImageSoG(
-            means=f(sogs.means), sigmas=f(sogs.sigmas), colors=f(sogs.colors),
-            counts=f(sogs.counts), valid=jnp.asarray(pad(sogs.valid)),
+            means=f(sogs.means),
+            sigmas=f(sogs.sigmas),
+            colors=f(sogs.colors),
+            counts=f(sogs.counts),
+            valid=jnp.asarray(pad(sogs.valid)),
         ),
         neighbour_table=jnp.asarray(pad(tables)),
         object_sdt=f(obj_sdt),

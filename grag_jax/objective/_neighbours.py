@@ -5,11 +5,13 @@ not say how the neighbour sets follow the moving pose. Exact k-NN at every evalu
 dense (2000 x 1024) distance matrix and a ``top_k`` per frame, about 0.3 s for an 8-frame
 window on a 2-core CPU: far too slow for 100 steps. Since the image SoG of a frame is fixed,
 we precompute once per frame, on the host, a *neighbour table*: for every ``cell x cell`` pixel
-block of the image, the k image Gaussians nearest to the block centre. At every evaluation an
+block of the image, the k image Gaussians nearest to the block (distance to the square, ties
+broken by distance to its centre). At every evaluation an
 object Gaussian looks up the list of the block its projected centre falls in, so the sets stay
 current as the pose moves, at the cost of one gather. A query is at most ``cell / sqrt(2)`` px
-from the point whose exact neighbours it receives, which only changes the farthest members of
-a 64-element set, where overlaps are negligible. Queries outside the image use the nearest
+from the block centre, and every image Gaussian in its own block is in its list (unless the
+block alone holds more than k), so only the farthest members of a 64-element set can differ
+from the exact k-NN, where overlaps are small. Queries outside the image use the nearest
 border block. ``knn_mode="exact"`` (``ObjectiveConfig``) recomputes the true k-NN instead.
 """
 
@@ -43,8 +45,10 @@ def build_neighbour_table(
     valid = np.asarray(valid, bool)
     m = means.shape[0]
     if means.ndim != 2 or means.shape[1] != 2 or valid.shape != (m,):
-        raise ValueError(f"neighbour table: expected means (M, 2) and valid (M,), got "
-                         f"{means.shape} and {valid.shape}")
+        raise ValueError(
+            f"neighbour table: expected means (M, 2) and valid (M,), got "
+            f"{means.shape} and {valid.shape}"
+        )
     if cell < 1 or k < 1:
         raise ValueError(f"neighbour table: cell and k must be >= 1, got cell={cell}, k={k}")
     k = min(k, m)
@@ -59,8 +63,18 @@ def build_neighbour_table(
     cv = (np.arange(gy) + 0.5) * cell - 0.5
     centres = np.stack(np.meshgrid(cu, cv, indexing="xy"), axis=-1).reshape(-1, 2)
     kk = min(k, idx_valid.size)
-    _, nn = cKDTree(means[idx_valid]).query(centres, k=kk)
-    nn = np.asarray(nn).reshape(gy, gx, kk)
+    # Candidates nearest to the block centre, ranked by distance to the block itself: an image
+    # Gaussian inside the block (distance 0) is never dropped for one just outside it.
+    kc = min(2 * k, idx_valid.size)
+    pts = means[idx_valid]
+    _, cand = cKDTree(pts).query(centres, k=kc)
+    cand = np.asarray(cand).reshape(-1, kc)
+    half = cell / 2.0
+    off = np.abs(pts[cand] - centres[:, None, :]) - half
+    to_block = np.sum(np.maximum(off, 0.0) ** 2, axis=-1)
+    to_centre = np.sum((pts[cand] - centres[:, None, :]) ** 2, axis=-1)
+    order = np.lexsort((to_centre, to_block), axis=-1)[:, :kk]
+    nn = np.take_along_axis(cand, order, axis=-1).reshape(gy, gx, kk)
     table[..., :kk] = idx_valid[nn]
     table[..., kk:] = filler
     return table

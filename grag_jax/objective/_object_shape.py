@@ -8,9 +8,10 @@ host, in object-local coordinates:
 1. A regular grid around the samples (``grid_size`` voxels along the longest side, a margin of
    4 voxels); unsigned distance d(x) to the nearest sample (k-d tree).
 2. A *shell* of voxels with ``d < tau`` (``tau`` = 0.75 x the 99th percentile sample spacing +
-   half a voxel diagonal, then a morphological closing) separates inside from outside; voxels outside the shell that are
-   connected (6-neighbourhood) to the grid border are outside, the remaining ones inside. This
-   works for concave shapes (a mug's cavity is connected to the border through its opening).
+   half a voxel diagonal, then a morphological closing) separates inside from outside; voxels
+   outside the shell that are connected (6-neighbourhood) to the grid border are outside, the
+   remaining ones inside. This works for concave shapes (a mug's cavity is connected to the
+   border through its opening).
 3. Normals: PCA over each sample's 12 nearest samples, oriented along the gradient of the
    smoothed "outside" indicator (so outward even for concave shapes).
 4. Inside the shell the sign comes from the nearest sample's normal, ``sign(n . (x - y))``;
@@ -77,10 +78,18 @@ def build_object_shape(
     # A closing seals pinholes between samples so that the flood fill cannot leak inside.
     shell = ndi.binary_closing(dist < tau, iterations=2, border_value=0)
     labels, _ = ndi.label(~shell)
-    border = np.unique(np.concatenate([
-        labels[0].ravel(), labels[-1].ravel(), labels[:, 0].ravel(), labels[:, -1].ravel(),
-        labels[:, :, 0].ravel(), labels[:, :, -1].ravel(),
-    ]))
+    border = np.unique(
+        np.concatenate(
+            [
+                labels[0].ravel(),
+                labels[-1].ravel(),
+                labels[:, 0].ravel(),
+                labels[:, -1].ravel(),
+                labels[:, :, 0].ravel(),
+                labels[:, :, -1].ravel(),
+            ]
+        )
+    )
     border = border[border > 0]
     outside = np.isin(labels, border)
     # Outward orientation from the smoothed outside indicator, read at each sample.
@@ -104,7 +113,9 @@ def build_object_shape(
     )
 
 
-def object_sdf(shape: ObjectShape, points_local: Float[ArrayLike, "*batch 3"]) -> Float[Array, "*batch"]:
+def object_sdf(
+    shape: ObjectShape, points_local: Float[ArrayLike, "*batch 3"]
+) -> Float[Array, "*batch"]:
     """Trilinear signed distance at object-local points (metres, positive outside)."""
     sdf = shape.sdf
     dims = jnp.asarray(sdf.shape)

@@ -83,7 +83,11 @@ def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights
     out = {}
     if need_object_view:
         uv, footprint, z, in_front = project_object_gaussians(
-            pts, scale * sog.radii, d.intrinsics, d.rotation_wc, d.translation_wc,
+            pts,
+            scale * sog.radii,
+            d.intrinsics,
+            d.rotation_wc,
+            d.translation_wc,
             anisotropic=cfg.anisotropic and cfg.use_sog,
         )
         inside = in_image(uv, height, width)
@@ -96,10 +100,18 @@ def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights
     if cfg.use_sog:
         img = d.image_sog
         energy, e_self = sog_energy(
-            uv, footprint, gate, sog.colors, img.means, img.sigmas, img.colors, img.valid,
+            uv,
+            footprint,
+            gate,
+            sog.colors,
+            img.means,
+            img.sigmas,
+            img.colors,
+            img.valid,
             weights.sigma_color,
             neighbour_table=d.neighbour_table if cfg.knn_mode == "table" else None,
-            neighbour_cell=d.neighbour_cell, num_neighbours=cfg.num_neighbours,
+            neighbour_cell=d.neighbour_cell,
+            num_neighbours=cfg.num_neighbours,
             anisotropic=cfg.anisotropic,
         )
         if cfg.sog_normalisation == "self":
@@ -117,8 +129,9 @@ def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights
         if cfg.use_visibility_gate:
             keep = keep & ~obj_occ
         l_hand = boundary_mean_abs(d.hand_sdt, uvh, jnp.where(keep, sil_w, 0.0))
-        out["silhouette"] = (jnp.where(d.mask_pixels[0] > 0, l_obj, 0.0)
-                             + jnp.where(d.mask_pixels[1] > 0, l_hand, 0.0))
+        out["silhouette"] = jnp.where(d.mask_pixels[0] > 0, l_obj, 0.0) + jnp.where(
+            d.mask_pixels[1] > 0, l_hand, 0.0
+        )
     if cfg.use_depth:
         cam = transform_points(d.rotation_wc, d.translation_wc, pts)
         normals = jax.lax.stop_gradient(shape.normals @ (d.rotation_wc @ rot).T)
@@ -130,11 +143,13 @@ def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights
         facingh = jnp.sum(nh * camh, axis=-1) < 0
         hand_in_mask = insideh & (pixel_lookup(d.hand_sdt, uvh) < 0)
         z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
-        out["depth"] = depth_frame_loss(z_o, has_o, z_h, has_h, d.depth_median, d.depth_valid,
-                                        d.contact)
+        out["depth"] = depth_frame_loss(
+            z_o, has_o, z_h, has_h, d.depth_median, d.depth_valid, d.contact
+        )
     if cfg.use_joints2d:
-        out["joints2d"] = joints2d_frame_loss(joints, d.intrinsics, d.rotation_wc,
-                                              d.translation_wc, d.joints2d, d.joints2d_conf)
+        out["joints2d"] = joints2d_frame_loss(
+            joints, d.intrinsics, d.rotation_wc, d.translation_wc, d.joints2d, d.joints2d_conf
+        )
     if cfg.use_contact:
         ids = hand.contact_ids
         if len(ids) == 0:
@@ -142,8 +157,9 @@ def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights
         elif cfg.exact_contact_distance:
             near = near_distance_sq(verts[jnp.asarray(ids)], pts, trans)
         else:
-            near = jnp.mean(object_sdf_world(shape, rot, trans, scale, verts[jnp.asarray(ids)])
-                            ** 2)
+            near = jnp.mean(
+                object_sdf_world(shape, rot, trans, scale, verts[jnp.asarray(ids)]) ** 2
+            )
         pen_hand = penetration(object_sdf_world(shape, rot, trans, scale, verts))
         caps = hand_capsules(hand, HandOutput(vertices=verts, joints=joints))
         pen_obj = penetration(hand_sdf(caps, pts))

@@ -3,7 +3,8 @@
 An unnormalised Gaussian is ``B(u) = exp(-(u - mu)^T Sigma^-1 (u - mu) / 2)`` (peak 1). The
 integral of a product of two of them over the plane is
 
-* isotropic (Sigma = s^2 I): ``2 pi s_i^2 s_j^2 / (s_i^2 + s_j^2) exp(-|d|^2 / (2 (s_i^2 + s_j^2)))``
+* isotropic (Sigma = s^2 I):
+  ``2 pi s_i^2 s_j^2 / (s_i^2 + s_j^2) exp(-|d|^2 / (2 (s_i^2 + s_j^2)))``
 * general:  ``2 pi sqrt|S_i| sqrt|S_j| / sqrt|S_i + S_j| exp(-d^T (S_i + S_j)^-1 d / 2)``
 
 with ``d = mu_i - mu_j`` (paper eq. 5 and supplementary eq. 14). The self overlap of an

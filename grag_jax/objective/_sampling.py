@@ -12,7 +12,9 @@ def in_image(uv: Float[ArrayLike, "*batch 2"], height: int, width: int) -> Bool[
     """Whether ``round(uv)`` is a pixel of an ``height x width`` image."""
     uv = jnp.asarray(uv)
     r = jnp.round(uv)
-    return (r[..., 0] >= 0) & (r[..., 0] <= width - 1) & (r[..., 1] >= 0) & (r[..., 1] <= height - 1)
+    return (
+        (r[..., 0] >= 0) & (r[..., 0] <= width - 1) & (r[..., 1] >= 0) & (r[..., 1] <= height - 1)
+    )
 
 
 def pixel_lookup(image: ArrayLike, uv: Float[ArrayLike, "*batch 2"]) -> Array:

@@ -63,7 +63,9 @@ def object_contour(
     hi = jnp.max(jnp.where(ok[:, None], uv, -big), axis=0)
     lo = jnp.where(any_ok, lo, 0.0)
     hi = jnp.where(any_ok, hi, 1.0)
-    cell = jnp.maximum(jnp.max(hi - lo) / (grid - 2), 1e-6)
+    # The extreme points land at cell coordinates 1.5 and grid - 1.5: mid-cell, never on a
+    # cell edge (where rounding would flip them between cells), with an empty margin cell.
+    cell = jnp.maximum(jnp.max(hi - lo) / (grid - 3), 1e-6)
     centre = 0.5 * (lo + hi)
     ij = jnp.floor((uv - centre) / cell + grid / 2).astype(jnp.int32)
     ij = jnp.clip(ij, 0, grid - 1)

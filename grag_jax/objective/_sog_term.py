@@ -87,11 +87,16 @@ def sog_energy(
     # XLA's CPU backend is several times slower on [N, k, 2|3] layouts reduced over the
     # minor axis than on separate planes. Image data and colours are constants of the
     # optimisation: only uv and the footprint carry gradients.
-    planes = jax.lax.stop_gradient(jnp.concatenate([
-        jnp.asarray(image_means).T,
-        (jnp.asarray(image_sigmas) ** 2)[None],
-        jnp.asarray(image_colors).T,
-    ], axis=0)[:, idx])
+    planes = jax.lax.stop_gradient(
+        jnp.concatenate(
+            [
+                jnp.asarray(image_means).T,
+                (jnp.asarray(image_sigmas) ** 2)[None],
+                jnp.asarray(image_colors).T,
+            ],
+            axis=0,
+        )[:, idx]
+    )
     object_colors = jax.lax.stop_gradient(jnp.asarray(object_colors))
     sigma_color = jax.lax.stop_gradient(sigma_color)
     dr = planes[3] - object_colors[:, 0:1]
@@ -109,7 +114,6 @@ def sog_energy(
     return energy, jnp.sum(e_self)
 
 
-
 def _scatter(pair: Array, idx: Array, m: int) -> Array:
     return jnp.zeros((m,), pair.dtype).at[idx.reshape(-1)].add(pair.reshape(-1))
 
@@ -122,8 +126,9 @@ def _isotropic_pairs(uv, var_j, planes, colour, ok):
     var_sum = var_i + vj
     dist2 = du * du + dv * dv
     # d(c_i, c_j) * overlap, the two exponentials merged into one.
-    pair = jnp.where(ok, 2.0 * jnp.pi * var_i * vj / var_sum
-                     * jnp.exp(-0.5 * dist2 / var_sum - colour), 0.0)
+    pair = jnp.where(
+        ok, 2.0 * jnp.pi * var_i * vj / var_sum * jnp.exp(-0.5 * dist2 / var_sum - colour), 0.0
+    )
     return pair, du, dv, dist2, var_sum, vj
 
 
@@ -169,6 +174,7 @@ def _anisotropic_sums(uv, cov_j, planes, colour, ok, idx, m):
     det_sum = sa * sc - b * b
     det_j = jnp.maximum(a * c - b * b, 1e-12)
     maha = (sc * du * du - 2.0 * b * du * dv + sa * dv * dv) / det_sum
-    pair = jnp.where(ok, 2.0 * jnp.pi * var_i * jnp.sqrt(det_j / det_sum)
-                     * jnp.exp(-0.5 * maha - colour), 0.0)
+    pair = jnp.where(
+        ok, 2.0 * jnp.pi * var_i * jnp.sqrt(det_j / det_sum) * jnp.exp(-0.5 * maha - colour), 0.0
+    )
     return _scatter(pair, idx, m)

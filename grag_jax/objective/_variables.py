@@ -68,8 +68,9 @@ class WindowVariables(eqx.Module):
             ("hand_translation", np.asarray(hand_translation), (t, 3)),
         ):
             if arr.shape != shape:
-                raise ValueError(f"WindowVariables.initial: {name} must be {shape}, "
-                                 f"got {arr.shape}")
+                raise ValueError(
+                    f"WindowVariables.initial: {name} must be {shape}, got {arr.shape}"
+                )
         return cls(
             object_rotation=jnp.zeros((t, 3), dtype),
             object_translation=ot,
@@ -90,8 +91,13 @@ def freeze_frames(y: WindowVariables, frozen: Bool[ArrayLike, " T"]) -> WindowVa
         return jnp.where(mask, jax.lax.stop_gradient(a), a)
 
     return eqx.tree_at(
-        lambda v: (v.object_rotation, v.object_translation, v.hand_pose, v.hand_orient,
-                   v.hand_translation),
+        lambda v: (
+            v.object_rotation,
+            v.object_translation,
+            v.hand_pose,
+            v.hand_orient,
+            v.hand_translation,
+        ),
         y,
         replace_fn=per_frame,
     )

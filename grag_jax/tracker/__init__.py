@@ -9,7 +9,7 @@ from ._models import (
     objective_config,
 )
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
-from ._output import read_result, write_result
+from ._output import write_meshes, write_result
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count
 from ._track import MODES, SequenceTracker, SequenceResult, track_sequence, track_sequences
 
@@ -29,11 +29,11 @@ __all__ = [
     "objective_config",
     "optimise_window",
     "optimise_window_optimistix",
-    "read_result",
     "solve_tasks",
     "stack_tasks",
     "trace_count",
     "track_sequence",
     "track_sequences",
+    "write_meshes",
     "write_result",
 ]

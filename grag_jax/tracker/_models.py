@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -83,6 +84,39 @@ def load_hand_model(name: str, side: str) -> HandModel:
     )
 
 
+#: Voxels along the longest side of the object's SDF grid (see `build_object_shape`).
+SDF_GRID_SIZE = 40
+#: Every object's SDF grid is padded to this many voxels per axis, so that objects of any
+#: proportions give the same array shape and never recompile the tracker (the grid spans the
+#: longest side plus a margin of four voxels at each end).
+SDF_GRID_DIMS = SDF_GRID_SIZE + 12
+
+
+def pad_object_shape(shape: ObjectShape, dims: tuple[int, int, int]) -> ObjectShape:
+    """Pad an SDF grid at its far end to ``dims`` voxels per axis.
+
+    A padded voxel k steps beyond the last one holds the edge value plus k voxels, which is
+    what the unpadded lookup returns there (clamped value plus the distance outside the
+    grid) for points beyond one face; beyond an edge or corner it is the L1 instead of the
+    L2 excess, an overestimate far (>= 4 voxels) outside the object, where no term looks.
+    """
+    sdf = np.asarray(shape.sdf, np.float64)
+    if any(s > d for s, d in zip(sdf.shape, dims, strict=True)):
+        raise ValueError(f"object SDF grid {sdf.shape} is larger than {dims}")
+    if sdf.shape == tuple(dims):
+        return shape
+    voxel = float(shape.voxel)
+    for axis, (size, target) in enumerate(zip(sdf.shape, dims, strict=True)):
+        if target == size:
+            continue
+        edge = np.take(sdf, [size - 1], axis=axis)
+        steps = np.arange(1, target - size + 1).reshape(
+            [-1 if a == axis else 1 for a in range(3)])
+        sdf = np.concatenate([sdf, edge + voxel * steps], axis=axis)
+    padded = jnp.asarray(sdf, dtype=shape.sdf.dtype)
+    return eqx.tree_at(lambda s: s.sdf, shape, padded)
+
+
 def load_sequence_models(
     reader: SequenceReader, config: GragConfig, hand: HandModel | None = None
 ) -> SequenceModels:
@@ -98,7 +132,9 @@ def load_sequence_models(
         means=jnp.asarray(sog.means, dtype), radii=jnp.asarray(sog.radii, dtype),
         colors=jnp.asarray(sog.colors, dtype),
     )
-    shape = build_object_shape(np.asarray(sog.means), dtype=np.dtype(dtype))
+    shape = build_object_shape(np.asarray(sog.means), grid_size=SDF_GRID_SIZE,
+                               dtype=np.dtype(dtype))
+    shape = pad_object_shape(shape, (SDF_GRID_DIMS,) * 3)
     if hand is None:
         hand = load_hand_model(reader.meta.hand_model, reader.meta.hand_side)
     betas = jnp.asarray(reader.init().hand_betas, dtype)

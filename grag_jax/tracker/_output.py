@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from ..config import GragConfig, to_toml
-from ..formats import HandObjectState, atomic_path, read_npz, write_json, write_npz
+from ..formats import atomic_path, write_json, write_npz
 
-__all__ = ["read_result", "write_result", "write_meshes"]
+__all__ = ["write_meshes", "write_result"]
 
 RESULT_FILE = "result.npz"
 SUMMARY_FILE = "result.json"
@@ -46,15 +46,6 @@ def write_result(out: str | Path, result, config: GragConfig, *, extra: dict | N
     }
     write_json(out / SUMMARY_FILE, summary)
     return out / RESULT_FILE
-
-
-def read_result(path: str | Path) -> tuple[HandObjectState, dict[str, np.ndarray]]:
-    """Read ``result.npz`` (or a folder holding it): the state and every stored array."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / RESULT_FILE
-    arrays = read_npz(path)
-    return HandObjectState.from_arrays(arrays), arrays
 
 
 def write_meshes(out: str | Path, result, hand, object_points: np.ndarray | None = None,

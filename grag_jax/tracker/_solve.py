@@ -25,6 +25,7 @@ from ..objective import LossWeights, ObjectiveArgs, ObjectiveConfig, WindowData
 from ..objective._object_shape import ObjectShape
 from ..objective import WindowVariables
 from ..sog import ObjectSoG
+from ._models import pad_object_shape
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
 
 __all__ = ["WindowTask", "solve_tasks", "stack_tasks", "trace_count"]
@@ -48,16 +49,6 @@ class WindowTask(eqx.Module):
     bounds: ScaleBounds
 
 
-def _pad_shape_grid(shape: ObjectShape, dims: tuple[int, int, int]) -> ObjectShape:
-    """Pad an SDF grid at its far end to ``dims`` by edge replication (same values as the
-    clamped lookup would read there), so grids of different objects stack."""
-    sdf = np.asarray(shape.sdf)
-    pad = [(0, d - s) for s, d in zip(sdf.shape, dims, strict=True)]
-    if not any(p[1] for p in pad):
-        return shape
-    return eqx.tree_at(lambda s: s.sdf, shape, jnp.asarray(np.pad(sdf, pad, mode="edge")))
-
-
 def stack_tasks(tasks: Sequence[WindowTask], size: int | None = None) -> WindowTask:
     """Stack tasks along a new leading axis, padded to ``size`` by repeating the last one."""
     tasks = list(tasks)
@@ -71,7 +62,7 @@ def stack_tasks(tasks: Sequence[WindowTask], size: int | None = None) -> WindowT
             f"{sorted(n_gauss)} (set sog.num_object_gaussians no larger than the smallest asset)"
         )
     dims = tuple(int(max(t.object_shape.sdf.shape[a] for t in tasks)) for a in range(3))
-    tasks = [eqx.tree_at(lambda t: t.object_shape, t, _pad_shape_grid(t.object_shape, dims))
+    tasks = [eqx.tree_at(lambda t: t.object_shape, t, pad_object_shape(t.object_shape, dims))
              for t in tasks]
     tasks = tasks + [tasks[-1]] * (size - len(tasks))
     return jax.tree.map(lambda *leaves: jnp.stack(leaves), *tasks)
@@ -93,10 +84,26 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
 
 
 @functools.partial(eqx.filter_jit, donate="none")
-def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items):
+def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items, strategy):
     _TRACES["count"] += 1
     opt = dict(opt_items)
-    return jax.vmap(lambda t: _solve_one(t, hand, weights, rates, objective_config, opt))(tasks)
+    solve = lambda t: _solve_one(t, hand, weights, rates, objective_config, opt)
+    if strategy == "map":
+        return jax.lax.map(solve, tasks)
+    return jax.vmap(solve)(tasks)
+
+
+def batch_strategy(num_devices: int) -> str:
+    """How a batch of windows is laid out: ``vmap`` (one wide program) or ``map`` (a loop).
+
+    On accelerators, and when the batch is sharded over several devices, ``vmap`` runs the
+    windows side by side. On a single CPU device the batched gathers and scatters of the SoG
+    term are several times slower than the unbatched ones (measured: 3x), and the cores are
+    already busy within one window, so the windows run one after another in ``lax.map``.
+    """
+    if num_devices > 1 or jax.default_backend() != "cpu":
+        return "vmap"
+    return "map"
 
 
 def _shard(tree, num_devices: int):
@@ -129,9 +136,11 @@ def solve_tasks(
     rates = learning_rates(opt, jax.tree.map(lambda a: a[0], tasks.y0))
     batch = int(tasks.hand_betas.shape[0])
     devices = len(jax.devices())
-    if devices > 1 and batch % devices == 0:
+    sharded = devices > 1 and batch % devices == 0
+    if sharded:
         tasks = _shard(tasks, devices)
-    y, history = _solve_batch(tasks, hand, weights, rates, objective_config, opt_items)
+    strategy = batch_strategy(devices if sharded else 1)
+    y, history = _solve_batch(tasks, hand, weights, rates, objective_config, opt_items, strategy)
     return jax.block_until_ready((y, history))
 
 

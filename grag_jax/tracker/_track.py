@@ -323,7 +323,7 @@ def track_sequences(
             done += len(active)
             solves += 1
             if progress is not None:
-                progress(done, total, float(np.mean([h[i][-1] for i, h in enumerate([hist] * len(active))])))
+                progress(done, total, float(np.mean(np.asarray(hist)[: len(active), -1])))
             if stop_after is not None and solves >= stop_after:
                 return None
     else:

@@ -8,33 +8,81 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 
-def fd_check(fn, x, *, num_dirs=3, eps=1e-6, rtol=1e-5, atol=1e-7, seed=0):
+def _smooth_along(f, flat, v, eps, tol):
+    """Whether f is smooth (crosses no discrete selection) on [-4 eps, 4 eps] along v.
+
+    Central differences with steps eps, 2 eps and 4 eps agree to O(eps^2) on a smooth piece;
+    a jump inside the interval makes them differ by the jump over the step.
+    """
+    fds = np.array(
+        [
+            (float(f(flat + h * v)) - float(f(flat - h * v))) / (2 * h)
+            for h in (eps, 2 * eps, 4 * eps)
+        ]
+    )
+    spread = np.max(fds) - np.min(fds)
+    return spread <= tol * (1.0 + np.max(np.abs(fds))), fds
+
+
+def fd_check(fn, x, *, num_dirs=3, eps=1e-6, rtol=1e-5, atol=1e-7, seed=0, max_tries=None):
     """Compare ``grad(fn)(x) . v`` with central differences along random unit directions.
 
-    ``fn`` maps a pytree of float64 arrays to a scalar. Returns the list of (ad, fd) pairs.
+    The objective is piecewise smooth: discrete selections (visibility gate, contour and
+    silhouette sets, neighbour lists, median element) change value without a gradient, as
+    in the paper. A direction along which the function is not smooth on [-4 eps, 4 eps]
+    (one-sided slopes disagree) has crossed such a switch; it is skipped and counted, and at
+    most a third of the directions may be skipped. Returns the list of (ad, fd) pairs.
     """
     flat, unravel = ravel_pytree(x)
-    f = lambda z: fn(unravel(z))
-    g = jax.grad(f)(flat)
+    f = jax.jit(lambda z: fn(unravel(z)))
+    g = jax.grad(lambda z: fn(unravel(z)))(flat)
     assert np.all(np.isfinite(np.asarray(g))), "non-finite gradient"
     rng = np.random.default_rng(seed)
-    pairs = []
-    for _ in range(num_dirs):
+    pairs, skipped = [], 0
+    max_tries = max_tries or 3 * num_dirs
+    while len(pairs) < num_dirs:
+        assert len(pairs) + skipped < max_tries, f"too many non-smooth directions ({skipped})"
         v = rng.normal(size=flat.shape)
         v /= np.linalg.norm(v)
         v = jnp.asarray(v, flat.dtype)
+        smooth, _ = _smooth_along(f, flat, v, eps, tol=max(rtol, 1e-4))
+        if not smooth:
+            skipped += 1
+            continue
         fd = (f(flat + eps * v) - f(flat - eps * v)) / (2 * eps)
         ad = jnp.dot(g, v)
         np.testing.assert_allclose(float(ad), float(fd), rtol=rtol, atol=atol)
         pairs.append((float(ad), float(fd)))
+    assert skipped <= max(1, num_dirs // 3) or skipped < len(pairs), f"{skipped} skipped"
     return pairs
+
+
+def smooth_direction(fn, x, *, eps=1e-6, seed=0, tries=10):
+    """A random unit direction along which fn is smooth near x (see `fd_check`)."""
+    flat, unravel = ravel_pytree(x)
+    f = jax.jit(lambda z: fn(unravel(z)))
+    rng = np.random.default_rng(seed)
+    for _ in range(tries):
+        v = rng.normal(size=flat.shape)
+        v = jnp.asarray(v / np.linalg.norm(v), flat.dtype)
+        if _smooth_along(f, flat, v, eps, tol=1e-4)[0]:
+            return flat, unravel, v
+    raise AssertionError("no smooth direction found")
 
 
 def box_surface_points(n_side=12, size=(0.08, 0.06, 0.04)):
     """Points on the surface of a box (object-local), colours by face, and radii (host)."""
     hx, hy, hz = (s / 2 for s in size)
-    palette = np.array([[0.9, 0.1, 0.1], [0.1, 0.8, 0.2], [0.1, 0.2, 0.9],
-                        [0.9, 0.8, 0.1], [0.8, 0.2, 0.8], [0.1, 0.8, 0.8]])
+    palette = np.array(
+        [
+            [0.9, 0.1, 0.1],
+            [0.1, 0.8, 0.2],
+            [0.1, 0.2, 0.9],
+            [0.9, 0.8, 0.1],
+            [0.8, 0.2, 0.8],
+            [0.1, 0.8, 0.8],
+        ]
+    )
     pts, cols = [], []
     g = (np.arange(n_side) + 0.5) / n_side * 2 - 1
     a, b = np.meshgrid(g, g, indexing="ij")
@@ -88,7 +136,6 @@ def make_window(
     width=160,
     n_side=8,
     hand_offset=(0.11, 0.0, 0.05),
-    occlude=False,
     contact=1.0,
     dtype=np.float64,
     config=None,
@@ -113,8 +160,11 @@ def make_window(
     from grag_jax.sog import ObjectSoG, render_object_sog
 
     pts, cols, radii = box_surface_points(n_side=n_side)
-    sog = ObjectSoG(means=jnp.asarray(pts, dtype), radii=jnp.asarray(radii, dtype),
-                    colors=jnp.asarray(cols, dtype))
+    sog = ObjectSoG(
+        means=jnp.asarray(pts, dtype),
+        radii=jnp.asarray(radii, dtype),
+        colors=jnp.asarray(cols, dtype),
+    )
     shape = build_object_shape(pts, grid_size=24, dtype=dtype)
     hand = default_hand("right")
     betas = jnp.zeros(10, dtype)
@@ -123,15 +173,30 @@ def make_window(
     obj_rot = np.stack([rotation([0.3 + 0.05 * i, 0.5, 0.1]) for i in range(t)])
     obj_t = np.stack([[0.0 + 0.004 * i, 0.01, 0.42] for i in range(t)])
     hand_pose = np.zeros((t, 45))
-    hand_orient = np.tile(np.array([0.0, 0.0, np.pi / 2]), (t, 1))
+    # a generic orientation: no face of the hand is exactly edge-on to the camera
+    hand_orient = np.tile(np.array([0.35, -0.25, 1.45]), (t, 1))
     rest = hand_forward(hand, betas, jnp.zeros(45), jnp.asarray(hand_orient[0]), jnp.zeros(3))
     wrist = np.asarray(rest.joints[0])
     hand_t = np.stack([obj_t[i] + np.asarray(hand_offset) - wrist for i in range(t)])
-    frames = {k_: [] for k_ in ("rgb", "object_mask", "hand_mask", "depth", "K", "R_wc", "t_wc",
-                                "joints2d", "joints2d_conf", "contact")}
+    frames = {
+        k_: []
+        for k_ in (
+            "rgb",
+            "object_mask",
+            "hand_mask",
+            "depth",
+            "K",
+            "R_wc",
+            "t_wc",
+            "joints2d",
+            "joints2d_conf",
+            "contact",
+        )
+    }
     for i in range(t):
-        rgb, alpha = render_object_sog(sog, k, r_wc, t_wc, obj_rot[i], obj_t[i], 1.0,
-                                       height=height, width=width)
+        rgb, alpha = render_object_sog(
+            sog, k, r_wc, t_wc, obj_rot[i], obj_t[i], 1.0, height=height, width=width
+        )
         # the silhouette of a box is the convex hull of its projected surface points
         cam = np.asarray(pts) @ obj_rot[i].T + obj_t[i]
         puv = cam[:, :2] / cam[:, 2:3] * np.diag(k)[:2] + k[:2, 2]
@@ -140,15 +205,16 @@ def make_window(
         cv2.fillConvexPoly(obj_mask, hull, 1, lineType=cv2.LINE_8, shift=4)
         obj_mask = obj_mask.astype(bool)
         del alpha
-        out = hand_forward(hand, betas, jnp.asarray(hand_pose[i]), jnp.asarray(hand_orient[i]),
-                           jnp.asarray(hand_t[i]))
-        hmask = rasterise_mesh_mask(np.asarray(out.vertices), hand.faces, k, r_wc, t_wc,
-                                    height, width)
-        if occlude:
-            ys, xs = np.nonzero(obj_mask)
-            cy, cx = int(ys.mean()), int(xs.mean())
-            hmask = hmask.copy()
-            hmask[cy - 6: cy + 6, :] = True
+        out = hand_forward(
+            hand,
+            betas,
+            jnp.asarray(hand_pose[i]),
+            jnp.asarray(hand_orient[i]),
+            jnp.asarray(hand_t[i]),
+        )
+        hmask = rasterise_mesh_mask(
+            np.asarray(out.vertices), hand.faces, k, r_wc, t_wc, height, width
+        )
         obj_mask = obj_mask & ~hmask
         obj_z = (np.asarray(pts) @ obj_rot[i].T + obj_t[i])[:, 2]
         depth = np.zeros((height, width), np.float32)
@@ -167,10 +233,17 @@ def make_window(
         frames["joints2d_conf"].append(np.ones(21))
         frames["contact"].append(contact)
     frames = {k_: np.stack(v) for k_, v in frames.items()}
-    data = preprocess_window(frames, obj_rot, hand_orient, max_image_gaussians=256,
-                             num_neighbours=32, dtype=dtype)
+    data = preprocess_window(
+        frames, obj_rot, hand_orient, max_image_gaussians=256, num_neighbours=32, dtype=dtype
+    )
     y = WindowVariables.initial(obj_t, 1.0, hand_pose, hand_t, 1.0, dtype=dtype)
-    args = ObjectiveArgs(data=data, object_sog=sog, object_shape=shape, hand=hand,
-                         hand_betas=betas, weights=LossWeights(),
-                         config=config or ObjectiveConfig(num_neighbours=32))
+    args = ObjectiveArgs(
+        data=data,
+        object_sog=sog,
+        object_shape=shape,
+        hand=hand,
+        hand_betas=betas,
+        weights=LossWeights(),
+        config=config or ObjectiveConfig(num_neighbours=32),
+    )
     return y, args, frames

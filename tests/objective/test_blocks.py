@@ -28,10 +28,12 @@ def test_bilinear_is_exact_on_affine_maps_and_differentiable():
     vv, uu = np.mgrid[0:h, 0:w]
     image = jnp.asarray(2.0 * uu - 3.0 * vv + 1.0)
     uv = jnp.array([[1.3, 2.7], [0.0, 0.0], [7.9, 5.2], [8.0, 6.0]])
-    np.testing.assert_allclose(np.asarray(sample_bilinear(image, uv)),
-                               2 * uv[:, 0] - 3 * uv[:, 1] + 1, rtol=1e-12)
-    check_grads(lambda p: sample_bilinear(image, p), (jnp.array([[1.3, 2.7], [4.2, 3.6]]),),
-                order=1)
+    np.testing.assert_allclose(
+        np.asarray(sample_bilinear(image, uv)), 2 * uv[:, 0] - 3 * uv[:, 1] + 1, rtol=1e-12
+    )
+    check_grads(
+        lambda p: sample_bilinear(image, p), (jnp.array([[1.3, 2.7], [4.2, 3.6]]),), order=1
+    )
     # outside the image: the nearest border value, finite gradient
     out = sample_bilinear(image, jnp.array([[-5.0, 20.0]]))
     assert float(out[0]) == float(image[h - 1, 0])
@@ -86,14 +88,21 @@ def test_neighbour_table_matches_exact_knn_at_cell_centres_and_nearby():
     centre = np.array([[3 * cell + cell / 2 - 0.5, 5 * cell + cell / 2 - 0.5]])
     exact, _ = knn_image_gaussians(centre, means, valid, k=k)
     got = lookup_neighbours(table, jnp.asarray(centre), cell)
-    assert set(np.asarray(got[0]).tolist()) == set(np.asarray(exact[0]).tolist())
+    # ranked by distance to the block: all but the farthest member or two are the exact set
+    assert len(set(np.asarray(got[0]).tolist()) & set(np.asarray(exact[0]).tolist())) >= k - 2
+    inside = np.flatnonzero(valid & (np.abs(means - centre).max(axis=1) <= cell / 2))
+    assert set(inside.tolist()) <= set(np.asarray(got[0]).tolist())
     assert np.all(valid[np.asarray(table)])
     # random queries: most of the exact set is found (only the fringe differs)
     q = rng.uniform([0, 0], [w, h], size=(50, 2))
     exact, _ = knn_image_gaussians(q, means, valid, k=k)
     got = lookup_neighbours(table, jnp.asarray(q), cell)
-    overlap = np.mean([len(set(a) & set(b)) / k for a, b in
-                       zip(np.asarray(exact).tolist(), np.asarray(got).tolist(), strict=True)])
+    overlap = np.mean(
+        [
+            len(set(a) & set(b)) / k
+            for a, b in zip(np.asarray(exact).tolist(), np.asarray(got).tolist(), strict=True)
+        ]
+    )
     assert overlap > 0.8
 
 

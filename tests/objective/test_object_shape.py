@@ -22,8 +22,14 @@ def _sphere(n=1500, r=0.05):
 def _torus(n=3000, big=0.06, small=0.02, seed=0):
     rng = np.random.default_rng(seed)
     a, b = rng.uniform(0, 2 * np.pi, (2, n))
-    return np.stack([(big + small * np.cos(b)) * np.cos(a), (big + small * np.cos(b)) * np.sin(a),
-                     small * np.sin(b)], -1)
+    return np.stack(
+        [
+            (big + small * np.cos(b)) * np.cos(a),
+            (big + small * np.cos(b)) * np.sin(a),
+            small * np.sin(b),
+        ],
+        -1,
+    )
 
 
 def test_sphere_sdf_and_normals():
@@ -50,8 +56,17 @@ def test_concave_torus_sign():
     assert in_tube < -0.01
     n = np.asarray(shape.normals)
     p = _torus()
-    ring = np.stack([np.cos(np.arctan2(p[:, 1], p[:, 0])), np.sin(np.arctan2(p[:, 1], p[:, 0])),
-                     np.zeros(len(p))], -1) * 0.06
+    ring = (
+        np.stack(
+            [
+                np.cos(np.arctan2(p[:, 1], p[:, 0])),
+                np.sin(np.arctan2(p[:, 1], p[:, 0])),
+                np.zeros(len(p)),
+            ],
+            -1,
+        )
+        * 0.06
+    )
     outward = (p - ring) / np.linalg.norm(p - ring, axis=1, keepdims=True)
     assert np.mean(np.sum(n * outward, axis=1) > 0.5) > 0.97
 
@@ -73,8 +88,12 @@ def test_world_sdf_is_posed_and_scaled():
     phi = object_sdf_world(shape, rot, t, 2.0, t[None] + jnp.array([[0.2, 0.0, 0.0]]))
     assert float(phi[0]) == pytest.approx(0.1, abs=0.01)
     x = {"t": t, "s": jnp.array(1.5)}
-    fd_check(lambda v: object_sdf_world(shape, rot, v["t"], v["s"],
-                                        jnp.array([[0.13, 0.19, 0.33]])).sum(), x)
+    fd_check(
+        lambda v: object_sdf_world(
+            shape, rot, v["t"], v["s"], jnp.array([[0.13, 0.19, 0.33]])
+        ).sum(),
+        x,
+    )
 
 
 def test_bad_input():

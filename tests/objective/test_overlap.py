@@ -35,8 +35,9 @@ def test_isotropic_overlap_equals_numerical_integration():
 
 
 def test_self_overlap_is_pi_sigma_squared():
-    np.testing.assert_allclose(float(isotropic_overlap(jnp.zeros(2), 9.0, jnp.zeros(2), 9.0)),
-                               float(self_overlap(9.0)))
+    np.testing.assert_allclose(
+        float(isotropic_overlap(jnp.zeros(2), 9.0, jnp.zeros(2), 9.0)), float(self_overlap(9.0))
+    )
     np.testing.assert_allclose(float(self_overlap(4.0)), np.pi * 4.0)
 
 
@@ -44,8 +45,7 @@ def test_anisotropic_overlap_equals_numerical_integration_and_reduces_to_isotrop
     mu_i, mu_j = np.array([0.5, 1.0]), np.array([-1.0, 2.5])
     cov = np.array([[6.0, 2.0], [2.0, 3.0]])
     exact = float(anisotropic_overlap(mu_i, 4.0, mu_j, jnp.array([6.0, 2.0, 3.0])))
-    np.testing.assert_allclose(exact, _numeric_overlap(mu_i, 4.0 * np.eye(2), mu_j, cov),
-                               rtol=1e-6)
+    np.testing.assert_allclose(exact, _numeric_overlap(mu_i, 4.0 * np.eye(2), mu_j, cov), rtol=1e-6)
     iso = float(isotropic_overlap(mu_i, 4.0, mu_j, 7.0))
     aniso = float(anisotropic_overlap(mu_i, 4.0, mu_j, jnp.array([7.0, 0.0, 7.0])))
     np.testing.assert_allclose(aniso, iso, rtol=1e-12)
@@ -54,12 +54,19 @@ def test_anisotropic_overlap_equals_numerical_integration_and_reduces_to_isotrop
 def test_overlap_gradients():
     args = (jnp.array([1.0, 2.0]), jnp.array(3.0), jnp.array([2.0, 0.5]), jnp.array(5.0))
     check_grads(isotropic_overlap, args, order=2, modes=["rev", "fwd"])
-    args = (jnp.array([1.0, 2.0]), jnp.array(3.0), jnp.array([2.0, 0.5]),
-            jnp.array([5.0, 1.0, 4.0]))
+    args = (
+        jnp.array([1.0, 2.0]),
+        jnp.array(3.0),
+        jnp.array([2.0, 0.5]),
+        jnp.array([5.0, 1.0, 4.0]),
+    )
     check_grads(anisotropic_overlap, args, order=2, modes=["rev", "fwd"])
-    check_grads(lambda a, b: colour_kernel(a, b, 0.15),
-                (jnp.array([0.2, 0.4, 0.5]), jnp.array([0.25, 0.3, 0.55])), order=2,
-                eps=1e-6)
+    check_grads(
+        lambda a, b: colour_kernel(a, b, 0.15),
+        (jnp.array([0.2, 0.4, 0.5]), jnp.array([0.25, 0.3, 0.55])),
+        order=2,
+        eps=1e-6,
+    )
 
 
 def test_colour_kernel_values():
@@ -72,8 +79,9 @@ def test_colour_kernel_values():
 def test_ewa_footprint_on_axis_matches_isotropic_and_grows_off_axis():
     std, z, f = 0.01, 0.5, 600.0
     on_axis = ewa_footprint(jnp.array([0.0, 0.0, z]), f, f, std, z)
-    np.testing.assert_allclose(np.asarray(on_axis), [(f * std / z) ** 2, 0.0, (f * std / z) ** 2],
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(on_axis), [(f * std / z) ** 2, 0.0, (f * std / z) ** 2], rtol=1e-12
+    )
     off = np.asarray(ewa_footprint(jnp.array([0.2, 0.1, z]), f, f, std, z))
     assert off[0] > on_axis[0] and off[1] > 0
     assert off[0] * off[2] - off[1] ** 2 > 0  # positive definite

@@ -28,14 +28,20 @@ def test_value_of_a_jump_and_masking_of_invalid_frames():
 
 def test_rotation_term_and_gradients_including_identical_rotations():
     rng = np.random.default_rng(0)
-    x = {"th": jnp.asarray(rng.normal(size=(5, 3))) * 0.01,
-         "to": jnp.asarray(rng.normal(size=(5, 3))) * 0.01,
-         "w": jnp.asarray(rng.normal(size=(5, 3))) * 0.1}
+    x = {
+        "th": jnp.asarray(rng.normal(size=(5, 3))) * 0.01,
+        "to": jnp.asarray(rng.normal(size=(5, 3))) * 0.01,
+        "w": jnp.asarray(rng.normal(size=(5, 3))) * 0.1,
+    }
     valid = jnp.ones(5, bool)
     f = lambda v: smoothness_loss(v["th"], v["to"], so3_exp(v["w"]), valid, 0.3)
     fd_check(f, x)
-    check_grads(lambda w: smoothness_loss(x["th"], x["to"], so3_exp(w), valid, 0.3), (x["w"],),
-                order=1, eps=1e-6)
+    check_grads(
+        lambda w: smoothness_loss(x["th"], x["to"], so3_exp(w), valid, 0.3),
+        (x["w"],),
+        order=1,
+        eps=1e-6,
+    )
     # zero rotation everywhere: finite gradient
     zero = jnp.zeros((5, 3))
     g = jax.grad(lambda w: smoothness_loss(zero, zero, so3_exp(w), valid, 1.0))(zero)

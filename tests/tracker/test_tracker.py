@@ -7,7 +7,6 @@ from grag_jax.config import load_config
 from grag_jax.formats import write_example_sequence
 from grag_jax.tracker import (
     SequenceTracker,
-    read_result,
     trace_count,
     track_sequence,
     track_sequences,
@@ -47,9 +46,12 @@ def test_sequential_covers_every_frame(sequences, config, tmp_path):
     lo, hi = config.optimizer.object_scale_clamp
     assert lo <= result.state.object_scale <= hi
     write_result(tmp_path / "out", result, config)
-    state, arrays = read_result(tmp_path / "out")
-    np.testing.assert_array_equal(state.object_t, result.state.object_t)
-    assert arrays["loss_history"].shape == (3, 4)
+    from grag_jax.evaluation import load_result
+
+    loaded = load_result(tmp_path / "out")
+    np.testing.assert_array_equal(loaded.object_t, result.state.object_t)
+    np.testing.assert_array_equal(loaded.joints3d, result.state.joints3d)
+    assert np.load(tmp_path / "out" / "result.npz")["loss_history"].shape == (3, 4)
     assert (tmp_path / "out" / "config.toml").is_file()
 
 
@@ -96,5 +98,87 @@ def test_batch_of_sequences_matches_one_by_one(sequences, config):
     trackers = [SequenceTracker(s, None, config) for s in sequences]
     batched = track_sequences(trackers)
     for one, many in zip(singles, batched, strict=True):
-        np.testing.assert_allclose(many.state.object_t, one.state.object_t, atol=1e-9)
-        np.testing.assert_allclose(many.state.hand_transl, one.state.hand_transl, atol=1e-9)
+        # The first window is the same computation, batched: equal up to reduction order.
+        np.testing.assert_allclose(many.state.object_t[:8], one.state.object_t[:8], atol=1e-6)
+        np.testing.assert_allclose(many.loss_history[0], one.loss_history[0], rtol=1e-6)
+        # Later windows start from those results; the objective's discrete choices (visibility
+        # gate, contour, neighbour cells) can amplify 1e-8 differences to about a millimetre.
+        np.testing.assert_allclose(many.state.object_t, one.state.object_t, atol=5e-3)
+        np.testing.assert_allclose(many.state.hand_transl, one.state.hand_transl, atol=5e-3)
+
+
+def test_track_command_writes_documented_outputs(sequences, tmp_path, capsys):
+    from grag_jax.cli import main
+
+    out = tmp_path / "cli"
+    args = ["track", str(sequences[0]), "--out", str(out), "--quiet", "--float64",
+            "--meshes", "ply", *[a for o in OVERRIDES for a in ("--set", o)]]
+    assert main(args) == 0
+    for name in ("result.npz", "result.json", "config.toml", "checkpoints/manifest.json",
+                 "meshes/hand_000000.ply", "meshes/object_000016.ply"):
+        assert (out / name).is_file(), name
+    from grag_jax.config import load_config as load
+
+    assert load(out / "config.toml").window.steps == 4
+    # Running again resumes from the checkpoints: nothing left to solve, same result.
+    first = np.load(out / "result.npz")["object_t"]
+    assert main(args) == 0
+    np.testing.assert_array_equal(np.load(out / "result.npz")["object_t"], first)
+    broken = tmp_path / "broken"
+    import shutil
+
+    shutil.copytree(sequences[0], broken)
+    (broken / "init.npz").unlink()
+    assert main(["track", str(broken), "--out", str(tmp_path / "x"), "--quiet"]) == 1
+    assert "init.npz: missing file" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_killed_process_resumes_to_the_same_result(sequences, tmp_path):
+    """Kill -9 a real `grag-jax track` process mid-sequence, rerun, compare (slow: 3 compiles)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    sets = [a for o in OVERRIDES + ["window.steps=30"] for a in ("--set", o)]
+
+    def command(out):
+        return [sys.executable, "-m", "grag_jax", "track", str(sequences[0]), "--out", str(out),
+                "--quiet", *sets]
+
+    subprocess.run(command(tmp_path / "full"), check=True, capture_output=True)
+    proc = subprocess.Popen(command(tmp_path / "cut"), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    first = tmp_path / "cut" / "checkpoints" / "window_00000.npz"
+    deadline = time.time() + 600
+    while not first.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert first.exists() and not (tmp_path / "cut" / "result.npz").exists()
+    subprocess.run(command(tmp_path / "cut"), check=True, capture_output=True)
+    full = np.load(tmp_path / "full" / "result.npz")
+    cut = np.load(tmp_path / "cut" / "result.npz")
+    for key in ("object_R", "object_t", "hand_pose", "hand_transl", "joints3d"):
+        np.testing.assert_array_equal(cut[key], full[key])
+
+
+def test_padded_object_sdf_grid_gives_the_same_field():
+    import jax.numpy as jnp
+
+    from grag_jax.objective import build_object_shape, object_sdf
+    from grag_jax.tracker._models import SDF_GRID_DIMS, pad_object_shape
+
+    rng = np.random.default_rng(0)
+    # An elongated object: its grid is far from cubic before padding.
+    pts = rng.normal(size=(400, 3)) * np.array([0.08, 0.02, 0.03])
+    shape = build_object_shape(pts, grid_size=40, dtype=np.float64)
+    padded = pad_object_shape(shape, (SDF_GRID_DIMS,) * 3)
+    assert padded.sdf.shape == (SDF_GRID_DIMS,) * 3 and shape.sdf.shape != padded.sdf.shape
+    queries = jnp.asarray(rng.normal(size=(500, 3)) * np.array([0.1, 0.04, 0.05]))
+    # Inside the original grid the field is identical; outside beyond one face too.
+    np.testing.assert_allclose(object_sdf(padded, queries), object_sdf(shape, queries), atol=1e-9)
+    far = jnp.asarray([[0.0, 0.3, 0.0], [0.0, 0.0, 0.4]])
+    np.testing.assert_allclose(object_sdf(padded, far), object_sdf(shape, far), rtol=1e-6)

@@ -1,0 +1,101 @@
+"""Stage 3 at the paper's settings on a 100-frame sequence: compile time, steady state, memory.
+
+    python benchmarks/bench_track.py [--frames 100] [--width 640] [--height 480]
+        [--mode sequential|parallel] [--solver adamw|bfgs|nonlinear_cg] [--dir DIR]
+        [--set key=value ...] [--evaluate]
+
+Generates (once, into DIR) a synthetic sequence with ground truth, tracks it in a fresh
+process and prints JSON: compile time (first window minus a steady window), steady-state
+seconds per 100 frames (all windows after the first, plus host preprocessing, scaled to 100
+frames), peak resident memory, the device, and with --evaluate the before/after metrics.
+Run it on a GPU machine unchanged: JAX picks the accelerator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=100)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--object", default="printed_box")
+    parser.add_argument("--mode", default="sequential", choices=("sequential", "parallel"))
+    parser.add_argument("--solver", default="adamw", choices=("adamw", "bfgs", "nonlinear_cg"))
+    parser.add_argument("--parallel-chunk", type=int, default=8)
+    parser.add_argument("--dir", type=Path, default=ROOT / "bench_output" / "track")
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--evaluate", action="store_true", help="also score before/after")
+    args = parser.parse_args(argv)
+
+    import jax
+
+    from grag_jax.config import load_config
+    from grag_jax.synth import SynthConfig, generate_sequence
+    from grag_jax.tracker import track_sequence
+
+    seq = args.dir / f"{args.object}_{args.frames}_{args.width}x{args.height}"
+    if not (seq / "meta.json").is_file():
+        generate_sequence(SynthConfig(object=args.object, num_frames=args.frames,
+                                      width=args.width, height=args.height, seed=7), seq)
+    config = load_config(overrides=[f"optimizer.solver={args.solver}", *args.overrides])
+    start = time.perf_counter()
+    result = track_sequence(seq, None, config, mode=args.mode,
+                            parallel_chunk=args.parallel_chunk)
+    wall = time.perf_counter() - start
+    t = result.timings
+    solves = t["solves"]
+    steady = t["steady_solve_seconds"]
+    prepare_per_window = t["prepare_seconds"] / max(t["windows"], 1)
+    if steady is None:
+        steady = t["first_solve_seconds"]
+    compile_s = t["first_solve_seconds"] - steady
+    windows_per_solve = t["windows"] / solves
+    steady_total = solves * steady + t["prepare_seconds"]
+    report = {
+        "benchmark": "stage3_track",
+        "device": str(jax.devices()[0]),
+        "platform": jax.devices()[0].platform,
+        "frames": args.frames,
+        "image_size": [args.width, args.height],
+        "mode": args.mode,
+        "solver": args.solver,
+        "steps_per_window": config.window.steps,
+        "windows": t["windows"],
+        "windows_per_solve": windows_per_solve,
+        "compile_seconds": round(compile_s, 2),
+        "steady_seconds_per_window_solve": round(steady, 3),
+        "prepare_seconds_per_window": round(prepare_per_window, 3),
+        "steady_seconds_per_100_frames": round(steady_total * 100 / args.frames, 2),
+        "wall_seconds_including_compile": round(wall, 2),
+        "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+    }
+    if args.evaluate:
+        from grag_jax.evaluation import TrackResult, evaluate_sequence, result_from_initialisation
+
+        s = result.state
+        tracked = TrackResult(object_R=s.object_R, object_t=s.object_t,
+                              object_scale=s.object_scale, hand_pose=s.hand_pose,
+                              hand_global_orient=s.hand_global_orient, hand_transl=s.hand_transl,
+                              hand_betas=s.hand_betas, hand_scale=s.hand_scale,
+                              joints3d=s.joints3d)
+        keys = ("mpjpe_mm", "cd_h_sq_cm2", "rot_err_deg", "trans_err_mm", "scale_err_pct")
+        for name, res in (("before", result_from_initialisation(seq)), ("after", tracked)):
+            summary = evaluate_sequence(res, seq)["summary"]
+            report[name] = {k: round(float(summary[k]), 3) for k in keys}
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

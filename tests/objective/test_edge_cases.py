@@ -1,0 +1,119 @@
+"""Finite values and gradients in degenerate situations."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from objective_synth import make_window
+
+from grag_jax.objective import stage3_objective, stage3_objective_with_terms
+
+
+@pytest.fixture(scope="module")
+def window():
+    return make_window(num_frames=3)
+
+
+@eqx.filter_jit
+def _value_terms_grads(y, args):
+    value, terms = stage3_objective_with_terms(y, args)
+    return value, terms, eqx.filter_grad(stage3_objective)(y, args)
+
+
+def _assert_finite(y, args):
+    # one compiled program for every case of this module: only data values change
+    value, terms, grads = _value_terms_grads(y, args)
+    assert np.isfinite(float(value)), terms
+    for leaf in jax.tree.leaves(grads):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    return value, terms, grads
+
+
+def _set(args, **fields):
+    data = args.data
+    for name, value in fields.items():
+        data = eqx.tree_at(lambda d, n=name: getattr(d, n), data, value)
+    return args.replace(data=data)
+
+
+def test_fully_occluded_object(window):
+    y, args, _ = window
+    d = args.data
+    occluded = _set(
+        args,
+        hand_sdt=jnp.full_like(d.hand_sdt, -5.0),
+        object_sdt=jnp.zeros_like(d.object_sdt),
+        mask_pixels=d.mask_pixels.at[:, 0].set(0.0),
+        depth_valid=d.depth_valid.at[:, 0].set(False),
+    )
+    _, terms, _ = _assert_finite(y, occluded)
+    assert float(terms["sog"]) == 0.0  # every object Gaussian is gated out
+
+
+def test_empty_object_mask_and_no_image_gaussians(window):
+    y, args, _ = window
+    d = args.data
+    sog = eqx.tree_at(lambda s: s.valid, d.image_sog, jnp.zeros_like(d.image_sog.valid))
+    empty = _set(
+        args,
+        image_sog=sog,
+        object_sdt=jnp.zeros_like(d.object_sdt),
+        mask_pixels=d.mask_pixels.at[:, 0].set(0.0),
+        depth_valid=d.depth_valid.at[:, 0].set(False),
+    )
+    _, terms, _ = _assert_finite(y, empty)
+    assert float(terms["sog"]) == 0.0
+
+
+def test_empty_hand_mask(window):
+    y, args, _ = window
+    d = args.data
+    no_hand = _set(
+        args,
+        hand_sdt=jnp.zeros_like(d.hand_sdt),
+        mask_pixels=d.mask_pixels.at[:, 1].set(0.0),
+        depth_valid=d.depth_valid.at[:, 1].set(False),
+        joints2d_conf=jnp.zeros_like(d.joints2d_conf),
+    )
+    _, terms, _ = _assert_finite(y, no_hand)
+    assert float(terms["joints2d"]) == 0.0
+
+
+def test_gaussians_behind_the_camera(window):
+    y, args, _ = window
+    # the box is 8 cm wide: at z = 1 cm part of it is behind the camera
+    near = eqx.tree_at(lambda v: v.object_translation, y, y.object_translation.at[:, 2].set(0.01))
+    _assert_finite(near, args)
+    behind = eqx.tree_at(lambda v: v.object_translation, y, y.object_translation.at[:, 2].set(-0.5))
+    _, terms, _ = _assert_finite(behind, args)
+    assert float(terms["sog"]) == 0.0
+
+
+def test_object_partly_outside_the_image(window):
+    y, args, _ = window
+    shifted = eqx.tree_at(
+        lambda v: v.object_translation, y, y.object_translation.at[:, 0].add(0.13)
+    )
+    _, terms, grads = _assert_finite(shifted, args)
+    assert float(jnp.abs(grads.object_translation).sum()) > 0
+
+
+def test_zero_rotation_everywhere(window):
+    y, args, _ = window
+    t = y.object_rotation.shape[0]
+    flat = _set(
+        args,
+        object_rotation_ref=jnp.broadcast_to(jnp.eye(3), (t, 3, 3)),
+        hand_orient_ref=jnp.zeros((t, 3)),
+    )
+    zero = eqx.tree_at(lambda v: v.hand_pose, y, jnp.zeros_like(y.hand_pose))
+    _assert_finite(zero, flat)
+
+
+def test_padded_window_ignores_invalid_frames(window):
+    y, args, _ = window
+    padded = _set(args, valid=args.data.valid.at[2].set(False))
+    _, v_full, g = _value_terms_grads(y, padded)
+    assert np.all(np.asarray(g.hand_pose[2]) == 0) and np.all(np.asarray(g.object_rotation[2]) == 0)
+    assert all(np.isfinite(float(v)) for v in v_full.values())

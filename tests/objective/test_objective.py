@@ -1,0 +1,252 @@
+"""The composed Stage 3 objective on a small synthetic window (float64)."""
+
+import equinox as eqx
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+from objective_synth import make_window, smooth_direction
+
+from grag_jax.hand import hand_forward
+from grag_jax.objective import (
+    TERM_NAMES,
+    LossWeights,
+    ObjectiveConfig,
+    WindowVariables,
+    hand_world,
+    stage3_objective,
+    stage3_objective_with_terms,
+    window_parameters,
+)
+
+_terms = jax.jit(stage3_objective_with_terms)
+_value = jax.jit(stage3_objective)
+_grad = jax.jit(jax.grad(stage3_objective))
+
+
+@pytest.fixture(scope="module")
+def window():
+    return make_window(num_frames=3)
+
+
+def _perturbed(y, scale=1.0, seed=0):
+    rng = np.random.default_rng(seed)
+    noise = lambda a, s: a + jnp.asarray(rng.normal(size=a.shape) * s * scale, a.dtype)
+    return WindowVariables(
+        object_rotation=noise(y.object_rotation, 0.03),
+        object_translation=noise(y.object_translation, 0.003),
+        object_scale=y.object_scale + 0.02 * scale,
+        hand_pose=noise(y.hand_pose, 0.05),
+        hand_orient=noise(y.hand_orient, 0.03),
+        hand_translation=noise(y.hand_translation, 0.003),
+        hand_scale=y.hand_scale - 0.01 * scale,
+    )
+
+
+def test_breakdown_sums_to_total_and_terms_respond(window):
+    y, args, _ = window
+    total, terms = _terms(y, args)
+    assert set(terms) == set(TERM_NAMES)
+    np.testing.assert_allclose(float(total), sum(float(v) for v in terms.values()), rtol=1e-12)
+    assert float(terms["sog"]) < 0  # -lambda_sog E
+    assert float(terms["joints2d"]) < 1e-12  # the data was rendered from y
+    for name in ("silhouette", "depth", "contact"):
+        assert np.isfinite(float(terms[name])) and float(terms[name]) >= 0
+    yp = _perturbed(y)
+    _, terms_p = _terms(yp, args)
+    assert float(terms_p["joints2d"]) > 1.0
+    assert float(terms_p["smoothness"]) > float(terms["smoothness"])
+
+
+def test_weights_scale_terms_and_switches_remove_them(window):
+    y, args, _ = window
+    yp = _perturbed(y)
+    _, base = _terms(yp, args)
+    doubled = args.replace(weights=LossWeights(silhouette=200.0, joints2d=1.0))
+    _, t2 = _terms(yp, doubled)
+    np.testing.assert_allclose(float(t2["silhouette"]), 2 * float(base["silhouette"]), rtol=1e-12)
+    np.testing.assert_allclose(float(t2["joints2d"]), 2 * float(base["joints2d"]), rtol=1e-12)
+    off = args.replace(config=args.config.replace(use_silhouette=False, use_contact=False))
+    total, t3 = _terms(yp, off)
+    assert float(t3["silhouette"]) == 0.0 and float(t3["contact"]) == 0.0
+    np.testing.assert_allclose(float(t3["depth"]), float(base["depth"]), rtol=1e-12)
+    np.testing.assert_allclose(float(total), sum(float(v) for v in t3.values()), rtol=1e-12)
+
+
+def test_every_term_gradient_matches_finite_differences(window):
+    """Directional derivatives of every weighted term (forward mode, one program) and of the
+    total (reverse mode) against central differences along random directions (float64)."""
+    y, args, _ = window
+    yp = _perturbed(y, seed=2)
+    flat, unravel = jax.flatten_util.ravel_pytree(yp)
+
+    def terms(z):
+        t = stage3_objective_with_terms(unravel(z), args)[1]
+        return jnp.stack([t[n] for n in TERM_NAMES])
+
+    f = jax.jit(terms)
+    jvp = jax.jit(lambda z, v: jax.jvp(terms, (z,), (v,))[1])
+    grad_total = np.asarray(jax.flatten_util.ravel_pytree(_grad(yp, args))[0])
+    assert np.all(np.isfinite(grad_total))
+    rng = np.random.default_rng(0)
+    checked, skipped = 0, 0
+    while checked < 3:
+        assert skipped < 4, "too many directions cross a discrete selection"
+        v = rng.normal(size=flat.shape)
+        v = jnp.asarray(v / np.linalg.norm(v))
+        fds = [
+            (np.asarray(f(flat + h * v)) - np.asarray(f(flat - h * v))) / (2 * h)
+            for h in (1e-7, 2e-7, 4e-7)
+        ]
+        if np.max(np.abs(fds[0] - fds[2]) / (1.0 + np.abs(fds[0]))) > 1e-4:
+            skipped += 1  # a selection (gate, contour, median element) switched: skip
+            continue
+        directional = np.asarray(jvp(flat, v))
+        np.testing.assert_allclose(directional, fds[0], rtol=2e-4, atol=1e-5)
+        # reverse mode of the total agrees with forward mode of the terms
+        np.testing.assert_allclose(
+            grad_total @ np.asarray(v), directional.sum(), rtol=1e-8, atol=1e-8
+        )
+        checked += 1
+
+
+@pytest.mark.slow
+def test_check_grads_on_a_smooth_plane(window):
+    """check_grads on the objective restricted to a plane through a smooth point.
+
+    The plane is spanned by two random directions along which no discrete selection switches
+    near the point (see objective_synth.fd_check), so the finite differences of check_grads
+    see the smooth piece whose gradient autodiff returns.
+    """
+    y, args, _ = window
+    yp = _perturbed(y, seed=3)
+    fn = lambda v: stage3_objective(v, args)
+    flat, unravel, v1 = smooth_direction(fn, yp, eps=1e-7, seed=0)
+    _, _, v2 = smooth_direction(fn, yp, eps=1e-7, seed=1)
+    f = jax.jit(lambda ab: fn(unravel(flat + ab[0] * v1 + ab[1] * v2)))
+    check_grads(f, (jnp.zeros(2),), order=1, modes=["rev"], eps=1e-7, atol=1e-3, rtol=1e-3)
+
+
+def test_jit_equals_eager(window):
+    y, args, _ = window
+    # eager runs op by op (slow): the SoG, 2D-joint and smoothness terms keep it short
+    light = args.replace(
+        config=ObjectiveConfig(
+            num_neighbours=32, use_silhouette=False, use_depth=False, use_contact=False
+        )
+    )
+    yp = _perturbed(y, seed=4)
+    eager = stage3_objective_with_terms(yp, light)[1]
+    jitted = jax.jit(stage3_objective_with_terms)(yp, light)[1]
+    for name in TERM_NAMES:
+        np.testing.assert_allclose(float(eager[name]), float(jitted[name]), rtol=1e-10)
+
+
+@pytest.mark.slow
+def test_jit_equals_eager_full_objective(window):
+    y, args, _ = window
+    yp = _perturbed(y, seed=4)
+    np.testing.assert_allclose(
+        float(stage3_objective(yp, args)), float(_value(yp, args)), rtol=1e-10
+    )
+
+
+@pytest.mark.slow
+def test_vmap_over_windows_equals_loop(window):
+    y, args, _ = window
+    yp = _perturbed(y, seed=4)
+    ys = jax.tree.map(lambda a, b: jnp.stack([a, b]), y, yp)
+    datas = jax.tree.map(lambda a: jnp.stack([a, a]), args.data)
+    batched = jax.jit(jax.vmap(lambda yy, dd: stage3_objective(yy, args.replace(data=dd))))(
+        ys, datas
+    )
+    np.testing.assert_allclose(
+        np.asarray(batched), [float(_value(y, args)), float(_value(yp, args))], rtol=1e-10
+    )
+
+
+def test_no_retrace_when_weights_or_data_values_change(window):
+    y, args, _ = window
+    traces = []
+
+    @eqx.filter_jit
+    def step(yy, aa):
+        traces.append(1)  # runs only while tracing
+        return stage3_objective(yy, aa)
+
+    step(y, args)
+    step(_perturbed(y), args.replace(weights=LossWeights(sog=0.1, depth=10.0, sigma_color=0.2)))
+    moved = eqx.tree_at(lambda a: a.data.depth_median, args, args.data.depth_median + 0.01)
+    moved = eqx.tree_at(lambda a: a.data.contact, moved, 1.0 - moved.data.contact)
+    step(y, moved)
+    assert len(traces) == 1
+    step(y, args.replace(config=args.config.replace(use_depth=False)))
+    assert len(traces) == 2  # a static switch is a new program
+
+
+def test_frozen_frame_gets_zero_gradient_but_counts(window):
+    y, args, _ = window
+    frozen = eqx.tree_at(lambda a: a.data.frozen, args, args.data.frozen.at[0].set(True))
+    yp = _perturbed(y, seed=5)
+    g = _grad(yp, frozen)
+    for leaf in (
+        g.object_rotation,
+        g.object_translation,
+        g.hand_pose,
+        g.hand_orient,
+        g.hand_translation,
+    ):
+        assert np.all(np.asarray(leaf[0]) == 0) and np.any(np.asarray(leaf[1:]) != 0)
+    assert float(g.object_scale) != 0.0
+    np.testing.assert_allclose(
+        float(stage3_objective(yp, frozen)), float(stage3_objective(yp, args)), rtol=1e-12
+    )
+
+
+def test_exported_parameters_reproduce_the_posed_hand(window):
+    y, args, _ = window
+    yp = _perturbed(y, seed=6)
+    params = window_parameters(yp, args.data.object_rotation_ref, args.data.hand_orient_ref)
+    verts, joints = hand_world(yp, args.data.hand_orient_ref, args.hand, args.hand_betas)
+    out = hand_forward(
+        args.hand,
+        args.hand_betas,
+        params["hand_pose"],
+        params["hand_global_orient"],
+        params["hand_transl"],
+        params["hand_scale"],
+    )
+    np.testing.assert_allclose(np.asarray(out.vertices), np.asarray(verts), atol=1e-10)
+    np.testing.assert_allclose(np.asarray(out.joints), np.asarray(joints), atol=1e-10)
+    r = params["object_R"]
+    np.testing.assert_allclose(
+        np.einsum("tij,tkj->tik", r, r), np.broadcast_to(np.eye(3), r.shape), atol=1e-12
+    )
+
+
+def test_knn_modes_and_anisotropic_variant_agree_roughly(window):
+    y, args, _ = window
+    only_sog = dict(
+        use_silhouette=False,
+        use_depth=False,
+        use_joints2d=False,
+        use_contact=False,
+        use_smoothness=False,
+        num_neighbours=32,
+    )
+    e_table = float(stage3_objective(y, args.replace(config=ObjectiveConfig(**only_sog))))
+    e_exact = float(
+        stage3_objective(y, args.replace(config=ObjectiveConfig(knn_mode="exact", **only_sog)))
+    )
+    e_aniso = float(
+        stage3_objective(y, args.replace(config=ObjectiveConfig(anisotropic=True, **only_sog)))
+    )
+    assert e_table < 0 and e_exact < 0 and e_aniso < 0
+    np.testing.assert_allclose(e_table, e_exact, rtol=0.02)
+    np.testing.assert_allclose(e_aniso, e_table, rtol=0.1)
+    normalised = args.replace(config=ObjectiveConfig(sog_normalisation="self", **only_sog))
+    _, terms = _terms(y, normalised)
+    e_norm = -float(terms["sog"]) / 0.05 / 3
+    assert 0.3 < e_norm <= 1.0
