@@ -46,12 +46,19 @@ def main(argv=None) -> int:
 
     seq = args.dir / f"{args.object}_{args.frames}_{args.width}x{args.height}"
     if not (seq / "meta.json").is_file():
-        generate_sequence(SynthConfig(object=args.object, num_frames=args.frames,
-                                      width=args.width, height=args.height, seed=7), seq)
+        generate_sequence(
+            SynthConfig(
+                object=args.object,
+                num_frames=args.frames,
+                width=args.width,
+                height=args.height,
+                seed=7,
+            ),
+            seq,
+        )
     config = load_config(overrides=[f"optimizer.solver={args.solver}", *args.overrides])
     start = time.perf_counter()
-    result = track_sequence(seq, None, config, mode=args.mode,
-                            parallel_chunk=args.parallel_chunk)
+    result = track_sequence(seq, None, config, mode=args.mode, parallel_chunk=args.parallel_chunk)
     wall = time.perf_counter() - start
     t = result.timings
     solves = t["solves"]
@@ -84,11 +91,17 @@ def main(argv=None) -> int:
         from grag_jax.evaluation import TrackResult, evaluate_sequence, result_from_initialisation
 
         s = result.state
-        tracked = TrackResult(object_R=s.object_R, object_t=s.object_t,
-                              object_scale=s.object_scale, hand_pose=s.hand_pose,
-                              hand_global_orient=s.hand_global_orient, hand_transl=s.hand_transl,
-                              hand_betas=s.hand_betas, hand_scale=s.hand_scale,
-                              joints3d=s.joints3d)
+        tracked = TrackResult(
+            object_R=s.object_R,
+            object_t=s.object_t,
+            object_scale=s.object_scale,
+            hand_pose=s.hand_pose,
+            hand_global_orient=s.hand_global_orient,
+            hand_transl=s.hand_transl,
+            hand_betas=s.hand_betas,
+            hand_scale=s.hand_scale,
+            joints3d=s.joints3d,
+        )
         keys = ("mpjpe_mm", "cd_h_sq_cm2", "rot_err_deg", "trans_err_mm", "scale_err_pct")
         for name, res in (("before", result_from_initialisation(seq)), ("after", tracked)):
             summary = evaluate_sequence(res, seq)["summary"]

@@ -23,14 +23,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="output folder")
-    parser.add_argument("--object", default="printed_box",
-                        help="procedural object: printed_box, bottle or mug (default printed_box)")
+    parser.add_argument(
+        "--object",
+        default="printed_box",
+        help="procedural object: printed_box, bottle or mug (default printed_box)",
+    )
     parser.add_argument("--frames", type=int, default=22, help="number of frames (default 22)")
     parser.add_argument("--width", type=int, default=320, help="image width (default 320)")
     parser.add_argument("--height", type=int, default=240, help="image height (default 240)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="KEY=VALUE", help="override a config field (repeatable)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config field (repeatable)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -57,17 +66,25 @@ def run(args: argparse.Namespace) -> int:
     seq = out / "sequence"
     print(f"[1/4] synthesising {args.frames} frames ({args.object}) -> {seq}")
     generate_sequence(
-        SynthConfig(object=args.object, num_frames=args.frames, width=args.width,
-                    height=args.height, seed=args.seed),
-        seq, overwrite=True,
+        SynthConfig(
+            object=args.object,
+            num_frames=args.frames,
+            width=args.width,
+            height=args.height,
+            seed=args.seed,
+        ),
+        seq,
+        overwrite=True,
     )
     print("[2/4] tracking (Stage 3)")
     tracked_dir = out / "tracked"
     result = track_sequence(seq, tracked_dir, config, restart=True)
     write_result(tracked_dir, result, config, extra={"sequence": str(seq.resolve())})
     t = result.timings
-    print(f"      {t['windows']} windows in {t['total_seconds']:.1f} s "
-          f"(first window incl. compile {t['first_solve_seconds']:.1f} s)")
+    print(
+        f"      {t['windows']} windows in {t['total_seconds']:.1f} s "
+        f"(first window incl. compile {t['first_solve_seconds']:.1f} s)"
+    )
     print("[3/4] evaluating before and after")
     reports = {
         "init (before)": evaluate_sequence(result_from_initialisation(seq), seq),
@@ -78,11 +95,21 @@ def run(args: argparse.Namespace) -> int:
     print("[4/4] pictures")
     reader = open_sequence(seq)
     points = np.asarray(read_gaussian_ply(reader.gaussians_path).means, np.float64)[::4]
-    overlay = overlay_montage(reader, {"init": reader.init(), "tracked": result.state}, points,
-                              out / "overlay.png")
+    overlay = overlay_montage(
+        reader, {"init": reader.init(), "tracked": result.state}, points, out / "overlay.png"
+    )
     plot = plot_errors({k: v["per_frame"] for k, v in reports.items()}, out / "errors.png")
-    print(json.dumps({"sequence": str(seq), "result": str(tracked_dir / "result.npz"),
-                      "metrics": str(out / "metrics.json"), "overlay": str(overlay),
-                      "errors_plot": str(plot)}, indent=2))
+    print(
+        json.dumps(
+            {
+                "sequence": str(seq),
+                "result": str(tracked_dir / "result.npz"),
+                "metrics": str(out / "metrics.json"),
+                "overlay": str(overlay),
+                "errors_plot": str(plot),
+            },
+            indent=2,
+        )
+    )
     print(f"\nresults: {out.resolve()}")
     return 0

@@ -19,7 +19,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     sources = parser.add_subparsers(dest="source", metavar="SOURCE", required=True)
 
-    video = sources.add_parser("video", help="a video (or image folder) and upstream outputs")
+    video = sources.add_parser(
+        "video",
+        help="a video (or image folder) and upstream outputs",
+        description=(
+            "Assemble a sequence from frames (a video or an image folder, resampled to --fps), "
+            "masks, Depth Anything 3 results, a Dyn-HaMR world trajectory, a SAM 3D Objects "
+            "asset and poses, and VLM contact intervals; then validate it (docs/IMPORT.md)."
+        ),
+    )
     video.add_argument("out", metavar="OUT", help="sequence folder to create")
     video.add_argument("--frames", required=True, help="video file or image folder")
     video.add_argument("--fps", type=float, default=10.0, help="output frame rate (default 10)")
@@ -50,7 +58,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _common(video)
     video.set_defaults(func=run)
 
-    hold = sources.add_parser("hold", help="a HOLD build/ folder")
+    hold = sources.add_parser(
+        "hold",
+        help="a HOLD build/ folder",
+        description=(
+            "Assemble a sequence from a HOLD build/ folder (images, label masks, data.npy "
+            "cameras and MANO and object poses); then validate it (docs/IMPORT.md)."
+        ),
+    )
     hold.add_argument("out", metavar="OUT", help="sequence folder to create")
     hold.add_argument("build", metavar="BUILD_DIR", help="HOLD build folder (data.npy inside)")
     hold.add_argument("--fps", type=float, default=10.0,

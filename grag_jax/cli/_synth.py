@@ -32,7 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="light: grasp from the side; heavy: hand between camera and object")
     parser.add_argument("--noise", choices=("none", "light", "medium", "heavy"),
                         default="medium", help="Stage 1-2 error level (default medium)")
-    parser.add_argument("--hand", choices=("right", "left"), default="right")
+    parser.add_argument("--hand", choices=("right", "left"), default="right",
+                        help="which hand grasps the object (default right)")
     parser.add_argument("--montage", metavar="PNG", help="also write a montage image here")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing folder")
     parser.add_argument("--quiet", action="store_true", help="no per-frame progress")

@@ -21,22 +21,47 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("sequences", nargs="+", metavar="SEQ_DIR", help="sequence folder(s)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--config", type=Path, default=None,
-                        help="TOML config (default: configs/default.toml, the paper's values)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="KEY=VALUE",
-                        help="override a config field, e.g. --set window.steps=50 (repeatable)")
-    parser.add_argument("--mode", choices=("sequential", "parallel"), default="sequential",
-                        help="sequential (paper: each window starts from the previous one) or "
-                             "parallel (all windows at once from the initialisation, reconciled)")
-    parser.add_argument("--parallel-chunk", type=int, default=8,
-                        help="windows solved per call in parallel mode (bounds memory; default 8)")
-    parser.add_argument("--meshes", choices=("none", "ply", "obj"), default="none",
-                        help="also write posed hand meshes and object points per frame")
-    parser.add_argument("--restart", action="store_true",
-                        help="discard checkpoints of an earlier run instead of resuming")
-    parser.add_argument("--float64", action="store_true",
-                        help="compute in float64 (default float32, as on GPUs)")
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="TOML config (default: configs/default.toml, the paper's values)",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config field, e.g. --set window.steps=50 (repeatable)",
+    )
+    parser.add_argument(
+        "--mode",
+        choices=("sequential", "parallel"),
+        default="sequential",
+        help="sequential (paper: each window starts from the previous one) or "
+        "parallel (all windows at once from the initialisation, reconciled)",
+    )
+    parser.add_argument(
+        "--parallel-chunk",
+        type=int,
+        default=8,
+        help="windows solved per call in parallel mode (bounds memory; default 8)",
+    )
+    parser.add_argument(
+        "--meshes",
+        choices=("none", "ply", "obj"),
+        default="none",
+        help="also write posed hand meshes and object points per frame",
+    )
+    parser.add_argument(
+        "--restart",
+        action="store_true",
+        help="discard checkpoints of an earlier run instead of resuming",
+    )
+    parser.add_argument(
+        "--float64", action="store_true", help="compute in float64 (default float32, as on GPUs)"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -70,8 +95,10 @@ def run(args: argparse.Namespace) -> int:
         return 1
     several = len(args.sequences) > 1
     outs = [args.out / Path(s).resolve().name if several else args.out for s in args.sequences]
-    trackers = [SequenceTracker(s, o, config, mode=args.mode, restart=args.restart)
-                for s, o in zip(args.sequences, outs, strict=True)]
+    trackers = [
+        SequenceTracker(s, o, config, mode=args.mode, restart=args.restart)
+        for s, o in zip(args.sequences, outs, strict=True)
+    ]
     total = sum(t.num_windows for t in trackers)
     bar = tqdm(total=total, unit="window", disable=args.quiet, desc="tracking")
     already = sum(len(t.resume()) for t in trackers)
@@ -84,15 +111,27 @@ def run(args: argparse.Namespace) -> int:
     results = track_sequences(trackers, parallel_chunk=args.parallel_chunk, progress=progress)
     bar.close()
     for tracker, result, out in zip(trackers, results, outs, strict=True):
-        path = write_result(out, result, config, extra={
-            "sequence": str(Path(tracker.reader.root).resolve()), "mode": args.mode,
-            "solver": config.optimizer.solver, "resumed_windows": already,
-        })
+        path = write_result(
+            out,
+            result,
+            config,
+            extra={
+                "sequence": str(Path(tracker.reader.root).resolve()),
+                "mode": args.mode,
+                "solver": config.optimizer.solver,
+                "resumed_windows": already,
+            },
+        )
         if args.meshes != "none":
-            write_meshes(out, result, tracker.models.hand,
-                         __import__("numpy").asarray(tracker.models.object_sog.means),
-                         fmt=args.meshes)
+            write_meshes(
+                out,
+                result,
+                tracker.models.hand,
+                __import__("numpy").asarray(tracker.models.object_sog.means),
+                fmt=args.meshes,
+            )
         t = result.timings
-        print(f"{tracker.reader.root}: {t['windows']} windows in {t['total_seconds']:.1f} s "
-              f"-> {path}")
+        print(
+            f"{tracker.reader.root}: {t['windows']} windows in {t['total_seconds']:.1f} s -> {path}"
+        )
     return 0

@@ -109,6 +109,9 @@ class TermsConfig:
     """Temporal smoothness term."""
     anisotropic: bool = False
     """Use the EWA anisotropic footprint instead of the isotropic one (paper's ablation)."""
+    image_units: str = "normalised"
+    """Unit of the silhouette distance and 2D joint residual: "pixels" or "normalised" (by the
+    image width), in which the paper's weights balance the terms (ours; docs/OBJECTIVE.md)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,6 +130,9 @@ class SoGConfig:
     """Padded size of each frame's image SoG; more leaves than this is an error."""
     opacity_threshold: float = 0.0
     """Asset Gaussians with opacity below this are dropped before sampling (0 keeps all)."""
+    normalisation: str = "self"
+    """E_t divided by sum_i E_ii ("self", in [0, 1]; ours) or as the paper writes it ("none",
+    pixel^2); see docs/OBJECTIVE.md."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -279,7 +285,11 @@ def _check(config: Any, prefix: str, source: str) -> None:
             low, high = getattr(config, name)
             if not 0 < low <= 1.0 <= high:
                 problems.append((name, "[low, high] with 0 < low <= 1 <= high"))
+    if isinstance(config, TermsConfig) and config.image_units not in ("pixels", "normalised"):
+        problems.append(("image_units", 'one of "pixels", "normalised"'))
     if isinstance(config, SoGConfig):
+        if config.normalisation not in ("none", "self"):
+            problems.append(("normalisation", 'one of "none", "self"'))
         if config.num_neighbours < 1 or config.num_neighbours > config.max_image_gaussians:
             problems.append(("num_neighbours", "between 1 and max_image_gaussians"))
     for key, expected in problems:

@@ -5,7 +5,7 @@ variables (:class:`WindowVariables`), ``args`` its preprocessed data, the static
 the dynamic weights (:class:`ObjectiveArgs`). See docs/OBJECTIVE.md.
 """
 
-from ._config import KNN_MODES, SOG_NORMALISATIONS, LossWeights, ObjectiveConfig
+from ._config import IMAGE_UNITS, KNN_MODES, SOG_NORMALISATIONS, LossWeights, ObjectiveConfig
 from ._contact import near_distance_sq, object_sdf_world, penetration
 from ._data import (
     WindowData,
@@ -44,6 +44,7 @@ from ._variables import (
 )
 
 __all__ = [
+    "IMAGE_UNITS",
     "KNN_MODES",
     "SOG_NORMALISATIONS",
     "TERM_NAMES",

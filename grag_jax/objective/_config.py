@@ -17,13 +17,16 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-__all__ = ["KNN_MODES", "SOG_NORMALISATIONS", "LossWeights", "ObjectiveConfig"]
+__all__ = ["IMAGE_UNITS", "KNN_MODES", "SOG_NORMALISATIONS", "LossWeights", "ObjectiveConfig"]
 
 #: ``"table"``: per-frame neighbour table on a pixel grid, looked up at every evaluation;
 #: ``"exact"``: true k nearest neighbours by ``lax.top_k`` at every evaluation (slow; reference).
 KNN_MODES = ("table", "exact")
 #: ``"none"``: E_t in pixel^2 as the paper writes it; ``"self"``: E_t / sum_i E_ii, in [0, 1].
 SOG_NORMALISATIONS = ("none", "self")
+#: ``"pixels"``: silhouette distances in px and joint residuals in px^2, as the paper writes
+#: them; ``"normalised"``: both in units of the image width (px / W and px^2 / W^2).
+IMAGE_UNITS = ("pixels", "normalised")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +45,9 @@ class ObjectiveConfig:
         num_neighbours: image Gaussians per object Gaussian in ``"exact"`` mode (the table
             carries its own count, fixed when the data is preprocessed).
         sog_normalisation: see :data:`SOG_NORMALISATIONS`.
+        image_units: see :data:`IMAGE_UNITS`: the unit of the silhouette distance and the 2D
+            joint residual, pixels as written, or normalised image coordinates (divided by
+            the image width), in which the paper's weights balance the terms (docs/OBJECTIVE.md).
         contour_grid: cells per side of the occupancy grid that finds the object contour.
         exact_contact_distance: L_near as the exact nearest-centre distance over all object
             Gaussians (the paper's min over the object surface) instead of phi_O^2 read from
@@ -60,6 +66,7 @@ class ObjectiveConfig:
     knn_mode: str = "table"
     num_neighbours: int = 64
     sog_normalisation: str = "none"
+    image_units: str = "pixels"
     contour_grid: int = 24
     exact_contact_distance: bool = False
 
@@ -67,6 +74,11 @@ class ObjectiveConfig:
         if self.knn_mode not in KNN_MODES:
             raise ValueError(
                 f"ObjectiveConfig.knn_mode must be one of {KNN_MODES}, got {self.knn_mode!r}"
+            )
+        if self.image_units not in IMAGE_UNITS:
+            raise ValueError(
+                f"ObjectiveConfig.image_units must be one of {IMAGE_UNITS}, "
+                f"got {self.image_units!r}"
             )
         if self.sog_normalisation not in SOG_NORMALISATIONS:
             raise ValueError(

@@ -150,6 +150,12 @@ def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights
         out["joints2d"] = joints2d_frame_loss(
             joints, d.intrinsics, d.rotation_wc, d.translation_wc, d.joints2d, d.joints2d_conf
         )
+    if cfg.image_units == "normalised":
+        # Normalised image coordinates: distances / W, squared residuals / W^2.
+        if "silhouette" in out:
+            out["silhouette"] = out["silhouette"] / width
+        if "joints2d" in out:
+            out["joints2d"] = out["joints2d"] / (width * width)
     if cfg.use_contact:
         ids = hand.contact_ids
         if len(ids) == 0:

@@ -11,7 +11,7 @@ from ._models import (
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
 from ._output import write_meshes, write_result
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count
-from ._track import MODES, SequenceTracker, SequenceResult, track_sequence, track_sequences
+from ._track import MODES, SequenceResult, SequenceTracker, track_sequence, track_sequences
 
 __all__ = [
     "MODES",

@@ -19,8 +19,13 @@ from ..objective import LossWeights, ObjectiveConfig, build_object_shape
 from ..objective._object_shape import ObjectShape
 from ..sog import ObjectSoG, object_sog_from_gaussians
 
-__all__ = ["SequenceModels", "load_hand_model", "load_sequence_models", "loss_weights",
-           "objective_config"]
+__all__ = [
+    "SequenceModels",
+    "load_hand_model",
+    "load_sequence_models",
+    "loss_weights",
+    "objective_config",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +50,8 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         use_smoothness=terms.smoothness,
         anisotropic=terms.anisotropic,
         num_neighbours=config.sog.num_neighbours,
+        sog_normalisation=config.sog.normalisation,
+        image_units=terms.image_units,
     )
 
 
@@ -110,8 +117,7 @@ def pad_object_shape(shape: ObjectShape, dims: tuple[int, int, int]) -> ObjectSh
         if target == size:
             continue
         edge = np.take(sdf, [size - 1], axis=axis)
-        steps = np.arange(1, target - size + 1).reshape(
-            [-1 if a == axis else 1 for a in range(3)])
+        steps = np.arange(1, target - size + 1).reshape([-1 if a == axis else 1 for a in range(3)])
         sdf = np.concatenate([sdf, edge + voxel * steps], axis=axis)
     padded = jnp.asarray(sdf, dtype=shape.sdf.dtype)
     return eqx.tree_at(lambda s: s.sdf, shape, padded)
@@ -124,16 +130,20 @@ def load_sequence_models(
     cloud = read_gaussian_ply(reader.gaussians_path)
     threshold = config.sog.opacity_threshold or None
     sog = object_sog_from_gaussians(
-        cloud, num_gaussians=config.sog.num_object_gaussians, gamma=config.sog.gamma,
+        cloud,
+        num_gaussians=config.sog.num_object_gaussians,
+        gamma=config.sog.gamma,
         opacity_threshold=threshold,
     )
     dtype = jnp.result_type(float)
     sog = ObjectSoG(
-        means=jnp.asarray(sog.means, dtype), radii=jnp.asarray(sog.radii, dtype),
+        means=jnp.asarray(sog.means, dtype),
+        radii=jnp.asarray(sog.radii, dtype),
         colors=jnp.asarray(sog.colors, dtype),
     )
-    shape = build_object_shape(np.asarray(sog.means), grid_size=SDF_GRID_SIZE,
-                               dtype=np.dtype(dtype))
+    shape = build_object_shape(
+        np.asarray(sog.means), grid_size=SDF_GRID_SIZE, dtype=np.dtype(dtype)
+    )
     shape = pad_object_shape(shape, (SDF_GRID_DIMS,) * 3)
     if hand is None:
         hand = load_hand_model(reader.meta.hand_model, reader.meta.hand_side)

@@ -48,8 +48,15 @@ def write_result(out: str | Path, result, config: GragConfig, *, extra: dict | N
     return out / RESULT_FILE
 
 
-def write_meshes(out: str | Path, result, hand, object_points: np.ndarray | None = None,
-                 *, every: int = 1, fmt: str = "ply") -> int:
+def write_meshes(
+    out: str | Path,
+    result,
+    hand,
+    object_points: np.ndarray | None = None,
+    *,
+    every: int = 1,
+    fmt: str = "ply",
+) -> int:
     """Posed hand meshes (and the posed object point set / mesh) per frame under ``out/meshes``.
 
     ``object_points`` are object-local vertices (a mesh's, or the Gaussian centres); with
@@ -63,12 +70,14 @@ def write_meshes(out: str | Path, result, hand, object_points: np.ndarray | None
     state = result.state
     folder = Path(out) / "meshes"
     folder.mkdir(parents=True, exist_ok=True)
-    forward = jax.jit(lambda p, o, t: hand_forward(hand, state.hand_betas, p, o, t,
-                                                   state.hand_scale).vertices)
+    forward = jax.jit(
+        lambda p, o, t: hand_forward(hand, state.hand_betas, p, o, t, state.hand_scale).vertices
+    )
     frames = range(0, len(state.object_t), every)
     for i in frames:
-        verts = np.asarray(forward(state.hand_pose[i], state.hand_global_orient[i],
-                                   state.hand_transl[i]))
+        verts = np.asarray(
+            forward(state.hand_pose[i], state.hand_global_orient[i], state.hand_transl[i])
+        )
         mesh = trimesh.Trimesh(verts, hand.faces, process=False)
         with atomic_path(folder / f"hand_{i:06d}.{fmt}") as tmp:
             mesh.export(tmp, file_type=fmt)

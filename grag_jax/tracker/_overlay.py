@@ -13,7 +13,6 @@ from ..synth import HAND_BONES
 __all__ = ["draw_tracking", "overlay_montage", "plot_errors"]
 
 
-
 def _project(K, R_wc, t_wc, points):
     cam = points @ R_wc.T + t_wc
     z = cam[:, 2]
@@ -49,8 +48,9 @@ def draw_tracking(
             if jok[a] and jok[b]:
                 cv2.line(img, tuple(pts[a]), tuple(pts[b]), color_hand, 1, cv2.LINE_AA)
     if label:
-        cv2.putText(img, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            img, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA
+        )
     return img
 
 
@@ -70,15 +70,28 @@ def overlay_montage(
         tiles = []
         for i in frames:
             batch = reader.frames(int(i), 1)
-            tiles.append(draw_tracking(batch.rgb[0], batch.K[0], batch.R_wc[0], batch.t_wc[0],
-                                       state, int(i), object_points, label=f"{name} {i}"))
+            tiles.append(
+                draw_tracking(
+                    batch.rgb[0],
+                    batch.K[0],
+                    batch.R_wc[0],
+                    batch.t_wc[0],
+                    state,
+                    int(i),
+                    object_points,
+                    label=f"{name} {i}",
+                )
+            )
         rows.append(np.concatenate(tiles, axis=1))
     write_png(out_png, np.concatenate(rows, axis=0))
     return Path(out_png)
 
 
-def plot_errors(per_frame: dict[str, dict[str, list]], out_png: str | Path,
-                keys=("cd_h_sq_cm2", "rot_err_deg", "trans_err_mm", "mpjpe_mm")) -> Path:
+def plot_errors(
+    per_frame: dict[str, dict[str, list]],
+    out_png: str | Path,
+    keys=("cd_h_sq_cm2", "rot_err_deg", "trans_err_mm", "mpjpe_mm"),
+) -> Path:
     """Per-frame error curves of several results (``{name: report["per_frame"]}``)."""
     import matplotlib
 

@@ -21,9 +21,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..config import GragConfig
 from ..hand import HandModel
-from ..objective import LossWeights, ObjectiveArgs, ObjectiveConfig, WindowData
+from ..objective import LossWeights, ObjectiveArgs, ObjectiveConfig, WindowData, WindowVariables
 from ..objective._object_shape import ObjectShape
-from ..objective import WindowVariables
 from ..sog import ObjectSoG
 from ._models import pad_object_shape
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
@@ -62,21 +61,34 @@ def stack_tasks(tasks: Sequence[WindowTask], size: int | None = None) -> WindowT
             f"{sorted(n_gauss)} (set sog.num_object_gaussians no larger than the smallest asset)"
         )
     dims = tuple(int(max(t.object_shape.sdf.shape[a] for t in tasks)) for a in range(3))
-    tasks = [eqx.tree_at(lambda t: t.object_shape, t, pad_object_shape(t.object_shape, dims))
-             for t in tasks]
+    tasks = [
+        eqx.tree_at(lambda t: t.object_shape, t, pad_object_shape(t.object_shape, dims))
+        for t in tasks
+    ]
     tasks = tasks + [tasks[-1]] * (size - len(tasks))
     return jax.tree.map(lambda *leaves: jnp.stack(leaves), *tasks)
 
 
 def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
     args = ObjectiveArgs(
-        data=task.data, object_sog=task.object_sog, object_shape=task.object_shape,
-        hand=hand, hand_betas=task.hand_betas, weights=weights, config=objective_config,
+        data=task.data,
+        object_sog=task.object_sog,
+        object_shape=task.object_shape,
+        hand=hand,
+        hand_betas=task.hand_betas,
+        weights=weights,
+        config=objective_config,
     )
     if opt["solver"] == "adamw":
         return optimise_window(
-            task.y0, args, rates, task.bounds, steps=opt["steps"], beta1=opt["beta1"],
-            beta2=opt["beta2"], weight_decay=opt["weight_decay"],
+            task.y0,
+            args,
+            rates,
+            task.bounds,
+            steps=opt["steps"],
+            beta1=opt["beta1"],
+            beta2=opt["beta2"],
+            weight_decay=opt["weight_decay"],
         )
     return optimise_window_optimistix(
         task.y0, args, rates, task.bounds, solver=opt["solver"], max_steps=opt["max_steps"]
@@ -110,9 +122,7 @@ def _shard(tree, num_devices: int):
     """Place the leading axis of every array leaf across all devices."""
     mesh = Mesh(np.asarray(jax.devices()[:num_devices]), ("batch",))
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
-    return jax.tree.map(
-        lambda a: jax.device_put(a, sharding) if eqx.is_array(a) else a, tree
-    )
+    return jax.tree.map(lambda a: jax.device_put(a, sharding) if eqx.is_array(a) else a, tree)
 
 
 def solve_tasks(
@@ -129,8 +139,11 @@ def solve_tasks(
     """
     opt = config.optimizer
     opt_items = (
-        ("solver", opt.solver), ("steps", config.window.steps), ("beta1", opt.beta1),
-        ("beta2", opt.beta2), ("weight_decay", opt.weight_decay),
+        ("solver", opt.solver),
+        ("steps", config.window.steps),
+        ("beta1", opt.beta1),
+        ("beta2", opt.beta2),
+        ("weight_decay", opt.weight_decay),
         ("max_steps", opt.max_steps_optimistix),
     )
     rates = learning_rates(opt, jax.tree.map(lambda a: a[0], tasks.y0))

@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -116,16 +117,21 @@ class SequenceTracker:
         est, init = self.estimate, self.init
         d_rot = est["object_R"][anchor] @ init.object_R[anchor].T
         est["object_R"][new] = d_rot @ init.object_R[new]
-        est["object_t"][new] = init.object_t[new] + (est["object_t"][anchor] - init.object_t[anchor])
+        est["object_t"][new] = init.object_t[new] + (
+            est["object_t"][anchor] - init.object_t[anchor]
+        )
         est["hand_transl"][new] = init.hand_transl[new] + (
-            est["hand_transl"][anchor] - init.hand_transl[anchor])
+            est["hand_transl"][anchor] - init.hand_transl[anchor]
+        )
         est["hand_pose"][new] = init.hand_pose[new] + (
-            est["hand_pose"][anchor] - init.hand_pose[anchor])
+            est["hand_pose"][anchor] - init.hand_pose[anchor]
+        )
         r_anchor = np.asarray(so3_exp(est["hand_global_orient"][anchor]))
         r_init = np.asarray(so3_exp(init.hand_global_orient[anchor]))
         d_hand = r_anchor @ r_init.T
         est["hand_global_orient"][new] = np.asarray(
-            so3_log(d_hand @ np.asarray(so3_exp(init.hand_global_orient[new]))))
+            so3_log(d_hand @ np.asarray(so3_exp(init.hand_global_orient[new])))
+        )
 
     def task(self, k: int, *, from_init: bool = False) -> WindowTask:
         """Window k's inputs. ``from_init``: start from the initialisation (parallel mode)."""
@@ -152,19 +158,29 @@ class SequenceTracker:
             frozen=frozen,
             max_image_gaussians=self.config.sog.max_image_gaussians,
             num_neighbours=self.config.sog.num_neighbours,
-            quadtree_kwargs=dict(max_depth=q.max_depth, variance_threshold=q.variance_threshold,
-                                 min_cell=q.min_cell, padding=q.padding,
-                                 min_valid_ratio=q.min_valid_ratio),
+            quadtree_kwargs=dict(
+                max_depth=q.max_depth,
+                variance_threshold=q.variance_threshold,
+                min_cell=q.min_cell,
+                padding=q.padding,
+                min_valid_ratio=q.min_valid_ratio,
+            ),
             dtype=np.dtype(jnp.result_type(float)),
         )
         pad = lambda a: np.concatenate([a, np.repeat(a[-1:], size - t, axis=0)]) if t < size else a
         y0 = WindowVariables.initial(
-            pad(src["object_t"][sl]), object_scale, pad(src["hand_pose"][sl]),
-            pad(src["hand_transl"][sl]), hand_scale,
+            pad(src["object_t"][sl]),
+            object_scale,
+            pad(src["hand_pose"][sl]),
+            pad(src["hand_transl"][sl]),
+            hand_scale,
         )
         return WindowTask(
-            y0=y0, data=data, object_sog=self.models.object_sog,
-            object_shape=self.models.object_shape, hand_betas=self.models.hand_betas,
+            y0=y0,
+            data=data,
+            object_sog=self.models.object_sog,
+            object_shape=self.models.object_shape,
+            hand_betas=self.models.hand_betas,
             bounds=self.bounds,
         )
 
@@ -185,8 +201,9 @@ class SequenceTracker:
         """Take window k's result into the estimates (and checkpoint it)."""
         sl = self.window_slice(k)
         if int(arrays["start"]) != sl.start:
-            raise RuntimeError(f"checkpoint of window {k} starts at {int(arrays['start'])}, "
-                               f"expected {sl.start}")
+            raise RuntimeError(
+                f"checkpoint of window {k} starts at {int(arrays['start'])}, expected {sl.start}"
+            )
         if self.mode == "sequential":
             for key in _PER_FRAME_KEYS:
                 self.estimate[key][sl] = arrays[key]
@@ -239,7 +256,9 @@ class SequenceTracker:
         c = counts[:, None]
         for key in ("object_t", "hand_pose", "hand_transl"):
             self.estimate[key] = sums[key] / c
-        self.estimate["object_R"] = np.asarray(quat_to_matrix(quats / np.linalg.norm(quats, axis=1, keepdims=True)))
+        self.estimate["object_R"] = np.asarray(
+            quat_to_matrix(quats / np.linalg.norm(quats, axis=1, keepdims=True))
+        )
         hq = hand_quats / np.linalg.norm(hand_quats, axis=1, keepdims=True)
         self.estimate["hand_global_orient"] = np.asarray(so3_log(quat_to_matrix(hq)))
 
@@ -248,25 +267,45 @@ class SequenceTracker:
         est = self.estimate
         betas = self.models.hand_betas
 
-        @jax.jit
-        def joints_of(pose, orient, transl, scale):
-            return jax.vmap(lambda p, o, t: hand_forward(self.models.hand, betas, p, o, t, scale).joints)(
-                pose, orient, transl)
-
-        joints = np.concatenate([
-            np.asarray(joints_of(est["hand_pose"][i:i + 256], est["hand_global_orient"][i:i + 256],
-                                 est["hand_transl"][i:i + 256], self.hand_scale))
-            for i in range(0, self.reader.num_frames, 256)
-        ])
+        joints = np.concatenate(
+            [
+                np.asarray(
+                    _world_joints(
+                        self.models.hand,
+                        betas,
+                        est["hand_pose"][i : i + 256],
+                        est["hand_global_orient"][i : i + 256],
+                        est["hand_transl"][i : i + 256],
+                        self.hand_scale,
+                    )
+                )
+                for i in range(0, self.reader.num_frames, 256)
+            ]
+        )
         state = HandObjectState(
-            object_R=est["object_R"], object_t=est["object_t"], object_scale=self.object_scale,
-            hand_pose=est["hand_pose"], hand_global_orient=est["hand_global_orient"],
-            hand_transl=est["hand_transl"], hand_betas=np.asarray(betas, np.float64),
-            hand_scale=self.hand_scale, joints3d=joints,
+            object_R=est["object_R"],
+            object_t=est["object_t"],
+            object_scale=self.object_scale,
+            hand_pose=est["hand_pose"],
+            hand_global_orient=est["hand_global_orient"],
+            hand_transl=est["hand_transl"],
+            hand_betas=np.asarray(betas, np.float64),
+            hand_scale=self.hand_scale,
+            joints3d=joints,
         )
         history = np.stack([self.histories[k] for k in range(self.num_windows)])
-        return SequenceResult(state=state, loss_history=history,
-                           window_starts=np.asarray(self.starts), timings=timings)
+        return SequenceResult(
+            state=state,
+            loss_history=history,
+            window_starts=np.asarray(self.starts),
+            timings=timings,
+        )
+
+
+@eqx.filter_jit
+def _world_joints(hand, betas, pose, orient, transl, scale):
+    """21 world joints for a chunk of frames (the model is an argument, not a constant)."""
+    return hand_forward(hand, betas, pose, orient, transl, scale).joints
 
 
 def track_sequences(
@@ -330,7 +369,7 @@ def track_sequences(
         pending = [(t, k) for t in trackers for k in range(t.num_windows) if k not in t.histories]
         chunk = max(1, parallel_chunk)
         for c in range(0, len(pending), chunk):
-            part = pending[c:c + chunk]
+            part = pending[c : c + chunk]
             t0 = time.perf_counter()
             tasks = [t.task(k, from_init=True) for t, k in part]
             timings["prepare_seconds"] += time.perf_counter() - t0
@@ -368,7 +407,8 @@ def track_sequence(
 ) -> SequenceResult | None:
     """Track one sequence; see `track_sequences`. Writes nothing when ``out`` is None."""
     config = config or GragConfig()
-    tracker = SequenceTracker(sequence, out, config, mode=mode,
-                              restart=kwargs.pop("restart", False))
+    tracker = SequenceTracker(
+        sequence, out, config, mode=mode, restart=kwargs.pop("restart", False)
+    )
     results = track_sequences([tracker], **kwargs)
     return None if results is None else results[0]

@@ -1,5 +1,6 @@
 """The command line: every subcommand has complete help, and info/validate work end to end."""
 
+import argparse
 import json
 import subprocess
 import sys
@@ -16,14 +17,20 @@ def _subcommands():
     return action.choices
 
 
+def _check_help(name, parser):
+    assert parser.description, name
+    assert "usage:" in parser.format_help()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub_name, sub in action.choices.items():
+                _check_help(f"{name} {sub_name}", sub)
+        elif action.dest != "help":
+            assert action.help, f"{name}: --{action.dest} has no help"
+
+
 def test_every_subcommand_has_help_and_description():
     for name, sub in _subcommands().items():
-        assert sub.description, name
-        text = sub.format_help()
-        assert "usage:" in text
-        for action in sub._actions:
-            if action.dest != "help":
-                assert action.help, f"{name}: --{action.dest} has no help"
+        _check_help(name, sub)
 
 
 def test_no_command_prints_help(capsys):

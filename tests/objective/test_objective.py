@@ -250,3 +250,20 @@ def test_knn_modes_and_anisotropic_variant_agree_roughly(window):
     _, terms = _terms(y, normalised)
     e_norm = -float(terms["sog"]) / 0.05 / 3
     assert 0.3 < e_norm <= 1.0
+
+
+def test_normalised_image_units_divide_by_the_width(window):
+    y, args, _ = window
+    yp = _perturbed(y)
+    _, pixels = _terms(yp, args)
+    normalised = args.replace(config=args.config.replace(image_units="normalised"))
+    _, norm = _terms(yp, normalised)
+    width = args.data.object_sdt.shape[-1]
+    np.testing.assert_allclose(float(norm["silhouette"]), float(pixels["silhouette"]) / width,
+                               rtol=1e-10)
+    np.testing.assert_allclose(float(norm["joints2d"]), float(pixels["joints2d"]) / width**2,
+                               rtol=1e-10)
+    for name in ("sog", "depth", "contact", "smoothness"):
+        np.testing.assert_allclose(float(norm[name]), float(pixels[name]), rtol=1e-12)
+    with pytest.raises(ValueError, match="image_units"):
+        args.config.replace(image_units="inches")

@@ -30,8 +30,10 @@ def config():
 @pytest.fixture(scope="module")
 def sequences(tmp_path_factory):
     root = tmp_path_factory.mktemp("seqs")
-    return [write_example_sequence(root / f"s{i}", num_frames=17, width=64, height=48, seed=i)
-            for i in range(2)]
+    return [
+        write_example_sequence(root / f"s{i}", num_frames=17, width=64, height=48, seed=i)
+        for i in range(2)
+    ]
 
 
 def test_sequential_covers_every_frame(sequences, config, tmp_path):
@@ -41,8 +43,9 @@ def test_sequential_covers_every_frame(sequences, config, tmp_path):
     assert result.loss_history.shape == (3, 4)  # windows at 0, 7, 14
     assert np.all(np.isfinite(result.loss_history))
     rot = result.state.object_R
-    np.testing.assert_allclose(rot @ np.swapaxes(rot, 1, 2), np.broadcast_to(np.eye(3), rot.shape),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        rot @ np.swapaxes(rot, 1, 2), np.broadcast_to(np.eye(3), rot.shape), atol=1e-9
+    )
     lo, hi = config.optimizer.object_scale_clamp
     assert lo <= result.state.object_scale <= hi
     write_result(tmp_path / "out", result, config)
@@ -60,7 +63,8 @@ def test_interrupted_run_resumes_to_the_same_result(sequences, config, tmp_path)
     partial = track_sequence(sequences[0], tmp_path / "cut", config, stop_after=1)
     assert partial is None
     assert sorted(p.name for p in (tmp_path / "cut" / "checkpoints").glob("window_*.npz")) == [
-        "window_00000.npz"]
+        "window_00000.npz"
+    ]
     resumed = track_sequence(sequences[0], tmp_path / "cut", config)
     np.testing.assert_array_equal(resumed.state.object_t, full.state.object_t)
     np.testing.assert_array_equal(resumed.state.object_R, full.state.object_R)
@@ -111,11 +115,26 @@ def test_track_command_writes_documented_outputs(sequences, tmp_path, capsys):
     from grag_jax.cli import main
 
     out = tmp_path / "cli"
-    args = ["track", str(sequences[0]), "--out", str(out), "--quiet", "--float64",
-            "--meshes", "ply", *[a for o in OVERRIDES for a in ("--set", o)]]
+    args = [
+        "track",
+        str(sequences[0]),
+        "--out",
+        str(out),
+        "--quiet",
+        "--float64",
+        "--meshes",
+        "ply",
+        *[a for o in OVERRIDES for a in ("--set", o)],
+    ]
     assert main(args) == 0
-    for name in ("result.npz", "result.json", "config.toml", "checkpoints/manifest.json",
-                 "meshes/hand_000000.ply", "meshes/object_000016.ply"):
+    for name in (
+        "result.npz",
+        "result.json",
+        "config.toml",
+        "checkpoints/manifest.json",
+        "meshes/hand_000000.ply",
+        "meshes/object_000016.ply",
+    ):
         assert (out / name).is_file(), name
     from grag_jax.config import load_config as load
 
@@ -145,12 +164,22 @@ def test_killed_process_resumes_to_the_same_result(sequences, tmp_path):
     sets = [a for o in OVERRIDES + ["window.steps=30"] for a in ("--set", o)]
 
     def command(out):
-        return [sys.executable, "-m", "grag_jax", "track", str(sequences[0]), "--out", str(out),
-                "--quiet", *sets]
+        return [
+            sys.executable,
+            "-m",
+            "grag_jax",
+            "track",
+            str(sequences[0]),
+            "--out",
+            str(out),
+            "--quiet",
+            *sets,
+        ]
 
     subprocess.run(command(tmp_path / "full"), check=True, capture_output=True)
-    proc = subprocess.Popen(command(tmp_path / "cut"), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        command(tmp_path / "cut"), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     first = tmp_path / "cut" / "checkpoints" / "window_00000.npz"
     deadline = time.time() + 600
     while not first.exists() and time.time() < deadline and proc.poll() is None:
