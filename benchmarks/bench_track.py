@@ -90,18 +90,7 @@ def main(argv=None) -> int:
     if args.evaluate:
         from grag_jax.evaluation import TrackResult, evaluate_sequence, result_from_initialisation
 
-        s = result.state
-        tracked = TrackResult(
-            object_R=s.object_R,
-            object_t=s.object_t,
-            object_scale=s.object_scale,
-            hand_pose=s.hand_pose,
-            hand_global_orient=s.hand_global_orient,
-            hand_transl=s.hand_transl,
-            hand_betas=s.hand_betas,
-            hand_scale=s.hand_scale,
-            joints3d=s.joints3d,
-        )
+        tracked = TrackResult.from_state(result.state)
         keys = ("mpjpe_mm", "cd_h_sq_cm2", "rot_err_deg", "trans_err_mm", "scale_err_pct")
         for name, res in (("before", result_from_initialisation(seq)), ("after", tracked)):
             summary = evaluate_sequence(res, seq)["summary"]

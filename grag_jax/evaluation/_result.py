@@ -51,6 +51,19 @@ class TrackResult:
     def num_frames(self) -> int:
         return int(self.object_R.shape[0])
 
+    @classmethod
+    def from_state(cls, state) -> TrackResult:
+        """From a `grag_jax.formats.HandObjectState` that carries ``joints3d`` (a tracker
+        result's ``state``)."""
+        if state.joints3d is None:
+            raise ValueError("TrackResult.from_state: the state has no joints3d")
+        return cls(
+            object_R=state.object_R, object_t=state.object_t, object_scale=state.object_scale,
+            hand_pose=state.hand_pose, hand_global_orient=state.hand_global_orient,
+            hand_transl=state.hand_transl, hand_betas=state.hand_betas,
+            hand_scale=state.hand_scale, joints3d=state.joints3d,
+        )
+
 
 def load_result(path: str | Path) -> TrackResult:
     """Read ``result.npz`` (or a folder holding one), checking every key and shape."""

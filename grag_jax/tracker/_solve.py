@@ -30,6 +30,12 @@ from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_wi
 __all__ = ["WindowTask", "solve_tasks", "stack_tasks", "trace_count"]
 
 _TRACES = {"count": 0}
+_LAYOUT = {"devices": 0, "strategy": None}
+
+
+def last_layout() -> dict:
+    """How the last batch was laid out: number of devices it was sharded over and strategy."""
+    return dict(_LAYOUT)
 
 
 def trace_count() -> int:
@@ -153,6 +159,7 @@ def solve_tasks(
     if sharded:
         tasks = _shard(tasks, devices)
     strategy = batch_strategy(devices if sharded else 1)
+    _LAYOUT.update(devices=devices if sharded else 1, strategy=strategy)
     y, history = _solve_batch(tasks, hand, weights, rates, objective_config, opt_items, strategy)
     return jax.block_until_ready((y, history))
 

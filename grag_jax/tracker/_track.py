@@ -347,42 +347,36 @@ def track_sequences(
         timings["solve_seconds"].append(time.perf_counter() - t0)
         return stacked, y, hist
 
-    if mode == "sequential":
-        for k in range(max(t.num_windows for t in trackers)):
-            active = [t for t in trackers if k < t.num_windows and k not in t.histories]
-            if not active:
-                continue
-            t0 = time.perf_counter()
-            tasks = [t.task(k) for t in active]
-            timings["prepare_seconds"] += time.perf_counter() - t0
-            stacked, y, hist = run(tasks, len(trackers))
-            for i, t in enumerate(active):
-                yi, di = jax.tree.map(lambda a, i=i: a[i], (y, stacked.data))
-                t.accept(k, t.window_arrays(k, yi, di, hist[i]))
-            done += len(active)
-            solves += 1
-            if progress is not None:
-                progress(done, total, float(np.mean(np.asarray(hist)[: len(active), -1])))
-            if stop_after is not None and solves >= stop_after:
-                return None
-    else:
-        pending = [(t, k) for t in trackers for k in range(t.num_windows) if k not in t.histories]
-        chunk = max(1, parallel_chunk)
-        for c in range(0, len(pending), chunk):
-            part = pending[c : c + chunk]
-            t0 = time.perf_counter()
-            tasks = [t.task(k, from_init=True) for t, k in part]
-            timings["prepare_seconds"] += time.perf_counter() - t0
-            stacked, y, hist = run(tasks, chunk)
-            for i, (t, k) in enumerate(part):
-                yi, di = jax.tree.map(lambda a, i=i: a[i], (y, stacked.data))
-                t.accept(k, t.window_arrays(k, yi, di, hist[i]))
-            done += len(part)
-            solves += 1
-            if progress is not None:
-                progress(done, total, float(np.mean(np.asarray(hist)[: len(part), -1])))
-            if stop_after is not None and solves >= stop_after:
-                return None
+    def batches():
+        """(windows, batch size) per solve; lazy, so sequential windows see earlier results."""
+        if mode == "sequential":
+            for k in range(max(t.num_windows for t in trackers)):
+                active = [(t, k) for t in trackers if k < t.num_windows and k not in t.histories]
+                if active:
+                    yield active, len(trackers)
+        else:
+            pending = [(t, k) for t in trackers for k in range(t.num_windows)
+                       if k not in t.histories]
+            chunk = max(1, parallel_chunk)
+            for c in range(0, len(pending), chunk):
+                yield pending[c : c + chunk], chunk
+
+    from_init = mode == "parallel"
+    for part, size in batches():
+        t0 = time.perf_counter()
+        tasks = [t.task(k, from_init=from_init) for t, k in part]
+        timings["prepare_seconds"] += time.perf_counter() - t0
+        stacked, y, hist = run(tasks, size)
+        for i, (t, k) in enumerate(part):
+            yi, di = jax.tree.map(lambda a, i=i: a[i], (y, stacked.data))
+            t.accept(k, t.window_arrays(k, yi, di, hist[i]))
+        done += len(part)
+        solves += 1
+        if progress is not None:
+            progress(done, total, float(np.mean(np.asarray(hist)[: len(part), -1])))
+        if stop_after is not None and solves >= stop_after:
+            return None
+    if from_init:
         for t in trackers:
             t.reconcile()
     solve = timings["solve_seconds"]

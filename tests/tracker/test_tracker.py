@@ -49,8 +49,9 @@ def test_sequential_covers_every_frame(sequences, config, tmp_path):
     lo, hi = config.optimizer.object_scale_clamp
     assert lo <= result.state.object_scale <= hi
     write_result(tmp_path / "out", result, config)
-    from grag_jax.evaluation import load_result
+    from grag_jax.evaluation import TrackResult, load_result
 
+    assert TrackResult.from_state(result.state).num_frames == n
     loaded = load_result(tmp_path / "out")
     np.testing.assert_array_equal(loaded.object_t, result.state.object_t)
     np.testing.assert_array_equal(loaded.joints3d, result.state.joints3d)
@@ -211,3 +212,40 @@ def test_padded_object_sdf_grid_gives_the_same_field():
     np.testing.assert_allclose(object_sdf(padded, queries), object_sdf(shape, queries), atol=1e-9)
     far = jnp.asarray([[0.0, 0.3, 0.0], [0.0, 0.0, 0.4]])
     np.testing.assert_allclose(object_sdf(padded, far), object_sdf(shape, far), rtol=1e-6)
+
+
+_SHARDED = r"""
+import sys, json, numpy as np, jax
+jax.config.update("jax_enable_x64", True)
+from grag_jax.config import load_config
+from grag_jax.tracker import SequenceTracker, track_sequences
+from grag_jax.tracker._solve import last_layout
+config = load_config(overrides=json.loads(sys.argv[1]))
+trackers = [SequenceTracker(s, None, config) for s in sys.argv[2:4]]
+results = track_sequences(trackers)
+np.savez(sys.argv[4], *[r.state.object_t for r in results])
+print(json.dumps({"devices": len(jax.devices()), **last_layout()}))
+"""
+
+
+def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
+    """Two sequences on two CPU devices (XLA_FLAGS), sharded along the batch axis."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    out = tmp_path / "sharded.npz"
+    proc = subprocess.run(
+        [sys.executable, "-c", _SHARDED, json.dumps(OVERRIDES), str(sequences[0]),
+         str(sequences[1]), str(out)],
+        env=env, capture_output=True, text=True, check=True,
+    )
+    layout = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert layout == {"devices": 2, "strategy": "vmap"}
+    sharded = np.load(out)
+    for i, seq in enumerate(sequences):
+        single = track_sequence(seq, None, config).state.object_t
+        np.testing.assert_allclose(sharded[f"arr_{i}"][:8], single[:8], atol=1e-6)
+        np.testing.assert_allclose(sharded[f"arr_{i}"], single, atol=5e-3)
