@@ -44,6 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
     import json
 
     import numpy as np
@@ -86,8 +87,9 @@ def run(args: argparse.Namespace) -> int:
         f"(first window incl. compile {t['first_solve_seconds']:.1f} s)"
     )
     print("[3/4] evaluating before and after")
+    init_result = result_from_initialisation(seq)
     reports = {
-        "init (before)": evaluate_sequence(result_from_initialisation(seq), seq),
+        "init (before)": evaluate_sequence(init_result, seq),
         "tracked (after)": evaluate_sequence(load_result(tracked_dir), seq),
     }
     write_json(out / "metrics.json", reports)
@@ -95,8 +97,9 @@ def run(args: argparse.Namespace) -> int:
     print("[4/4] pictures")
     reader = open_sequence(seq)
     points = np.asarray(read_gaussian_ply(reader.gaussians_path).means, np.float64)[::4]
+    init_state = dataclasses.replace(reader.init(), joints3d=init_result.joints3d)
     overlay = overlay_montage(
-        reader, {"init": reader.init(), "tracked": result.state}, points, out / "overlay.png"
+        reader, {"init": init_state, "tracked": result.state}, points, out / "overlay.png"
     )
     plot = plot_errors({k: v["per_frame"] for k, v in reports.items()}, out / "errors.png")
     print(
