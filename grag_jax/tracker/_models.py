@@ -14,7 +14,7 @@ import numpy as np
 
 from ..config import GragConfig
 from ..formats import SequenceReader, read_gaussian_ply
-from ..hand import HandModel, default_hand
+from ..hand import HandModel, default_hand, hand_forward
 from ..objective import LossWeights, ObjectiveConfig, build_object_shape
 from ..objective._object_shape import ObjectShape
 from ..sog import ObjectSoG, object_sog_from_gaussians
@@ -121,6 +121,15 @@ def pad_object_shape(shape: ObjectShape, dims: tuple[int, int, int]) -> ObjectSh
         sdf = np.concatenate([sdf, edge + voxel * steps], axis=axis)
     padded = jnp.asarray(sdf, dtype=shape.sdf.dtype)
     return eqx.tree_at(lambda s: s.sdf, shape, padded)
+
+
+@eqx.filter_jit
+def world_hand(hand: HandModel, betas, pose, orient, transl, scale):
+    """Posed world hand (vertices, 21 joints) for a batch of frames.
+
+    The model is an argument, not a closed-over constant, so one compile serves every call.
+    """
+    return hand_forward(hand, betas, pose, orient, transl, scale)
 
 
 def load_sequence_models(

@@ -62,22 +62,26 @@ def write_meshes(
     ``object_points`` are object-local vertices (a mesh's, or the Gaussian centres); with
     ``fmt`` "ply" or "obj". Returns the number of frames written.
     """
-    import jax
     import trimesh
 
-    from ..hand import hand_forward
+    from ._models import world_hand
 
     state = result.state
     folder = Path(out) / "meshes"
     folder.mkdir(parents=True, exist_ok=True)
-    forward = jax.jit(
-        lambda p, o, t: hand_forward(hand, state.hand_betas, p, o, t, state.hand_scale).vertices
-    )
     frames = range(0, len(state.object_t), every)
-    for i in frames:
-        verts = np.asarray(
-            forward(state.hand_pose[i], state.hand_global_orient[i], state.hand_transl[i])
-        )
+    sel = np.asarray(frames)
+    vertices = np.asarray(
+        world_hand(
+            hand,
+            state.hand_betas,
+            state.hand_pose[sel],
+            state.hand_global_orient[sel],
+            state.hand_transl[sel],
+            state.hand_scale,
+        ).vertices
+    )
+    for verts, i in zip(vertices, frames, strict=True):
         mesh = trimesh.Trimesh(verts, hand.faces, process=False)
         with atomic_path(folder / f"hand_{i:06d}.{fmt}") as tmp:
             mesh.export(tmp, file_type=fmt)

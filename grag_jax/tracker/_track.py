@@ -24,7 +24,6 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -38,11 +37,16 @@ from ..formats import (
     window_starts,
 )
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
-from ..hand import hand_forward
 from ..objective import WindowVariables, preprocess_window
 from ..objective._variables import window_parameters
 from ._checkpoint import CheckpointStore, fingerprint
-from ._models import SequenceModels, load_sequence_models, loss_weights, objective_config
+from ._models import (
+    SequenceModels,
+    load_sequence_models,
+    loss_weights,
+    objective_config,
+    world_hand,
+)
 from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks
 
 __all__ = ["MODES", "SequenceTracker", "SequenceResult", "track_sequence", "track_sequences"]
@@ -91,7 +95,8 @@ class SequenceTracker:
         self.hand_scale = float(self.init.hand_scale)
         self.bounds = scale_bounds(config, self.init.object_scale, self.init.hand_scale)
         self.histories: dict[int, np.ndarray] = {}
-        self.window_scales: dict[int, tuple[float, float]] = {}
+        self._parallel_results: dict[int, dict[str, np.ndarray]] = {}
+        self._resumed: list[int] | None = None
         self.store = None
         if self.out is not None:
             meta_text = (self.reader.root / "meta.json").read_text()
@@ -210,17 +215,21 @@ class SequenceTracker:
             self.object_scale = float(arrays["object_scale"])
             self.hand_scale = float(arrays["hand_scale"])
         self.histories[k] = arrays["loss_history"]
-        self.window_scales[k] = (float(arrays["object_scale"]), float(arrays["hand_scale"]))
         if self.mode == "parallel":
-            self._parallel_results = getattr(self, "_parallel_results", {})
             self._parallel_results[k] = arrays
         if save and self.store is not None:
             self.store.save(k, arrays)
 
     def resume(self) -> list[int]:
-        """Load finished windows from checkpoints (sequential: only a leading run of them)."""
+        """Load finished windows from checkpoints (sequential: only a leading run of them).
+
+        Reads the checkpoints once; later calls return the same list.
+        """
+        if self._resumed is not None:
+            return self._resumed
         if self.store is None:
-            return []
+            self._resumed = []
+            return self._resumed
         done = []
         for k in range(self.num_windows):
             if not self.store.has(k):
@@ -229,6 +238,7 @@ class SequenceTracker:
                 continue
             self.accept(k, self.store.load(k), save=False)
             done.append(k)
+        self._resumed = done
         return done
 
     def reconcile(self) -> None:
@@ -270,14 +280,14 @@ class SequenceTracker:
         joints = np.concatenate(
             [
                 np.asarray(
-                    _world_joints(
+                    world_hand(
                         self.models.hand,
                         betas,
                         est["hand_pose"][i : i + 256],
                         est["hand_global_orient"][i : i + 256],
                         est["hand_transl"][i : i + 256],
                         self.hand_scale,
-                    )
+                    ).joints
                 )
                 for i in range(0, self.reader.num_frames, 256)
             ]
@@ -300,12 +310,6 @@ class SequenceTracker:
             window_starts=np.asarray(self.starts),
             timings=timings,
         )
-
-
-@eqx.filter_jit
-def _world_joints(hand, betas, pose, orient, transl, scale):
-    """21 world joints for a chunk of frames (the model is an argument, not a constant)."""
-    return hand_forward(hand, betas, pose, orient, transl, scale).joints
 
 
 def track_sequences(
@@ -355,8 +359,9 @@ def track_sequences(
                 if active:
                     yield active, len(trackers)
         else:
-            pending = [(t, k) for t in trackers for k in range(t.num_windows)
-                       if k not in t.histories]
+            pending = [
+                (t, k) for t in trackers for k in range(t.num_windows) if k not in t.histories
+            ]
             chunk = max(1, parallel_chunk)
             for c in range(0, len(pending), chunk):
                 yield pending[c : c + chunk], chunk
