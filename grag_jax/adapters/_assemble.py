@@ -96,8 +96,10 @@ def project_hand_joints(
     h, w = size
     inside = (
         np.asarray(valid)
-        & (uv[..., 0] >= -0.5) & (uv[..., 0] < w - 0.5)
-        & (uv[..., 1] >= -0.5) & (uv[..., 1] < h - 0.5)
+        & (uv[..., 0] >= -0.5)
+        & (uv[..., 0] < w - 0.5)
+        & (uv[..., 1] >= -0.5)
+        & (uv[..., 1] < h - 0.5)
     )
     uv = np.where(np.isfinite(uv), uv, 0.0)
     return uv.astype(np.float32), inside.astype(np.float32)
@@ -282,15 +284,17 @@ def import_sequence(
     else:
         if object_masks is None or hand_masks is None:
             raise AdapterError("give object_masks and hand_masks folders, or label_masks")
-        obj = align_to_frames(read_mask_folder(object_masks, size=(h, w)), src,
-                              what=str(object_masks))
-        hand = align_to_frames(read_mask_folder(hand_masks, size=(h, w)), src,
-                               what=str(hand_masks))
+        obj = align_to_frames(
+            read_mask_folder(object_masks, size=(h, w)), src, what=str(object_masks)
+        )
+        hand = align_to_frames(read_mask_folder(hand_masks, size=(h, w)), src, what=str(hand_masks))
         info["masks"] = "binary PNGs per class"
 
     track = read_dynhamr(dynhamr, hand_side=hand_side, track=dynhamr_track)
-    dh = {k: align_to_frames(getattr(track, k), src, what=f"{dynhamr}: {k}")
-          for k in ("pose", "global_orient", "transl", "K", "R_wc", "t_wc")}
+    dh = {
+        k: align_to_frames(getattr(track, k), src, what=f"{dynhamr}: {k}")
+        for k in ("pose", "global_orient", "transl", "K", "R_wc", "t_wc")
+    }
     info["dynhamr"] = {"file": Path(dynhamr).name, "track": track.track}
 
     depth = np.zeros((n, h, w))
@@ -299,7 +303,8 @@ def import_sequence(
     if da3 is not None:
         result = read_da3(da3)
         depth = align_to_frames(
-            da3_depth_at(result, (h, w), scale=da3_scale, min_conf=da3_min_conf), src,
+            da3_depth_at(result, (h, w), scale=da3_scale, min_conf=da3_min_conf),
+            src,
             what=f"{da3}: depth",
         )
         info["da3"] = {
@@ -311,8 +316,9 @@ def import_sequence(
     if cameras == "da3":
         if da3 is None:
             raise AdapterError("cameras='da3' needs a DA3 results file")
-        K = align_to_frames(rescale_intrinsics(result.K, result.size, (h, w)), src,
-                            what=f"{da3}: intrinsics")
+        K = align_to_frames(
+            rescale_intrinsics(result.K, result.size, (h, w)), src, what=f"{da3}: intrinsics"
+        )
         R_wc = align_to_frames(result.R_wc, src, what=f"{da3}: extrinsics")
         t_wc = align_to_frames(result.t_wc * da3_scale, src, what=f"{da3}: extrinsics")
         Q, q = camera_change(dh["R_wc"], dh["t_wc"], R_wc, t_wc)
@@ -330,9 +336,12 @@ def import_sequence(
 
     poses = read_sam3d_poses(sam3d_poses)
     obj_R, obj_t, obj_s, posed = sam3d_world_trajectory(poses, R_wc, t_wc, frame=sam3d_frame)
-    info["sam3d"] = {"ply": Path(sam3d_ply).name, "poses": Path(sam3d_poses).name,
-                     "posed_frames": posed.tolist(),
-                     "conversion": "PyTorch3D row-vector layout, camera x/y flipped to OpenCV"}
+    info["sam3d"] = {
+        "ply": Path(sam3d_ply).name,
+        "poses": Path(sam3d_poses).name,
+        "posed_frames": posed.tolist(),
+        "conversion": "PyTorch3D row-vector layout, camera x/y flipped to OpenCV",
+    }
     if fix_flips:
         from ..stages import FLIP_GROUP, fix_orientation_flips
 
@@ -346,9 +355,14 @@ def import_sequence(
         raise AdapterError(str(err)) from err
 
     init = HandObjectState(
-        object_R=obj_R, object_t=obj_t, object_scale=obj_s,
-        hand_pose=dh["pose"], hand_global_orient=orient, hand_transl=transl,
-        hand_betas=track.betas, hand_scale=1.0,
+        object_R=obj_R,
+        object_t=obj_t,
+        object_scale=obj_s,
+        hand_pose=dh["pose"],
+        hand_global_orient=orient,
+        hand_transl=transl,
+        hand_betas=track.betas,
+        hand_scale=1.0,
     )
     joints, how = _joints(joints2d, model, init, K, R_wc, t_wc, (h, w))
     info["joints2d"] = how
@@ -357,11 +371,33 @@ def import_sequence(
     if da3 is None:
         info["depth"] = "none given: 0 (unknown)"
     meta = SequenceMeta(
-        num_frames=n, fps=float(fps), width=w, height=h, hand_side=hand_side,
-        depth_kind=depth_kind, hand_model=model.name, source=info,
+        num_frames=n,
+        fps=float(fps),
+        width=w,
+        height=h,
+        hand_side=hand_side,
+        depth_kind=depth_kind,
+        hand_model=model.name,
+        source=info,
     )
-    return _write(out, meta, src.rgb, obj, hand, depth, K, R_wc, t_wc, joints, init, flags,
-                  intervals, None, Path(sam3d_ply), overwrite)
+    return _write(
+        out,
+        meta,
+        src.rgb,
+        obj,
+        hand,
+        depth,
+        K,
+        R_wc,
+        t_wc,
+        joints,
+        init,
+        flags,
+        intervals,
+        None,
+        Path(sam3d_ply),
+        overwrite,
+    )
 
 
 def import_hold(
@@ -409,17 +445,21 @@ def import_hold(
     obj, hand = read_label_masks(Path(build) / "mask", hand_side=hand_side, size=(h, w))
     hands_mean = np.asarray(model.hands_mean, np.float64)
     init = HandObjectState(
-        object_R=hold.object_R, object_t=hold.object_t, object_scale=hold.object_scale,
+        object_R=hold.object_R,
+        object_t=hold.object_t,
+        object_scale=hold.object_scale,
         hand_pose=hold.hand_pose_relative + hands_mean,
-        hand_global_orient=hold.hand_global_orient, hand_transl=hold.hand_transl,
-        hand_betas=hold.hand_betas, hand_scale=1.0,
+        hand_global_orient=hold.hand_global_orient,
+        hand_transl=hold.hand_transl,
+        hand_betas=hold.hand_betas,
+        hand_scale=1.0,
     )
     info: dict[str, Any] = {
         "importer": "grag-jax import hold",
         "build": Path(build).name,
         "cameras": "RQ decomposition of data.npy cameras.world_mat_i",
         "hand_pose": "HOLD articulation + hands_mean of the hand model "
-                     f"({model.name}, |hands_mean| = {float(np.linalg.norm(hands_mean)):.3f})",
+        f"({model.name}, |hands_mean| = {float(np.linalg.norm(hands_mean)):.3f})",
         "depth": "none in HOLD: 0 (unknown)",
     }
     asset = None
@@ -428,8 +468,9 @@ def import_hold(
         pts_w = hold.object_scale * hold.object_points @ hold.object_R[0].T + hold.object_t[0]
         uv, _, valid = project_points(hold.K[0], hold.R_wc[0], hold.t_wc[0], pts_w)
         uv = np.rint(np.asarray(uv)).astype(int)
-        inside = np.asarray(valid) & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (
-            uv[:, 1] < h)
+        inside = (
+            np.asarray(valid) & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        )
         colors = np.full((len(pts_w), 3), 0.5)
         sel = np.flatnonzero(inside)
         on_obj = sel[obj[0][uv[sel, 1], uv[sel, 0]]]
@@ -447,10 +488,31 @@ def import_hold(
     flags, intervals, how = _contact(contact, hand, obj, contact_kernel)
     info.update(how)
     meta = SequenceMeta(
-        num_frames=n, fps=float(fps), width=w, height=h, hand_side=hand_side,
-        depth_kind="depth", hand_model=model.name, source=info,
+        num_frames=n,
+        fps=float(fps),
+        width=w,
+        height=h,
+        hand_side=hand_side,
+        depth_kind="depth",
+        hand_model=model.name,
+        source=info,
     )
     depth = np.zeros((n, h, w))
-    return _write(out, meta, rgb, obj, hand, depth, hold.K, hold.R_wc, hold.t_wc, joints, init,
-                  flags, intervals, asset, None if gaussians is None else Path(gaussians),
-                  overwrite)
+    return _write(
+        out,
+        meta,
+        rgb,
+        obj,
+        hand,
+        depth,
+        hold.K,
+        hold.R_wc,
+        hold.t_wc,
+        joints,
+        init,
+        flags,
+        intervals,
+        asset,
+        None if gaussians is None else Path(gaussians),
+        overwrite,
+    )

@@ -123,8 +123,9 @@ def depth_to_pointmap(K: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """(…, H, W, 3) camera-frame points from z-depth (…, H, W); unknown depth (<= 0) gives 0."""
     depth = np.asarray(depth, np.float64)
     h, w = depth.shape[-2:]
-    v, u = np.meshgrid(np.arange(h, dtype=np.float64), np.arange(w, dtype=np.float64),
-                       indexing="ij")
+    v, u = np.meshgrid(
+        np.arange(h, dtype=np.float64), np.arange(w, dtype=np.float64), indexing="ij"
+    )
     K = np.asarray(K, np.float64)
     fx = K[..., 0, 0][..., None, None]
     fy = K[..., 1, 1][..., None, None]

@@ -60,8 +60,9 @@ def _per_track(arr: np.ndarray, b: int, t: int, tail: tuple, name: str, path: Pa
         return arr
     if arr.shape == (t,) + tail:
         return np.broadcast_to(arr, (b, t) + tail)
-    raise AdapterError(f"{path}: field '{name}' must be {(b, t) + tail} or {(t,) + tail}, "
-                       f"got {arr.shape}")
+    raise AdapterError(
+        f"{path}: field '{name}' must be {(b, t) + tail} or {(t,) + tail}, got {arr.shape}"
+    )
 
 
 def read_dynhamr(

@@ -28,16 +28,16 @@ def _read_gray(path: Path, *, binary: bool) -> np.ndarray:
         colour = image[..., :3]
         if binary:
             return colour.max(axis=-1)  # foreground in any colour channel
-        if not (np.array_equal(colour[..., 0], colour[..., 1])
-                and np.array_equal(colour[..., 0], colour[..., 2])):
+        if not (
+            np.array_equal(colour[..., 0], colour[..., 1])
+            and np.array_equal(colour[..., 0], colour[..., 2])
+        ):
             raise AdapterError(f"{path}: label image has differing colour channels")
         image = colour[..., 0]
     return image
 
 
-def read_mask_folder(
-    folder: str | Path, *, size: tuple[int, int] | None = None
-) -> np.ndarray:
+def read_mask_folder(folder: str | Path, *, size: tuple[int, int] | None = None) -> np.ndarray:
     """(N, H, W) bool from a folder of binary mask images (natural file order).
 
     ``size = (H, W)`` resizes masks of another size by centre-aligned nearest neighbour.

@@ -17,15 +17,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "See docs/EVALUATION.md."
         ),
     )
-    parser.add_argument("results", nargs="+", metavar="RESULT",
-                        help="result folder / result.npz, or 'init'")
-    parser.add_argument("--gt", nargs="+", required=True, metavar="SEQ",
-                        help="sequence folder(s) with ground truth")
-    parser.add_argument("--out", default=None,
-                        help="JSON report path (default: metrics.json beside the first RESULT, "
-                             "or in the first sequence for 'init')")
-    parser.add_argument("--icp-starts", type=int, default=8,
-                        help="random ICP restarts besides the 24 cube rotations (default 8)")
+    parser.add_argument(
+        "results", nargs="+", metavar="RESULT", help="result folder / result.npz, or 'init'"
+    )
+    parser.add_argument(
+        "--gt", nargs="+", required=True, metavar="SEQ", help="sequence folder(s) with ground truth"
+    )
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="JSON report path (default: metrics.json beside the first RESULT, "
+        "or in the first sequence for 'init')",
+    )
+    parser.add_argument(
+        "--icp-starts",
+        type=int,
+        default=8,
+        help="random ICP restarts besides the 24 cube rotations (default 8)",
+    )
     parser.set_defaults(func=run)
 
 

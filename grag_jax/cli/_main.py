@@ -17,7 +17,15 @@ from .. import __version__
 
 #: Subcommand modules, in the order ``--help`` lists them.
 _SUBCOMMANDS: tuple[str, ...] = (
-    "_demo", "_validate", "_info", "_track", "_sog", "_synth", "_eval", "_import", "_hand",
+    "_demo",
+    "_validate",
+    "_info",
+    "_track",
+    "_sog",
+    "_synth",
+    "_eval",
+    "_import",
+    "_hand",
 )
 
 

@@ -31,10 +31,12 @@ def register(subparsers) -> None:
         help="with --sequence, project under the ground-truth pose instead of the initial one",
     )
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--width", type=int, default=640,
-                   help="picture width in pixels for --asset (default 640)")
-    p.add_argument("--height", type=int, default=480,
-                   help="picture height in pixels for --asset (default 480)")
+    p.add_argument(
+        "--width", type=int, default=640, help="picture width in pixels for --asset (default 640)"
+    )
+    p.add_argument(
+        "--height", type=int, default=480, help="picture height in pixels for --asset (default 480)"
+    )
     p.add_argument("--num-gaussians", type=int, default=2000, help="object SoG size")
     p.add_argument("--gamma", type=float, default=1.75, help="object SoG radius factor")
     p.add_argument("--max-gaussians", type=int, default=1024, help="image SoG capacity")
@@ -118,9 +120,7 @@ def run(args: argparse.Namespace) -> int:
         frame = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         mask = m > 0
     leaves = quadtree_leaves(frame, mask)
-    image_sog, n = build_image_sog(
-        frame, mask, max_gaussians=max(args.max_gaussians, len(leaves))
-    )
+    image_sog, n = build_image_sog(frame, mask, max_gaussians=max(args.max_gaussians, len(leaves)))
     panel = image_sog_panel(frame, leaves, image_sog)
     path = args.out / "image_sog.png"
     cv2.imwrite(str(path), cv2.cvtColor(panel, cv2.COLOR_RGB2BGR))
@@ -156,8 +156,15 @@ def _run_sequence(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     h, w = frame.shape[:2]
     rgb, alpha = render_object_sog(
-        sog, batch.K[0], batch.R_wc[0], batch.t_wc[0], state.object_R[args.frame],
-        state.object_t[args.frame], state.object_scale, height=h, width=w,
+        sog,
+        batch.K[0],
+        batch.R_wc[0],
+        batch.t_wc[0],
+        state.object_R[args.frame],
+        state.object_t[args.frame],
+        state.object_scale,
+        height=h,
+        width=w,
     )
     over = frame / 255.0 * (1 - 0.7 * alpha[..., None]) + 0.7 * alpha[..., None] * rgb
     alone = rgb * alpha[..., None] + 0.12 * (1 - alpha[..., None])

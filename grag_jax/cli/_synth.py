@@ -16,24 +16,43 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "See docs/SYNTH.md."
         ),
     )
-    parser.add_argument("--object", default="printed_box",
-                        help="procedural name (printed_box, bottle, mug), YCB id "
-                             "(e.g. 006_mustard_bottle, from ../shared/assets/ycb) or a textured "
-                             "mesh file (default: printed_box)")
+    parser.add_argument(
+        "--object",
+        default="printed_box",
+        help="procedural name (printed_box, bottle, mug), YCB id "
+        "(e.g. 006_mustard_bottle, from ../shared/assets/ycb) or a textured "
+        "mesh file (default: printed_box)",
+    )
     parser.add_argument("--frames", type=int, default=40, help="number of frames (default 40)")
     parser.add_argument("--out", required=True, help="output sequence folder")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--width", type=int, default=640, help="image width (default 640)")
     parser.add_argument("--height", type=int, default=480, help="image height (default 480)")
     parser.add_argument("--fps", type=float, default=10.0, help="frame rate (default 10)")
-    parser.add_argument("--camera", choices=("static", "orbit", "handheld"), default="static",
-                        help="camera motion (default static)")
-    parser.add_argument("--occlusion", choices=("light", "heavy"), default="light",
-                        help="light: grasp from the side; heavy: hand between camera and object")
-    parser.add_argument("--noise", choices=("none", "light", "medium", "heavy"),
-                        default="medium", help="Stage 1-2 error level (default medium)")
-    parser.add_argument("--hand", choices=("right", "left"), default="right",
-                        help="which hand grasps the object (default right)")
+    parser.add_argument(
+        "--camera",
+        choices=("static", "orbit", "handheld"),
+        default="static",
+        help="camera motion (default static)",
+    )
+    parser.add_argument(
+        "--occlusion",
+        choices=("light", "heavy"),
+        default="light",
+        help="light: grasp from the side; heavy: hand between camera and object",
+    )
+    parser.add_argument(
+        "--noise",
+        choices=("none", "light", "medium", "heavy"),
+        default="medium",
+        help="Stage 1-2 error level (default medium)",
+    )
+    parser.add_argument(
+        "--hand",
+        choices=("right", "left"),
+        default="right",
+        help="which hand grasps the object (default right)",
+    )
     parser.add_argument("--montage", metavar="PNG", help="also write a montage image here")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing folder")
     parser.add_argument("--quiet", action="store_true", help="no per-frame progress")
@@ -47,15 +66,24 @@ def run(args: argparse.Namespace) -> int:
     from ..synth import SynthConfig, generate_sequence, sequence_montage
 
     cfg = SynthConfig(
-        object=args.object, num_frames=args.frames, width=args.width, height=args.height,
-        fps=args.fps, seed=args.seed, camera=args.camera, occlusion=args.occlusion,
-        noise=args.noise, hand_side=args.hand,
+        object=args.object,
+        num_frames=args.frames,
+        width=args.width,
+        height=args.height,
+        fps=args.fps,
+        seed=args.seed,
+        camera=args.camera,
+        occlusion=args.occlusion,
+        noise=args.noise,
+        hand_side=args.hand,
     )
     t0 = time.perf_counter()
     out = generate_sequence(cfg, args.out, overwrite=args.overwrite, progress=not args.quiet)
     problems = validate_sequence(out)
-    print(f"{out}: {cfg.num_frames} frames in {time.perf_counter() - t0:.1f} s, "
-          f"{'valid' if not problems else f'{len(problems)} format problem(s)'}")
+    print(
+        f"{out}: {cfg.num_frames} frames in {time.perf_counter() - t0:.1f} s, "
+        f"{'valid' if not problems else f'{len(problems)} format problem(s)'}"
+    )
     for p in problems:
         print(f"  {p}")
     if args.montage:

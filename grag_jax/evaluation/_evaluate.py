@@ -58,8 +58,9 @@ def _nanmean(x) -> float:
 
 
 def _to_camera(R_wc, t_wc, X):
-    return np.einsum("tij,t...j->t...i", R_wc, X) + t_wc.reshape((len(t_wc),) + (1,) * (
-        X.ndim - 2) + (3,))
+    return np.einsum("tij,t...j->t...i", R_wc, X) + t_wc.reshape(
+        (len(t_wc),) + (1,) * (X.ndim - 2) + (3,)
+    )
 
 
 def evaluate_sequence(
@@ -107,8 +108,9 @@ def evaluate_sequence(
     summary["mpjpe_mm"] = _nanmean(mp)
     per_frame["mpjpe_mm"] = mp.tolist()
 
-    cd = M.object_chamfer_after_icp(pr_pts[0], gt_obj[0], seed=seed,
-                                    num_random_starts=icp_random_starts)
+    cd = M.object_chamfer_after_icp(
+        pr_pts[0], gt_obj[0], seed=seed, num_random_starts=icp_random_starts
+    )
     summary.update(cd_sq_cm2=cd.cd_sq_cm2, cd_cm=cd.cd_cm, f5_pct=cd.f5, f10_pct=cd.f10)
 
     rng = np.random.default_rng(seed)
@@ -141,8 +143,7 @@ def evaluate_sequence(
     if pr_hv is None:
         model = hand_model_for(reader.meta)
         if model is not None:
-            v, _ = posed_hand(model, result.hand_betas, result.hand_pose,
-                              result.hand_global_orient)
+            v, _ = posed_hand(model, result.hand_betas, result.hand_pose, result.hand_global_orient)
             pr_hv = result.hand_scale * v + result.hand_transl[:, None]
     if gt_hv is not None and pr_hv is not None and pr_hv.shape == gt_hv.shape:
         gt_hv = np.asarray(gt_hv, np.float64)
@@ -151,8 +152,9 @@ def evaluate_sequence(
         acc_h = M.acceleration_error_ms2(pr_rel, gt_rel, fps)
         _, idx, contact = M.gt_hand_object_contacts(gt_hv, gt_obj)
         cdev = M.contact_deviation_mm(pr_hv, pr_obj_corr, idx, contact)
-        mdev = M.motion_deviation_mm(pr_hv, pr_obj_corr, idx, contact, x_gt,
-                                     min_frames=mdev_min_frames)
+        mdev = M.motion_deviation_mm(
+            pr_hv, pr_obj_corr, idx, contact, x_gt, min_frames=mdev_min_frames
+        )
         summary["acc_h_ms2"] = _nanmean(acc_h)
         summary["cdev_mm"] = _nanmean(cdev)
         summary["mdev_mm"] = _nanmean(mdev)
@@ -168,8 +170,12 @@ def evaluate_sequence(
     per_frame["rot_err_deg"] = rot.tolist()
     per_frame["trans_err_mm"] = tr.tolist()
     summary["success"] = float(M.is_success(cdh_sq))
-    return {"sequence": str(reader.root), "num_frames": n, "summary": summary,
-            "per_frame": per_frame}
+    return {
+        "sequence": str(reader.root),
+        "num_frames": n,
+        "summary": summary,
+        "per_frame": per_frame,
+    }
 
 
 def summarise(reports: list[dict]) -> dict:
@@ -210,8 +216,11 @@ def write_report(path: str | Path, reports: list[dict], names: list[str]) -> str
     if len(reports) > 1:
         rows["mean (successful)"] = summarise(reports)
     table = format_table(rows)
-    data = {"sequences": dict(zip(names, reports, strict=True)),
-            "mean": summarise(reports), "table": table}
+    data = {
+        "sequences": dict(zip(names, reports, strict=True)),
+        "mean": summarise(reports),
+        "table": table,
+    }
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=2, default=float, allow_nan=True) + "\n")

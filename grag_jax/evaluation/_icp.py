@@ -145,8 +145,9 @@ def icp_similarity(
     extent = float(np.max(np.linalg.norm(tgt, axis=1)))
     start_thr = max(2.0 * extent, threshold)
     # Shrinking threshold, then a few iterations at the final one to converge.
-    thresholds = np.concatenate([np.geomspace(start_thr, threshold, iterations),
-                                 np.full(10, threshold)])
+    thresholds = np.concatenate(
+        [np.geomspace(start_thr, threshold, iterations), np.full(10, threshold)]
+    )
     starts = np.concatenate([cube_rotations(), _random_rotations(num_random_starts, rng)])
     # The centred inputs themselves are a candidate (HOLD also keeps its identity-start result),
     # so identical shapes score exactly zero.

@@ -7,8 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TrackResult", "load_result", "save_result", "result_from_initialisation",
-           "RESULT_FILE", "RESULT_KEYS"]
+__all__ = [
+    "TrackResult",
+    "load_result",
+    "save_result",
+    "result_from_initialisation",
+    "RESULT_FILE",
+    "RESULT_KEYS",
+]
 
 RESULT_FILE = "result.npz"
 #: Required keys of result.npz and their per-frame shapes (None: one value per sequence).
@@ -58,10 +64,15 @@ class TrackResult:
         if state.joints3d is None:
             raise ValueError("TrackResult.from_state: the state has no joints3d")
         return cls(
-            object_R=state.object_R, object_t=state.object_t, object_scale=state.object_scale,
-            hand_pose=state.hand_pose, hand_global_orient=state.hand_global_orient,
-            hand_transl=state.hand_transl, hand_betas=state.hand_betas,
-            hand_scale=state.hand_scale, joints3d=state.joints3d,
+            object_R=state.object_R,
+            object_t=state.object_t,
+            object_scale=state.object_scale,
+            hand_pose=state.hand_pose,
+            hand_global_orient=state.hand_global_orient,
+            hand_transl=state.hand_transl,
+            hand_betas=state.hand_betas,
+            hand_scale=state.hand_scale,
+            joints3d=state.joints3d,
         )
 
 

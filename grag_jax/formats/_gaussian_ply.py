@@ -120,9 +120,7 @@ def _parse_header(path: Path, data: bytes):
             elements.append({"name": parts[1], "count": int(parts[2]), "props": []})
         elif parts[0] == "property":
             if not elements:
-                raise GaussianPlyError(
-                    f"{path}: header line {lineno}: property before any element"
-                )
+                raise GaussianPlyError(f"{path}: header line {lineno}: property before any element")
             if len(parts) >= 2 and parts[1] == "list":
                 if len(parts) != 5:
                     raise GaussianPlyError(

@@ -11,10 +11,18 @@ def transform_points(
     translation: Float[ArrayLike, "*batch 3"],
     points: Float[ArrayLike, "*batch n 3"],
 ) -> Float[Array, "*batch n 3"]:
-    """``x -> R x + t`` for every point (points on the second-to-last axis)."""
-    rotation = jnp.asarray(rotation)
+    """``x -> R x + t`` for every point (points on the second-to-last axis).
+
+    Written as three broadcast multiply-adds rather than a ``[n, 3] x [3, 3]`` product:
+    XLA's CPU backend hands such thin products to a matrix library whose call overhead
+    exceeds the arithmetic, while the elementwise form fuses with its neighbours.
+    """
+    rt = jnp.swapaxes(jnp.asarray(rotation), -1, -2)[..., None, :, :]  # rows of R^T
     points = jnp.asarray(points)
-    return points @ jnp.swapaxes(rotation, -1, -2) + jnp.asarray(translation)[..., None, :]
+    out = jnp.asarray(translation)[..., None, :]
+    for j in range(3):
+        out = out + points[..., j : j + 1] * rt[..., j, :]
+    return out
 
 
 def compose_rigid(

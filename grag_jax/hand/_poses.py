@@ -27,9 +27,11 @@ def flexion_axes(model: HandModel) -> np.ndarray:
         chain = list(finger)
         for k, j in enumerate(chain):
             child = chain[k + 1] if k + 1 < len(chain) else None
-            bone = joints[child] - joints[j] if child is not None else joints[j] - joints[
-                MANO_PARENTS[j]
-            ]
+            bone = (
+                joints[child] - joints[j]
+                if child is not None
+                else joints[j] - joints[MANO_PARENTS[j]]
+            )
             bone /= np.linalg.norm(bone)
             axis = np.cross(bone, palmar)
             axes[j] = axis / np.linalg.norm(axis)
@@ -83,9 +85,7 @@ def preset_pose(model: HandModel, name: str) -> Float[Array, "45"]:
     if name == "open":
         return jnp.zeros(NUM_POSE)
     if name == "fist":
-        angles = np.deg2rad(
-            [[25, 40, 45], [80, 95, 60], [85, 95, 60], [85, 95, 60], [85, 90, 60]]
-        )
+        angles = np.deg2rad([[25, 40, 45], [80, 95, 60], [85, 95, 60], [85, 95, 60], [85, 90, 60]])
         return jnp.asarray(pose_from_flexion(model, angles))
     if name == "pinch":
         return jnp.asarray(_pinch(model))

@@ -15,9 +15,7 @@ import numpy as np
 from ._model import HandModel
 
 
-def look_at(
-    eye: np.ndarray, target: np.ndarray, up: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World-to-camera (R_wc, t_wc), OpenCV convention, of a camera at ``eye`` facing ``target``.
 
     ``up`` is the world direction that appears upwards in the image.
@@ -114,9 +112,7 @@ def render_model_preview(model: HandModel, vertices: np.ndarray, *, size: int = 
     return preview_views(np.asarray(vertices), model.faces, size=size)
 
 
-def render_preset_poses(
-    model: HandModel, out_dir: str | Path, *, size: int = 400
-) -> list[Path]:
+def render_preset_poses(model: HandModel, out_dir: str | Path, *, size: int = 400) -> list[Path]:
     """Render `PRESET_POSES` (open, fist, pinch) to ``hand_<pose>.png`` plus a combined sheet.
 
     Left hands are mirrored into a right hand's view so the same cameras frame them.

@@ -181,9 +181,11 @@ def _build(betas: np.ndarray):
     bounds += [ws[3] - 1.3 * rs[3]]
     # Distal end of the palm (along-axis) as a function of the lateral coordinate.
     end_w = [bounds[0]] + ws + [bounds[-1]]
-    end_a = [ll(_FINGERS[0].mcp[0]) - 0.006 * size] + [
-        ll(f.mcp[0]) + 0.004 * size for f in _FINGERS
-    ] + [ll(_FINGERS[3].mcp[0]) - 0.004 * size]
+    end_a = (
+        [ll(_FINGERS[0].mcp[0]) - 0.006 * size]
+        + [ll(f.mcp[0]) + 0.004 * size for f in _FINGERS]
+        + [ll(_FINGERS[3].mcp[0]) - 0.004 * size]
+    )
     order = np.argsort(end_w)
     a_end = lambda w: float(np.interp(w, np.asarray(end_w)[order], np.asarray(end_a)[order]))
 

@@ -61,14 +61,27 @@ def segment_distance(
     start: Float[ArrayLike, "*batch 3"],
     end: Float[ArrayLike, "*batch 3"],
 ) -> Float[Array, "*batch"]:
-    """Euclidean distance from points to segments (broadcasting), finite for zero length."""
+    """Euclidean distance from points to segments (broadcasting), finite for zero length.
+
+    Written per coordinate: with ``points [P, 1, 3]`` against ``start, end [1, C, 3]`` every
+    intermediate is a plain ``[P, C]`` array (and the segment quantities ``[1, C]``), which
+    XLA's CPU backend runs several times faster than ``[P, C, 3]`` arrays reduced over their
+    minor axis.
+    """
     points, start, end = jnp.asarray(points), jnp.asarray(start), jnp.asarray(end)
-    ab = end - start
-    denom = jnp.sum(ab * ab, axis=-1)
+    p = [points[..., i] for i in range(3)]
+    a = [start[..., i] for i in range(3)]
+    ab = [end[..., i] - a[i] for i in range(3)]
+    denom = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2]
     ok = denom > jnp.finfo(denom.dtype).eps ** 2
-    t = jnp.sum((points - start) * ab, axis=-1) / jnp.where(ok, denom, 1.0)
-    t = jnp.where(ok, jnp.clip(t, 0.0, 1.0), 0.0)
-    return _safe_norm(points - (start + t[..., None] * ab))
+    inv = jnp.where(ok, 1.0 / jnp.where(ok, denom, 1.0), 0.0)
+    rel = [p[i] - a[i] for i in range(3)]
+    t = jnp.clip((rel[0] * ab[0] + rel[1] * ab[1] + rel[2] * ab[2]) * inv, 0.0, 1.0)
+    off = [rel[i] - t * ab[i] for i in range(3)]
+    sq = off[0] * off[0] + off[1] * off[1] + off[2] * off[2]
+    tiny = jnp.finfo(sq.dtype).eps ** 2
+    has = sq > tiny
+    return jnp.where(has, jnp.sqrt(jnp.where(has, sq, 1.0)), 0.0)
 
 
 def _capsules_single(model: HandModel, vertices: Array, joints: Array) -> Capsules:
@@ -81,14 +94,16 @@ def _capsules_single(model: HandModel, vertices: Array, joints: Array) -> Capsul
     knuckles = end[palm]
     middle = joints[9]
     start = start.at[palm].set(joints[0] + _PALM_BASE_SPREAD * (knuckles - middle))
-    weights = model.weights.astype(vertices.dtype)[:, idx[:, 2]]  # [V, C]
-    dist = segment_distance(vertices[:, None, :], start[None], end[None])  # [V, C]
+    # Capsules along the major axis, vertices along the minor one: [C, V] arrays vectorise
+    # over the vertices.
+    weights = model.weights.astype(vertices.dtype).T[idx[:, 2]]  # [C, V]
+    dist = segment_distance(vertices[None], start[:, None], end[:, None])  # [C, V]
     # Wrist-skinned vertices belong to the nearest of the four palm capsules only.
-    nearest = jnp.argmin(jax.lax.stop_gradient(dist[:, palm]), axis=1)
-    palm_mask = jax.nn.one_hot(nearest, len(palm), dtype=vertices.dtype)
-    weights = weights.at[:, palm].multiply(palm_mask)
+    nearest = jnp.argmin(jax.lax.stop_gradient(dist[palm]), axis=0)
+    palm_mask = jax.nn.one_hot(nearest, len(palm), dtype=vertices.dtype, axis=0)
+    weights = weights.at[palm].multiply(palm_mask)
     w2 = weights * weights
-    radius = jnp.sum(w2 * dist, axis=0) / (jnp.sum(w2, axis=0) + 1e-12)
+    radius = jnp.sum(w2 * dist, axis=1) / (jnp.sum(w2, axis=1) + 1e-12)
     # A fingertip capsule ends one radius short of the fingertip vertex (the skin surface).
     direction = end - start
     length = _safe_norm(direction)
@@ -107,12 +122,13 @@ def hand_capsules(model: HandModel, output: HandOutput) -> Capsules:
 
 
 def _sdf_flat(capsules: Capsules, points: Array, smoothness: float) -> Array:
-    d = segment_distance(points[:, None, :], capsules.start[None], capsules.end[None])
-    d = d - capsules.radius[None]
+    # [C, P]: the capsules along the major axis, so the points vectorise.
+    d = segment_distance(points[None], capsules.start[:, None], capsules.end[:, None])
+    d = d - capsules.radius[:, None]
     k = smoothness
     if k <= 0:
-        return jnp.min(d, axis=-1)
-    return -k * jax.nn.logsumexp(-d / k, axis=-1)
+        return jnp.min(d, axis=0)
+    return -k * jax.nn.logsumexp(-d / k, axis=0)
 
 
 def hand_sdf(

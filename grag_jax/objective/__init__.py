@@ -13,7 +13,8 @@ from ._data import (
     preprocess_window,
     signed_distance_transform,
 )
-from ._depth import depth_frame_loss, masked_median, rendered_median_depth
+from ._depth import depth_frame_loss, masked_median, order_statistics, rendered_median_depth
+from ._frames import FRAME_LOOPS, map_frames
 from ._joints import joints2d_frame_loss
 from ._neighbours import build_neighbour_table, lookup_neighbours
 from ._object_shape import ObjectShape, build_object_shape, object_sdf
@@ -33,7 +34,12 @@ from ._overlap import (
 from ._sampling import in_image, pixel_lookup, sample_bilinear
 from ._silhouette import boundary_mean_abs, object_contour
 from ._smoothness import smoothness_loss
-from ._sog_term import project_object_gaussians, sog_energy
+from ._sog_term import (
+    image_planes,
+    project_object_gaussians,
+    sog_energy,
+    sog_energy_from_planes,
+)
 from ._variables import (
     WindowVariables,
     freeze_frames,
@@ -44,6 +50,8 @@ from ._variables import (
 )
 
 __all__ = [
+    "FRAME_LOOPS",
+    "map_frames",
     "IMAGE_UNITS",
     "KNN_MODES",
     "SOG_NORMALISATIONS",
@@ -68,6 +76,7 @@ __all__ = [
     "joints2d_frame_loss",
     "lookup_neighbours",
     "masked_median",
+    "order_statistics",
     "near_distance_sq",
     "object_contour",
     "object_points_world",
@@ -85,6 +94,8 @@ __all__ = [
     "signed_distance_transform",
     "smoothness_loss",
     "sog_energy",
+    "sog_energy_from_planes",
+    "image_planes",
     "stage3_objective",
     "stage3_objective_with_terms",
     "window_parameters",

@@ -17,6 +17,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._frames import FRAME_LOOPS
+
 __all__ = ["IMAGE_UNITS", "KNN_MODES", "SOG_NORMALISATIONS", "LossWeights", "ObjectiveConfig"]
 
 #: ``"table"``: per-frame neighbour table on a pixel grid, looked up at every evaluation;
@@ -49,6 +51,10 @@ class ObjectiveConfig:
             joint residual, pixels as written, or normalised image coordinates (divided by
             the image width), in which the paper's weights balance the terms (docs/OBJECTIVE.md).
         contour_grid: cells per side of the occupancy grid that finds the object contour.
+        frame_loop: how the frames of a window are evaluated, see
+            :data:`grag_jax.objective.FRAME_LOOPS` (``"auto"``: one after another on a CPU,
+            where it keeps each frame's working set in cache, batched elsewhere). Changes
+            speed only.
         exact_contact_distance: L_near as the exact nearest-centre distance over all object
             Gaussians (the paper's min over the object surface) instead of phi_O^2 read from
             the object SDF grid (the default: the same distance up to trilinear interpolation,
@@ -69,6 +75,7 @@ class ObjectiveConfig:
     image_units: str = "pixels"
     contour_grid: int = 24
     exact_contact_distance: bool = False
+    frame_loop: str = "auto"
 
     def __post_init__(self):
         if self.knn_mode not in KNN_MODES:
@@ -84,6 +91,10 @@ class ObjectiveConfig:
             raise ValueError(
                 f"ObjectiveConfig.sog_normalisation must be one of "
                 f"{SOG_NORMALISATIONS}, got {self.sog_normalisation!r}"
+            )
+        if self.frame_loop not in FRAME_LOOPS:
+            raise ValueError(
+                f"ObjectiveConfig.frame_loop must be one of {FRAME_LOOPS}, got {self.frame_loop!r}"
             )
         if self.num_neighbours < 1:
             raise ValueError(

@@ -10,31 +10,87 @@ front ones), lie in front of the camera, and, for the object, are not covered by
 mask. When none of them falls into the mask (the pose has drifted off it), all visible
 points are used, so the term still pulls the depth. The median is that of ``jnp.median``
 (mean of the two middle values for an even count); its gradient flows to the middle
-element(s). A pointmap median is only used where the mask had valid depth pixels.
+element(s), found by a bisection on the values' bit patterns rather than a sort. A pointmap
+median is only used where the mask had valid depth pixels.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Bool, Float
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-__all__ = ["depth_frame_loss", "masked_median", "rendered_median_depth"]
+__all__ = ["depth_frame_loss", "masked_median", "order_statistics", "rendered_median_depth"]
+
+
+def _order_key(values: Array) -> Array:
+    """Unsigned integer keys with the order of the floats (IEEE bits, sign folded)."""
+    bits = {4: jnp.uint32, 8: jnp.uint64}[values.dtype.itemsize]
+    u = jax.lax.bitcast_convert_type(values, bits)
+    sign = bits(1) << (8 * values.dtype.itemsize - 1)
+    return jnp.where((u & sign) != 0, ~u, u | sign)
+
+
+def order_statistics(
+    values: Float[ArrayLike, " N"],
+    ranks: Int[ArrayLike, " R"],
+    mask: Bool[ArrayLike, " N"] | None = None,
+) -> Int[Array, " R"]:
+    """Indices of the elements of rank ``ranks`` (0 = smallest) among ``values[mask]``.
+
+    A radix search over order-preserving integer keys of the floats: the r-th smallest key is
+    the least K with ``#{keys <= K} > r``, found four bits at a time (15 comparison-and-count
+    thresholds per pass, all ranks at once), so it costs a few vectorised passes over the
+    array where a sort costs a comparator call per pair (about ten times slower for 2000
+    values on CPU). Ties return the first index, as
+    a stable sort does. Unselected entries rank after every selected one; ``ranks`` must lie
+    in ``[0, len(values))``. No gradient: the result is a discrete choice.
+    """
+    values = jax.lax.stop_gradient(jnp.asarray(values))
+    mask = jnp.ones(values.shape, bool) if mask is None else jnp.asarray(mask, bool)
+    return _select_ranks(values, jnp.asarray(ranks), mask)
+
+
+#: Bits of the key resolved per pass: 15 thresholds at once, 8 passes for 32-bit floats.
+_DIGIT_BITS = 4
+
+
+@jax.jit  # one small program, also when called eagerly (the passes are unrolled)
+def _select_ranks(values: Array, ranks: Array, mask: Array) -> Array:
+    keys = _order_key(values)
+    dtype = keys.dtype
+    largest = np.array(np.iinfo(dtype).max, dtype)
+    keys = jnp.where(mask, keys, largest)
+    radix = 1 << _DIGIT_BITS
+    lo = jnp.zeros(ranks.shape, dtype)
+    for shift in range(8 * dtype.itemsize - _DIGIT_BITS, -1, -_DIGIT_BITS):
+        # The answer lies in [lo, lo + radix * width); find its digit at this shift: the
+        # number of thresholds lo + d * width - 1 (d = 1 .. radix - 1) with at most `rank`
+        # keys at or below them.
+        width = np.array(1 << shift, dtype)
+        steps = jnp.arange(1, radix, dtype=dtype) * width
+        thresholds = lo[:, None] + (steps - np.array(1, dtype))[None, :]  # [R, radix - 1]
+        below = jnp.sum(keys[None, None, :] <= thresholds[..., None], axis=-1)
+        digit = jnp.sum(below <= ranks[:, None], axis=-1).astype(dtype)
+        lo = lo + digit * width
+    return jnp.argmax(keys[None, :] == lo[:, None], axis=1)
 
 
 def masked_median(values: Float[ArrayLike, " N"], mask: Bool[ArrayLike, " N"]):
-    """``(median of values[mask], count > 0)``; the median is 0 for an empty selection."""
+    """``(median of values[mask], count > 0)``; the median is 0 for an empty selection.
+
+    The two middle elements are found without gradient (:func:`order_statistics`) and then
+    read from ``values``, so the gradient flows to them exactly as through a sort.
+    """
     values = jnp.asarray(values)
     mask = jnp.asarray(mask, bool)
     n = values.shape[0]
     count = jnp.sum(mask)
-    # Unselected entries sort last; a large finite stand-in keeps every product finite.
-    big = jnp.asarray(jnp.finfo(values.dtype).max / 4, values.dtype)
-    ordered = jnp.sort(jnp.where(mask, values, big))
-    lo = jnp.clip((count - 1) // 2, 0, n - 1)
-    hi = jnp.clip(count // 2, 0, n - 1)
-    med = 0.5 * (ordered[lo] + ordered[hi])
+    ranks = jnp.stack([jnp.clip((count - 1) // 2, 0, n - 1), jnp.clip(count // 2, 0, n - 1)])
+    middle = values[order_statistics(values, ranks, mask)]
     has = count > 0
-    return jnp.where(has, med, 0.0), has
+    return jnp.where(has, 0.5 * (middle[0] + middle[1]), 0.0), has
 
 
 def rendered_median_depth(

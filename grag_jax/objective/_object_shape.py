@@ -116,22 +116,33 @@ def build_object_shape(
 def object_sdf(
     shape: ObjectShape, points_local: Float[ArrayLike, "*batch 3"]
 ) -> Float[Array, "*batch"]:
-    """Trilinear signed distance at object-local points (metres, positive outside)."""
+    """Trilinear signed distance at object-local points (metres, positive outside).
+
+    Per coordinate plane and with one flat-index gather per cell corner (the layout XLA's
+    CPU backend runs fastest; see ``grag_jax.hand.segment_distance``).
+    """
     sdf = shape.sdf
-    dims = jnp.asarray(sdf.shape)
-    p = (jnp.asarray(points_local) - shape.origin) / shape.voxel
-    upper = (dims - 1).astype(p.dtype)
-    pc = jnp.clip(p, 0.0, upper)
-    outside = jnp.sum((p - pc) ** 2, axis=-1)
+    dims = sdf.shape
+    points_local = jnp.asarray(points_local)
+    cells, fracs, outside = [], [], 0.0
+    for axis in range(3):
+        p = (points_local[..., axis] - shape.origin[axis]) / shape.voxel
+        pc = jnp.clip(p, 0.0, dims[axis] - 1.0)
+        outside = outside + (p - pc) ** 2
+        i0 = jnp.clip(jnp.floor(pc), 0, dims[axis] - 2).astype(jnp.int32)
+        cells.append(i0)
+        fracs.append(pc - i0)
     # sqrt(0) has an infinite derivative; the safe branch keeps the gradient finite inside.
     has_out = outside > 0
     out_dist = jnp.where(has_out, jnp.sqrt(jnp.where(has_out, outside, 1.0)), 0.0) * shape.voxel
-    i0 = jnp.clip(jnp.floor(pc), 0, dims - 2).astype(jnp.int32)
-    f = pc - i0
+    flat = sdf.reshape(-1)
+    base = (cells[0] * dims[1] + cells[1]) * dims[2] + cells[2]
     value = 0.0
     for corner in range(8):
-        bits = jnp.array([(corner >> 2) & 1, (corner >> 1) & 1, corner & 1])
-        idx = i0 + bits
-        w = jnp.prod(jnp.where(bits == 1, f, 1.0 - f), axis=-1)
-        value = value + w * sdf[idx[..., 0], idx[..., 1], idx[..., 2]]
+        bits = ((corner >> 2) & 1, (corner >> 1) & 1, corner & 1)
+        w = 1.0
+        for axis in range(3):
+            w = w * (fracs[axis] if bits[axis] else 1.0 - fracs[axis])
+        step = (bits[0] * dims[1] + bits[1]) * dims[2] + bits[2]
+        value = value + w * flat[base + step]
     return value + out_dist

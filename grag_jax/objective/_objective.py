@@ -15,6 +15,7 @@ use; both arguments may carry a leading window axis under ``jax.vmap``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import equinox as eqx
 import jax
@@ -28,12 +29,18 @@ from ._config import LossWeights, ObjectiveConfig
 from ._contact import near_distance_sq, object_sdf_world, penetration
 from ._data import WindowData
 from ._depth import depth_frame_loss, rendered_median_depth
+from ._frames import map_frames, resolve_frame_loop
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
 from ._silhouette import boundary_mean_abs, object_contour
 from ._smoothness import smoothness_loss
-from ._sog_term import project_object_gaussians, sog_energy
+from ._sog_term import (
+    image_planes,
+    project_object_gaussians,
+    sog_energy_from_planes,
+    sog_neighbours,
+)
 from ._variables import (
     WindowVariables,
     freeze_frames,
@@ -73,10 +80,11 @@ def _vertex_normals(vertices: Array, faces) -> Array:
     return n
 
 
-def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights, frame):
-    """Unweighted per-frame values of the data terms (a dict of scalars)."""
-    d, rot, trans, scale, pts, verts, joints = frame
-    sog, shape, hand = args.object_sog, args.object_shape, args.hand
+def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[str, Array]:
+    """Unweighted values of one frame's data terms (a dict of scalars)."""
+    rot, trans, scale, pts, verts, joints = variables
+    d, planes, neighbours = frame_data
+    sog, shape, hand, weights = shared
     height, width = d.object_sdt.shape
     need_object_view = cfg.use_sog or cfg.use_silhouette or cfg.use_depth
     need_hand_view = cfg.use_silhouette or cfg.use_depth
@@ -98,21 +106,18 @@ def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights
         insideh = in_image(uvh, height, width)
         obj_occ = insideh & (pixel_lookup(d.object_sdt, uvh) < 0)
     if cfg.use_sog:
-        img = d.image_sog
-        energy, e_self = sog_energy(
+        energy, e_self = sog_energy_from_planes(
             uv,
             footprint,
             gate,
             sog.colors,
-            img.means,
-            img.sigmas,
-            img.colors,
-            img.valid,
+            planes,
             weights.sigma_color,
             neighbour_table=d.neighbour_table if cfg.knn_mode == "table" else None,
             neighbour_cell=d.neighbour_cell,
             num_neighbours=cfg.num_neighbours,
             anisotropic=cfg.anisotropic,
+            neighbours=neighbours,
         )
         if cfg.sog_normalisation == "self":
             energy = jnp.where(e_self > 0, energy / jnp.maximum(e_self, 1e-12), 0.0)
@@ -173,12 +178,54 @@ def _frame_terms(cfg: ObjectiveConfig, args: ObjectiveArgs, weights: LossWeights
     return out
 
 
+#: Weight of each data term in the total (the SoG energy is maximised, so it enters negated).
+_TERM_WEIGHTS = {
+    "sog": lambda w: -w.sog,
+    "silhouette": lambda w: w.silhouette,
+    "depth": lambda w: w.depth,
+    "joints2d": lambda w: w.joints2d,
+    "contact": lambda w: w.contact,
+}
+
+
+def _frame_loss(cfg: ObjectiveConfig, variables, frame_data, shared):
+    """One frame's weighted data terms: ``(their sum, the dict)``, 0 for an invalid frame."""
+    weights = shared[3]
+    valid = frame_data[0].valid.astype(variables[3].dtype)
+    weighted = {
+        name: valid * _TERM_WEIGHTS[name](weights) * value
+        for name, value in _frame_terms(cfg, variables, frame_data, shared).items()
+    }
+    return sum(weighted.values(), jnp.zeros((), valid.dtype)), weighted
+
+
+def _window_neighbours(cfg: ObjectiveConfig, d: WindowData, planes, pts, object_colors):
+    """Every frame's SoG neighbour lists and colour distances, before the per-frame pass."""
+
+    def one(xs):
+        frame, frame_planes, frame_pts = xs
+        uv = project_points(frame.intrinsics, frame.rotation_wc, frame.translation_wc, frame_pts)[0]
+        return sog_neighbours(
+            uv, object_colors, frame_planes, frame.neighbour_table, frame.neighbour_cell
+        )
+
+    xs = jax.lax.stop_gradient((d, planes, pts))
+    if resolve_frame_loop(cfg.frame_loop) == "map":
+        return jax.lax.map(one, xs)
+    return jax.vmap(one)(xs)
+
+
 def stage3_objective_with_terms(
     y: WindowVariables, args: ObjectiveArgs
 ) -> tuple[Float[Array, ""], dict[str, Float[Array, ""]]]:
     """Total objective and its weighted terms (``TERM_NAMES``; 0 for switched-off terms).
 
-    ``terms["sog"]`` is ``-lambda_sog sum_t E_t`` (negative: the energy is maximised).
+    ``terms["sog"]`` is ``-lambda_sog sum_t E_t`` (negative: the energy is maximised). The
+    terms are for logging and carry no derivative (like the auxiliary output of
+    ``jax.value_and_grad(..., has_aux=True)``); the derivative of one term is that of the
+    total with the other weights set to 0. The data terms are evaluated frame by frame with
+    their gradient in the same pass (``_frames.map_frames``), the smoothness term over the
+    whole window.
     """
     cfg, d, w = args.config, args.data, args.weights
     y = freeze_frames(y, d.frozen)
@@ -191,26 +238,27 @@ def stage3_objective_with_terms(
         t = d.valid.shape[0]
         verts = jnp.zeros((t, 1, 3), pts.dtype)
         joints = jnp.zeros((t, 21, 3), pts.dtype)
-    per_frame = jax.vmap(lambda fr: _frame_terms(cfg, args, w, fr))(
-        (d, rot, trans, jnp.broadcast_to(scale, d.valid.shape), pts, verts, joints)
+    variables = (rot, trans, jnp.broadcast_to(scale, d.valid.shape), pts, verts, joints)
+    shared = (args.object_sog, args.object_shape, args.hand, w)
+    frame_loss = functools.partial(_frame_loss, cfg)
+    img = d.image_sog
+    planes = image_planes(img.means, img.sigmas, img.colors, img.valid)
+    neighbours = None
+    if cfg.use_sog and cfg.knn_mode == "table":
+        neighbours = _window_neighbours(cfg, d, planes, pts, args.object_sog.colors)
+    per_frame, weighted = map_frames(
+        frame_loss, variables, (d, planes, neighbours), shared, loop=cfg.frame_loop
     )
-    valid = d.valid.astype(pts.dtype)
-    total_of = lambda key: jnp.sum(valid * per_frame[key]) if key in per_frame else None
     zero = jnp.zeros((), pts.dtype)
-    terms = {}
-    terms["sog"] = -w.sog * total_of("sog") if cfg.use_sog else zero
-    terms["silhouette"] = w.silhouette * total_of("silhouette") if cfg.use_silhouette else zero
-    terms["depth"] = w.depth * total_of("depth") if cfg.use_depth else zero
-    terms["joints2d"] = w.joints2d * total_of("joints2d") if cfg.use_joints2d else zero
-    terms["contact"] = w.contact * total_of("contact") if cfg.use_contact else zero
+    terms = {name: jnp.sum(weighted[name]) if name in weighted else zero for name in TERM_NAMES}
     if cfg.use_smoothness:
-        terms["smoothness"] = w.smoothness * smoothness_loss(
+        smooth = w.smoothness * smoothness_loss(
             y.hand_translation, trans, rot, d.valid, w.rotation_smoothness
         )
     else:
-        terms["smoothness"] = zero
-    total = sum(terms[k] for k in TERM_NAMES)
-    return total, terms
+        smooth = zero
+    terms["smoothness"] = jax.lax.stop_gradient(smooth)
+    return jnp.sum(per_frame) + smooth, terms
 
 
 def stage3_objective(y: WindowVariables, args: ObjectiveArgs) -> Float[Array, ""]:

@@ -24,7 +24,13 @@ from ..sog import knn_image_gaussians
 from ._neighbours import lookup_neighbours
 from ._overlap import ewa_footprint, self_overlap
 
-__all__ = ["project_object_gaussians", "sog_energy"]
+__all__ = [
+    "image_planes",
+    "project_object_gaussians",
+    "sog_energy",
+    "sog_energy_from_planes",
+    "sog_neighbours",
+]
 
 
 def project_object_gaussians(
@@ -52,6 +58,26 @@ def project_object_gaussians(
     return uv, footprint, z, in_front
 
 
+def image_planes(
+    image_means: Float[ArrayLike, "*T M 2"],
+    image_sigmas: Float[ArrayLike, "*T M"],
+    image_colors: Float[ArrayLike, "*T M 3"],
+    image_valid: Bool[ArrayLike, "*T M"],
+) -> Float[Array, "*T 6 M"]:
+    """The image SoG as contiguous planes ``(u, v, sigma^2, r, g, b)`` (leading axes kept).
+
+    Invalid (padding) Gaussians get variance 0, so their pair energies and E_ii are exactly 0
+    and no per-pair validity lookup is needed. Building the planes once per window, outside
+    the per-frame loop, matters on XLA's CPU backend: a gather whose operand is computed in
+    the same program gets that computation fused into it and repeated for every gathered
+    element.
+    """
+    means = jnp.asarray(image_means)
+    var = jnp.where(jnp.asarray(image_valid, bool), jnp.asarray(image_sigmas) ** 2, 0.0)
+    stacked = jnp.concatenate([means, var[..., None], jnp.asarray(image_colors)], axis=-1)
+    return jax.lax.stop_gradient(jnp.swapaxes(stacked, -1, -2))
+
+
 def sog_energy(
     uv: Float[ArrayLike, "N 2"],
     footprint: Float[ArrayLike, "N ..."],
@@ -72,45 +98,98 @@ def sog_energy(
 
     With ``neighbour_table`` the neighbour lists come from the table (see ``_neighbours``),
     otherwise from the exact k-NN of the projected centres. ``gate`` is v_j (in front of the
-    camera and, with the visibility gate, not covered by the hand mask).
+    camera and, with the visibility gate, not covered by the hand mask). See
+    :func:`sog_energy_from_planes` for the form the objective uses.
+    """
+    planes = image_planes(image_means, image_sigmas, image_colors, image_valid)
+    return sog_energy_from_planes(
+        uv,
+        footprint,
+        gate,
+        object_colors,
+        planes,
+        sigma_color,
+        neighbour_table=neighbour_table,
+        neighbour_cell=neighbour_cell,
+        num_neighbours=num_neighbours,
+        anisotropic=anisotropic,
+    )
+
+
+def sog_neighbours(
+    uv: Float[ArrayLike, "N 2"],
+    object_colors: Float[ArrayLike, "N 3"],
+    planes: Float[ArrayLike, "6 M"],
+    neighbour_table: Int[ArrayLike, "GY GX k"],
+    neighbour_cell: int,
+) -> tuple[Int[Array, "N k"], Float[Array, "N k"]]:
+    """The neighbour lists of projected object Gaussians and their colour distances.
+
+    Returns ``(idx, |c_i - c_j|^2)``, both without gradient: which image Gaussians are
+    compared is a discrete choice, and the colours are constants. The objective computes
+    them for the whole window before its differentiable per-frame pass, so the colour
+    gathers arrive there as data (see ``sog_energy_from_planes``).
+    """
+    planes = jax.lax.stop_gradient(jnp.asarray(planes))
+    idx = lookup_neighbours(neighbour_table, uv, neighbour_cell)
+    object_colors = jax.lax.stop_gradient(jnp.asarray(object_colors))
+    colour_dist = 0.0
+    for q in range(3):
+        diff = planes[3 + q][idx] - object_colors[:, q : q + 1]
+        colour_dist = colour_dist + diff * diff
+    return idx, colour_dist
+
+
+def sog_energy_from_planes(
+    uv: Float[ArrayLike, "N 2"],
+    footprint: Float[ArrayLike, "N ..."],
+    gate: Bool[ArrayLike, " N"],
+    object_colors: Float[ArrayLike, "N 3"],
+    planes: Float[ArrayLike, "6 M"],
+    sigma_color,
+    *,
+    neighbour_table: Int[ArrayLike, "GY GX k"] | None = None,
+    neighbour_cell: int = 8,
+    num_neighbours: int = 64,
+    anisotropic: bool = False,
+    neighbours: tuple[Int[ArrayLike, "N k"], Float[ArrayLike, "N k"]] | None = None,
+) -> tuple[Float[Array, ""], Float[Array, ""]]:
+    """:func:`sog_energy` on the image SoG given as :func:`image_planes`.
+
+    ``neighbours`` are precomputed :func:`sog_neighbours` (then ``neighbour_table`` is not
+    read). On XLA's CPU backend, colour gathers computed in the same program as the pair
+    energies are fused into the pair loop and run about three times slower than when they
+    arrive as data, which is why the objective precomputes them.
     """
     uv = jnp.asarray(uv)
-    image_valid = jnp.asarray(image_valid, bool)
     gate = jnp.asarray(gate, bool)
-    if neighbour_table is not None:
-        idx = lookup_neighbours(neighbour_table, uv, neighbour_cell)
-        pair_ok = image_valid[idx]
+    # The image data and colours are constants of the optimisation: only uv and the
+    # footprint carry gradients.
+    planes = jax.lax.stop_gradient(jnp.asarray(planes))
+    if neighbours is not None:
+        idx, colour_dist = (jax.lax.stop_gradient(jnp.asarray(a)) for a in neighbours)
+    elif neighbour_table is not None:
+        idx, colour_dist = sog_neighbours(
+            uv, object_colors, planes, neighbour_table, neighbour_cell
+        )
     else:
-        idx, pair_ok = knn_image_gaussians(uv, image_means, image_valid, k=num_neighbours)
-        pair_ok = pair_ok & image_valid[idx]
-    # One gather of a structure-of-arrays block [6, N, k] and plain elementwise arithmetic:
-    # XLA's CPU backend is several times slower on [N, k, 2|3] layouts reduced over the
-    # minor axis than on separate planes. Image data and colours are constants of the
-    # optimisation: only uv and the footprint carry gradients.
-    planes = jax.lax.stop_gradient(
-        jnp.concatenate(
-            [
-                jnp.asarray(image_means).T,
-                (jnp.asarray(image_sigmas) ** 2)[None],
-                jnp.asarray(image_colors).T,
-            ],
-            axis=0,
-        )[:, idx]
-    )
-    object_colors = jax.lax.stop_gradient(jnp.asarray(object_colors))
+        image_means = planes[:2].T
+        idx, found = knn_image_gaussians(uv, image_means, planes[2] > 0, k=num_neighbours)
+        gate = gate[:, None] & found
+        object_colors = jax.lax.stop_gradient(jnp.asarray(object_colors))
+        colour_dist = sum((planes[3 + q][idx] - object_colors[:, q : q + 1]) ** 2 for q in range(3))
+    # One gather per plane: on XLA's CPU backend a gather of [M, 6] rows becomes a gather
+    # plus transposed copies, several times slower than separate scalar gathers.
+    near = tuple(planes[q][idx] for q in range(3))
     sigma_color = jax.lax.stop_gradient(sigma_color)
-    dr = planes[3] - object_colors[:, 0:1]
-    dg = planes[4] - object_colors[:, 1:2]
-    db = planes[5] - object_colors[:, 2:3]
-    colour = (dr * dr + dg * dg + db * db) / (sigma_color * sigma_color)
-    ok = pair_ok & gate[:, None]
-    e_self = jnp.where(image_valid, self_overlap(jnp.asarray(image_sigmas) ** 2), 0.0)
-    e_self = jax.lax.stop_gradient(e_self)
+    colour = colour_dist / (sigma_color * sigma_color)
+    ok = gate if gate.ndim == 2 else gate[:, None]
+    e_self = self_overlap(planes[2])
     if anisotropic:
-        summed = _anisotropic_sums(uv, footprint, planes[:3], colour, ok, idx, e_self.shape[0])
+        summed = _anisotropic_sums(uv, footprint, near, colour, ok, idx, e_self.shape[0])
         energy = jnp.sum(jnp.minimum(summed, e_self))
     else:
-        energy = _isotropic_energy(uv, footprint, planes[:3], colour, ok, idx, e_self)
+        energy = _isotropic_energy(uv, footprint, near, colour, ok, idx, e_self)
     return energy, jnp.sum(e_self)
 
 

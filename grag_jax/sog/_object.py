@@ -121,9 +121,7 @@ def _surface_colors(mesh, samples, face_index) -> np.ndarray:
         if image is None and hasattr(material, "baseColorTexture"):
             image = material.baseColorTexture
         if image is not None and visual.uv is not None and len(visual.uv) == len(mesh.vertices):
-            bary = trimesh.triangles.points_to_barycentric(
-                mesh.triangles[face_index], samples
-            )
+            bary = trimesh.triangles.points_to_barycentric(mesh.triangles[face_index], samples)
             uv = (visual.uv[mesh.faces[face_index]] * bary[:, :, None]).sum(axis=1)
             tex = np.asarray(image.convert("RGB"))
             th, tw = tex.shape[:2]

@@ -110,7 +110,12 @@ def render_object_sog(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Projected object SoG splatted into an (H, W) image: (rgb [H, W, 3], alpha [H, W])."""
     uv, sigma, z, valid = project_object_sog(
-        sog, intrinsics, rotation_wc, translation_wc, object_rotation, object_translation,
+        sog,
+        intrinsics,
+        rotation_wc,
+        translation_wc,
+        object_rotation,
+        object_translation,
         object_scale,
     )
     valid = np.asarray(valid)

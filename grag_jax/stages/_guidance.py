@@ -125,9 +125,7 @@ def sample_sequence(
 
     def frame(prev, inputs):
         x0, cond = inputs
-        x = sample_flow(
-            velocity_fn, x0, cond=cond, x_prev=prev, lambda_temp=lambda_temp, **kwargs
-        )
+        x = sample_flow(velocity_fn, x0, cond=cond, x_prev=prev, lambda_temp=lambda_temp, **kwargs)
         return x, x
 
     _, rest = jax.lax.scan(frame, first, (rest_init, rest_cond))

@@ -37,7 +37,11 @@ from ._raster import Backdrop, RenderMesh, render_scene, vertex_normals
 from ._trajectory import camera_path, phase_schedule
 
 __all__ = [
-    "SynthConfig", "SynthScene", "build_scene", "render_frame", "generate_sequence",
+    "SynthConfig",
+    "SynthScene",
+    "build_scene",
+    "render_frame",
+    "generate_sequence",
     "CONTACT_THRESHOLD",
 ]
 
@@ -225,29 +229,46 @@ def build_scene(config: SynthConfig) -> SynthScene:
     normal = -obj_w / np.linalg.norm(obj_w)
     backdrop = Backdrop(point=obj_w - 0.45 * normal, normal=normal)
     return SynthScene(
-        config=cfg, obj=obj, hand_model=model, K=np.tile(K, (n, 1, 1)), R_wc=R_wc, t_wc=t_wc,
-        object_R=object_R_w, object_t=object_t_w, hand_pose=hand_pose,
-        hand_global_orient=orient, hand_transl=transl, hand_betas=betas, hand_vertices=hv,
-        joints3d=joints, contact=contact, min_distance=min_d, phase=ph.label, backdrop=backdrop,
+        config=cfg,
+        obj=obj,
+        hand_model=model,
+        K=np.tile(K, (n, 1, 1)),
+        R_wc=R_wc,
+        t_wc=t_wc,
+        object_R=object_R_w,
+        object_t=object_t_w,
+        hand_pose=hand_pose,
+        hand_global_orient=orient,
+        hand_transl=transl,
+        hand_betas=betas,
+        hand_vertices=hv,
+        joints3d=joints,
+        contact=contact,
+        min_distance=min_d,
+        phase=ph.label,
+        backdrop=backdrop,
         object_normals=vertex_normals(obj.vertices, obj.faces),
     )
 
 
-def render_frame(scene: SynthScene, i: int, *, width: int | None = None,
-                 height: int | None = None):
+def render_frame(scene: SynthScene, i: int, *, width: int | None = None, height: int | None = None):
     """Render frame ``i`` of a scene (object label 1, hand label 2)."""
     cfg = scene.config
     obj = scene.obj
     verts = obj.vertices @ scene.object_R[i].T + scene.object_t[i]
     normals = scene.object_normals @ scene.object_R[i].T
     meshes = [
-        RenderMesh(verts, obj.faces, OBJECT_LABEL, uv=obj.uv, texture=obj.texture,
-                   normals=normals),
+        RenderMesh(verts, obj.faces, OBJECT_LABEL, uv=obj.uv, texture=obj.texture, normals=normals),
         RenderMesh(scene.hand_vertices[i], scene.hand_model.faces, HAND_LABEL, color=SKIN),
     ]
     return render_scene(
-        meshes, scene.K[i], scene.R_wc[i], scene.t_wc[i], width or cfg.width,
-        height or cfg.height, backdrop=scene.backdrop,
+        meshes,
+        scene.K[i],
+        scene.R_wc[i],
+        scene.t_wc[i],
+        width or cfg.width,
+        height or cfg.height,
+        backdrop=scene.backdrop,
     )
 
 
@@ -255,8 +276,13 @@ def _project(K, R_wc, t_wc, X):
     xc = np.einsum("tij,tkj->tki", R_wc, X) + t_wc[:, None]
     z = xc[..., 2]
     safe = np.where(z > 1e-6, z, 1.0)
-    uv = np.stack([K[:, None, 0, 0] * xc[..., 0] / safe + K[:, None, 0, 2],
-                   K[:, None, 1, 1] * xc[..., 1] / safe + K[:, None, 1, 2]], -1)
+    uv = np.stack(
+        [
+            K[:, None, 0, 0] * xc[..., 0] / safe + K[:, None, 0, 2],
+            K[:, None, 1, 1] * xc[..., 1] / safe + K[:, None, 1, 2],
+        ],
+        -1,
+    )
     return uv, z > 1e-6
 
 
@@ -282,37 +308,61 @@ def generate_sequence(
     )
     cam_fwd = scene.R_wc[:, 2, :]
     pose_i, orient_i, transl_i, betas_i = perturb_hand(
-        rng, level, scene.hand_pose, scene.hand_global_orient, scene.hand_transl,
-        scene.hand_betas, cam_fwd,
+        rng,
+        level,
+        scene.hand_pose,
+        scene.hand_global_orient,
+        scene.hand_transl,
+        scene.hand_betas,
+        cam_fwd,
     )
     init = HandObjectState(
-        object_R=R_i, object_t=t_i, object_scale=s_i, hand_pose=pose_i,
-        hand_global_orient=orient_i, hand_transl=transl_i, hand_betas=betas_i,
+        object_R=R_i,
+        object_t=t_i,
+        object_scale=s_i,
+        hand_pose=pose_i,
+        hand_global_orient=orient_i,
+        hand_transl=transl_i,
+        hand_betas=betas_i,
         hand_scale=float(1.0 + rng.uniform(-0.01, 0.01) * (level.hand_betas_sigma > 0)),
     )
     gt = HandObjectState(
-        object_R=scene.object_R, object_t=scene.object_t, object_scale=1.0,
-        hand_pose=scene.hand_pose, hand_global_orient=scene.hand_global_orient,
-        hand_transl=scene.hand_transl, hand_betas=scene.hand_betas, hand_scale=1.0,
-        joints3d=scene.joints3d, contact=scene.contact,
+        object_R=scene.object_R,
+        object_t=scene.object_t,
+        object_scale=1.0,
+        hand_pose=scene.hand_pose,
+        hand_global_orient=scene.hand_global_orient,
+        hand_transl=scene.hand_transl,
+        hand_betas=scene.hand_betas,
+        hand_scale=1.0,
+        joints3d=scene.joints3d,
+        contact=scene.contact,
     )
     uv, vis = _project(scene.K, scene.R_wc, scene.t_wc, scene.joints3d)
     j2d, conf = perturb_joints2d(rng, level, uv, vis)
     contact_obs = perturb_contact(rng, level, scene.contact)
     depth_scale = 1.0 + level.depth_scale_error * rng.choice([-1.0, 1.0])
 
-    cloud = gaussian_cloud_from_mesh(scene.obj.to_trimesh(), num_gaussians=cfg.num_gaussians,
-                                     seed=cfg.seed)
+    cloud = gaussian_cloud_from_mesh(
+        scene.obj.to_trimesh(), num_gaussians=cfg.num_gaussians, seed=cfg.seed
+    )
     means, colors = perturb_asset(rng, level, np.asarray(cloud.means), np.asarray(cloud.colors))
     asset = GaussianCloud(
-        means=means.astype(np.float32), colors=colors.astype(np.float32),
-        opacities=np.asarray(cloud.opacities), scales=np.asarray(cloud.scales),
+        means=means.astype(np.float32),
+        colors=colors.astype(np.float32),
+        opacities=np.asarray(cloud.opacities),
+        scales=np.asarray(cloud.scales),
         rotations=np.asarray(cloud.rotations),
     )
 
     meta = SequenceMeta(
-        num_frames=n, fps=cfg.fps, width=cfg.width, height=cfg.height, hand_side=cfg.hand_side,
-        hand_model="procedural", gt_object_mesh="gt/object_mesh.obj",
+        num_frames=n,
+        fps=cfg.fps,
+        width=cfg.width,
+        height=cfg.height,
+        hand_side=cfg.hand_side,
+        hand_model="procedural",
+        gt_object_mesh="gt/object_mesh.obj",
         source={
             "generator": "grag_jax.synth",
             "config": cfg.to_json(),
@@ -328,8 +378,7 @@ def generate_sequence(
         for i in range(n):
             r = render_frame(scene, i)
             depth_obs = perturb_depth(rng, level, r.depth, depth_scale)
-            writer.write_frame(i, r.rgb, r.label == OBJECT_LABEL, r.label == HAND_LABEL,
-                               depth_obs)
+            writer.write_frame(i, r.rgb, r.label == OBJECT_LABEL, r.label == HAND_LABEL, depth_obs)
             if progress:
                 print(f"frame {i + 1}/{n}", flush=True)
         writer.write_cameras(scene.K, scene.R_wc, scene.t_wc)
@@ -342,8 +391,10 @@ def generate_sequence(
         # Noise-free observations, for tests and for separating error sources.
         np.savez(
             writer.path / "gt" / "observations.npz",
-            joints2d=uv.astype(np.float32), joints2d_visible=vis,
-            contact_observed=contact_obs, init_flipped=flipped,
+            joints2d=uv.astype(np.float32),
+            joints2d_visible=vis,
+            contact_observed=contact_obs,
+            init_flipped=flipped,
         )
         (writer.path / "gt" / "README.txt").write_text(
             "Ground truth of a grag_jax synthetic sequence; the config is in meta.json "

@@ -25,7 +25,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 __all__ = [
-    "SurfaceSDF", "Grasp", "synthesize_grasp", "hand_frame", "principal_axes", "posed_hand",
+    "SurfaceSDF",
+    "Grasp",
+    "synthesize_grasp",
+    "hand_frame",
+    "principal_axes",
+    "posed_hand",
 ]
 
 _PAD = 32
@@ -35,7 +40,10 @@ _JIT_CACHE: dict = {}
 
 
 def posed_hand(
-    model, betas: np.ndarray, pose: np.ndarray, orient: np.ndarray | None = None,
+    model,
+    betas: np.ndarray,
+    pose: np.ndarray,
+    orient: np.ndarray | None = None,
     transl: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Hand vertices [B, V, 3] and joints [B, 21, 3] for a batch of parameters (numpy, float64).
@@ -62,16 +70,22 @@ def posed_hand(
             )
         )
         _JIT_CACHE["forward"] = fn
-    v, j = fn(model, jnp.asarray(np.asarray(betas, np.float64)), jnp.asarray(pad(pose)),
-              jnp.asarray(pad(orient)), jnp.asarray(pad(transl)))
+    v, j = fn(
+        model,
+        jnp.asarray(np.asarray(betas, np.float64)),
+        jnp.asarray(pad(pose)),
+        jnp.asarray(pad(orient)),
+        jnp.asarray(pad(transl)),
+    )
     return np.asarray(v, np.float64)[:b], np.asarray(j, np.float64)[:b]
 
 
 class SurfaceSDF:
     """Approximate signed distance to a triangle mesh (positive outside), from surface samples."""
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, *, num_samples: int = 40000,
-                 seed: int = 0):
+    def __init__(
+        self, vertices: np.ndarray, faces: np.ndarray, *, num_samples: int = 40000, seed: int = 0
+    ):
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64)
         tri = v[f]
@@ -162,8 +176,10 @@ def _finger_vertex_sets(weights: np.ndarray) -> list[np.ndarray]:
     owner = np.argmax(np.asarray(weights), axis=1)
     # The thumb's metacarpal sits against the palm (and the object); only its two distal
     # segments decide when it has closed.
-    sets = [np.nonzero(np.isin(owner, joints[1:] if k == 0 else joints))[0]
-            for k, joints in enumerate(FINGER_JOINTS)]
+    sets = [
+        np.nonzero(np.isin(owner, joints[1:] if k == 0 else joints))[0]
+        for k, joints in enumerate(FINGER_JOINTS)
+    ]
     return sets
 
 
@@ -247,8 +263,7 @@ def synthesize_grasp(
     # R_oh maps object coordinates to canonical hand coordinates: obj axis k -> hand axis k.
     R_oh = hand_axes.T @ twist_m @ obj_frame
     palm_vertices = np.nonzero(
-        (np.argmax(np.asarray(model.weights), axis=1) == 0)
-        & ((v_flat[0] - palm_c) @ nrm > 0.0)
+        (np.argmax(np.asarray(model.weights), axis=1) == 0) & ((v_flat[0] - palm_c) @ nrm > 0.0)
     )[0]
     opposition = 0.9
     open_angles = np.full((1, 5), 0.25)

@@ -33,8 +33,9 @@ def draw_frame(
         img[m] = (1 - tint) * img[m] + tint * np.asarray(col, np.float32)
     img = img.clip(0, 255).astype(np.uint8)
     for mask, col in ((object_mask, (0, 255, 0)), (hand_mask, (60, 120, 255))):
-        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL,
-                                       cv2.CHAIN_APPROX_NONE)
+        contours, _ = cv2.findContours(
+            mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+        )
         cv2.drawContours(img, contours, -1, col, 1, cv2.LINE_AA)
     if joints2d is not None:
         ok = np.ones(len(joints2d), bool) if conf is None else np.asarray(conf) > 0
@@ -48,8 +49,9 @@ def draw_frame(
             if ok[j]:
                 cv2.circle(img, tuple(pts[j]), scale + 1, (255, 255, 255), -1, cv2.LINE_AA)
     if label:
-        cv2.putText(img, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            img, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
+        )
     return img
 
 
@@ -81,8 +83,14 @@ def sequence_montage(
         fb = reader.frames(int(i), 1)
         uv = gt_uv[i] if gt_uv is not None else fb.joints2d[0]
         conf = None if gt_uv is not None else fb.joints2d_conf[0]
-        tile = draw_frame(fb.rgb[0], fb.object_mask[0], fb.hand_mask[0], uv, conf,
-                          label=f"frame {i}  contact {int(fb.contact[0])}")
+        tile = draw_frame(
+            fb.rgb[0],
+            fb.object_mask[0],
+            fb.hand_mask[0],
+            uv,
+            conf,
+            label=f"frame {i}  contact {int(fb.contact[0])}",
+        )
         h = int(round(tile.shape[0] * tile_width / tile.shape[1]))
         tiles.append(cv2.resize(tile, (tile_width, h), interpolation=cv2.INTER_AREA))
     rows = []

@@ -99,8 +99,14 @@ def _draw_panel(img: np.ndarray, rng: np.random.Generator, palette, text: str) -
         cv2.rectangle(img, (x0, y), (x0 + int(rng.uniform(0.2, 0.4) * w), y + h // 30), c[2], -1)
     scale = max(w, h) / 260.0
     cv2.putText(
-        img, text, (int(0.06 * w), int(0.88 * h)), cv2.FONT_HERSHEY_DUPLEX, scale, c[0],
-        max(1, int(2 * scale)), cv2.LINE_AA,
+        img,
+        text,
+        (int(0.06 * w), int(0.88 * h)),
+        cv2.FONT_HERSHEY_DUPLEX,
+        scale,
+        c[0],
+        max(1, int(2 * scale)),
+        cv2.LINE_AA,
     )
 
 
@@ -111,9 +117,11 @@ def _grid_face(origin, du, dv, n: int, uv0, uv_size) -> tuple[np.ndarray, np.nda
     """A subdivided planar quad origin + a du + b dv, (a, b) in [0, 1]^2, with UVs in a cell."""
     a, b = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1), indexing="xy")
     a, b = a.ravel(), b.ravel()
-    verts = np.asarray(origin)[None] + a[:, None] * np.asarray(du)[None] + b[:, None] * np.asarray(
-        dv
-    )[None]
+    verts = (
+        np.asarray(origin)[None]
+        + a[:, None] * np.asarray(du)[None]
+        + b[:, None] * np.asarray(dv)[None]
+    )
     uv = np.stack([uv0[0] + a * uv_size[0], uv0[1] + b * uv_size[1]], axis=1)
     idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
     q00, q01, q10, q11 = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
@@ -136,9 +144,9 @@ def _lathe(
     zz = np.asarray(height, np.float64)[:, None] * np.ones_like(theta)[None]
     verts = np.stack([rr * np.cos(theta)[None], rr * np.sin(theta)[None], zz], -1).reshape(-1, 3)
     uu = u_range[0] + (u_range[1] - u_range[0]) * theta / (2 * np.pi)
-    uv = np.stack(
-        np.broadcast_arrays(uu[None, :], np.asarray(v_coord)[:, None]), axis=-1
-    ).reshape(-1, 2)
+    uv = np.stack(np.broadcast_arrays(uu[None, :], np.asarray(v_coord)[:, None]), axis=-1).reshape(
+        -1, 2
+    )
     nk = len(radius)
     idx = np.arange(nk * (n_theta + 1)).reshape(nk, n_theta + 1)
     q00, q01, q10, q11 = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
@@ -190,7 +198,12 @@ def make_printed_box(
     cell = texture_size // 3
     tex = np.zeros((2 * cell, 3 * cell, 3), np.uint8)
     side_colors = [
-        (200, 40, 40), (40, 90, 200), (240, 200, 40), (40, 160, 80), (230, 120, 30), (150, 60, 170)
+        (200, 40, 40),
+        (40, 90, 200),
+        (240, 200, 40),
+        (40, 160, 80),
+        (230, 120, 30),
+        (150, 60, 170),
     ]
     words = ["GRAG", "SOG", "JAX", "BOX", "HAND", "TOP"]
     # (origin, du, dv) per side, outward normal = du x dv.
@@ -220,8 +233,13 @@ def make_printed_box(
 
 
 def make_bottle(
-    *, radius: float = 0.033, height: float = 0.2, n_theta: int = 96, texture_size: int = 768,
-    seed: int = 1, spacing: float = 0.004,
+    *,
+    radius: float = 0.033,
+    height: float = 0.2,
+    n_theta: int = 96,
+    texture_size: int = 768,
+    seed: int = 1,
+    spacing: float = 0.004,
 ) -> TexturedMesh:
     """A plastic bottle (body, shoulder, neck, cap) with a printed label on one side.
 
@@ -247,16 +265,26 @@ def make_bottle(
     label = tex[label_top:label_bot].copy()
     label[:] = (40, 160, 60)
     lw = label.shape[1]
-    _draw_panel(label[:, : lw // 2], rng, [(250, 250, 245), (230, 60, 40), (250, 210, 40),
-                                            (200, 40, 140)], "AQUA")
+    _draw_panel(
+        label[:, : lw // 2],
+        rng,
+        [(250, 250, 245), (230, 60, 40), (250, 210, 40), (200, 40, 140)],
+        "AQUA",
+    )
     cv2.rectangle(label, (lw // 2, 0), (lw, label.shape[0] // 5), (250, 210, 40), -1)
     tex[label_top:label_bot] = label
     return TexturedMesh("bottle", v, f, uv, tex)
 
 
 def make_mug(
-    *, radius: float = 0.04, height: float = 0.095, wall: float = 0.005, n_theta: int = 96,
-    texture_size: int = 768, seed: int = 2, spacing: float = 0.004,
+    *,
+    radius: float = 0.04,
+    height: float = 0.095,
+    wall: float = 0.005,
+    n_theta: int = 96,
+    texture_size: int = 768,
+    seed: int = 2,
+    spacing: float = 0.004,
 ) -> TexturedMesh:
     """A ceramic mug with a handle on +x and a picture on the side opposite the handle.
 
@@ -286,8 +314,10 @@ def make_mug(
     ring = np.cos(ang)[None, :, None] * nrm[:, None] + np.sin(ang)[None, :, None] * side[None, None]
     hv = (path[:, None] + tube * ring).reshape(-1, 3)
     huv = np.stack(
-        np.broadcast_arrays(ang[None] / (2 * np.pi), (np.arange(n_path) / (n_path - 1))[:, None]
-                            * 0.2), -1
+        np.broadcast_arrays(
+            ang[None] / (2 * np.pi), (np.arange(n_path) / (n_path - 1))[:, None] * 0.2
+        ),
+        -1,
     ).reshape(-1, 2)
     idx = np.arange(n_path * (n_ring + 1)).reshape(n_path, n_ring + 1)
     q00, q01, q10, q11 = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
@@ -352,16 +382,21 @@ def load_textured_mesh(path: str | Path, *, texture_size: int | None = 1024) -> 
         img = cv2.resize(img, (texture_size, texture_size), interpolation=cv2.INTER_AREA)
     name = path.parent.name if path.stem == "textured" else path.stem
     return TexturedMesh(
-        name, np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
-        np.asarray(uv, np.float64), img,
+        name,
+        np.asarray(mesh.vertices, np.float64),
+        np.asarray(mesh.faces, np.int64),
+        np.asarray(uv, np.float64),
+        img,
     )
 
 
 def load_object(spec: str, *, seed: int = 0) -> TexturedMesh:
     """An object by procedural name, YCB id (e.g. ``006_mustard_bottle``) or mesh file path."""
     if spec in PROCEDURAL_OBJECTS:
-        return PROCEDURAL_OBJECTS[spec](seed=seed) if spec == "printed_box" else (
-            PROCEDURAL_OBJECTS[spec]()
+        return (
+            PROCEDURAL_OBJECTS[spec](seed=seed)
+            if spec == "printed_box"
+            else (PROCEDURAL_OBJECTS[spec]())
         )
     candidate = ycb_root() / spec / "textured.obj"
     if candidate.is_file():

@@ -233,8 +233,10 @@ def render_scene(
     R_wc = np.asarray(R_wc, dtype=np.float64)
     t_wc = np.asarray(t_wc, dtype=np.float64)
     offsets = np.cumsum([0] + [len(m.vertices) for m in meshes])
-    verts_w = np.concatenate([np.asarray(m.vertices, np.float64) for m in meshes]) if meshes else (
-        np.zeros((0, 3))
+    verts_w = (
+        np.concatenate([np.asarray(m.vertices, np.float64) for m in meshes])
+        if meshes
+        else (np.zeros((0, 3)))
     )
     faces = (
         np.concatenate(
@@ -243,9 +245,11 @@ def render_scene(
         if meshes
         else np.zeros((0, 3), np.int64)
     )
-    face_mesh = np.concatenate(
-        [np.full(len(m.faces), i) for i, m in enumerate(meshes)]
-    ) if meshes else np.zeros(0, np.int64)
+    face_mesh = (
+        np.concatenate([np.full(len(m.faces), i) for i, m in enumerate(meshes)])
+        if meshes
+        else np.zeros(0, np.int64)
+    )
 
     xc = verts_w @ R_wc.T + t_wc
     zc = xc[:, 2]

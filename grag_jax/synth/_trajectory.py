@@ -41,8 +41,9 @@ def phase_schedule(
     f = f / f.sum()
     edges = np.concatenate([[0.0], np.cumsum(f)])
     x = (np.arange(num_frames) + 0.5) / max(num_frames, 1)
-    prog = [np.clip((x - a) / (b - a), 0.0, 1.0)
-            for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    prog = [
+        np.clip((x - a) / (b - a), 0.0, 1.0) for a, b in zip(edges[:-1], edges[1:], strict=True)
+    ]
     label = np.clip(np.searchsorted(edges[1:-1], x, side="right"), 0, 3)
     # Reach and release start and end exactly at rest so the first/last frame are static poses.
     t = np.arange(num_frames) / max(num_frames - 1, 1)

@@ -133,7 +133,8 @@ def build_scene(root: Path, *, n: int = 4, seed: int = 0) -> Scene:
     # Dyn-HaMR: two tracks, track 0 left, track 1 right (the one to pick).
     b = 2
     other = dict(
-        trans=rng.normal(size=(n, 3)), root_orient=rng.normal(size=(n, 3)),
+        trans=rng.normal(size=(n, 3)),
+        root_orient=rng.normal(size=(n, 3)),
         pose=rng.normal(size=(n, 45)),
     )
     np.savez(
@@ -152,15 +153,27 @@ def build_scene(root: Path, *, n: int = 4, seed: int = 0) -> Scene:
     _write_sam3d_ply(root / "sam3d_gaussians.ply", pts)
     # A slowly turning object (a few degrees per frame), as a tracked object moves at 10 fps.
     r0 = Rotation.random(random_state=seed + 1)
-    quats = np.stack([(Rotation.from_rotvec([0.05 * i, 0.08 * i, 0.0]) * r0).as_quat(
-        scalar_first=True) for i in range(n)])
+    quats = np.stack(
+        [
+            (Rotation.from_rotvec([0.05 * i, 0.08 * i, 0.0]) * r0).as_quat(scalar_first=True)
+            for i in range(n)
+        ]
+    )
     trans_p3d = np.stack([[-0.03 + 0.01 * i, 0.02, 0.48] for i in range(n)])  # in front
     scale = np.full((n, 3), 1.3)
     np.savez(root / "sam3d_poses.npz", rotation=quats, translation=trans_p3d, scale=scale)
     sam3d = {"rotation": quats, "translation": trans_p3d, "scale": scale}
     return Scene(
-        root=root, n=n, R_wc=R_wc, t_wc=t_wc, A=A, a=a, hand=hand, sam3d=sam3d,
-        object_points=pts, depth_plane=depth_plane,
+        root=root,
+        n=n,
+        R_wc=R_wc,
+        t_wc=t_wc,
+        A=A,
+        a=a,
+        hand=hand,
+        sam3d=sam3d,
+        object_points=pts,
+        depth_plane=depth_plane,
         paths={
             "frames": frames_dir,
             "object_masks": root / "masks" / "object",

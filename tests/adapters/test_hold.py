@@ -46,7 +46,8 @@ def _write_hold(root, seed=0):
     norm_mat = np.diag([8.0, 8.0, 8.0, 1.0])
     norm_mat[:3, 3] = [0.1, 0.2, -0.1]
     rot = Rotation.from_rotvec(np.outer(np.arange(N), [0.05, 0.02, 0.0])) * Rotation.random(
-        random_state=seed)
+        random_state=seed
+    )
     obj_trans = np.stack([[0.0, 0.0, -0.85 - 0.01 * i] for i in range(N)])
     object_poses = np.concatenate([rot.as_rotvec(), obj_trans], axis=1)
     # Hand: HOLD articulation is relative to hands_mean (flat_hand_mean=False).
@@ -60,10 +61,17 @@ def _write_hold(root, seed=0):
         "scene_bounding_sphere": 6.0,
         "max_radius_ratio": 3.0,
         "entities": {
-            "right": {"hand_poses": np.concatenate([orient, hand_rel], 1), "hand_trans": hand_trans,
-                      "mean_shape": betas},
-            "object": {"obj_scale": 0.9, "pts.cano": cano, "norm_mat": norm_mat,
-                       "object_poses": object_poses},
+            "right": {
+                "hand_poses": np.concatenate([orient, hand_rel], 1),
+                "hand_trans": hand_trans,
+                "mean_shape": betas,
+            },
+            "object": {
+                "obj_scale": 0.9,
+                "pts.cano": cano,
+                "norm_mat": norm_mat,
+                "object_poses": object_poses,
+            },
         },
         "normalize_shift": shift,
     }
@@ -75,10 +83,11 @@ def _write_hold(root, seed=0):
         write_png(build / "image" / f"{i:04d}.png", rgb)
         labels = np.zeros((H, W), np.uint8)
         labels[5:20, 20:35] = 50
-        labels[8:18, 5:20 - 3 * i] = 150
+        labels[8:18, 5 : 20 - 3 * i] = 150
         labels[0:3, 0:3] = 250  # the other hand, ignored
         write_png(build / "mask" / f"{i:04d}.png", labels)
     (build / "corres.txt").write_text("".join(f"frame{i}.jpg\n" for i in range(N)))
+
     # Reference pixels, in HOLD's conventions: P applied to homogeneous world points.
     def pix(X):
         Xh = np.concatenate([X, np.ones((len(X), 1))], 1) @ world_mat.T
@@ -120,8 +129,9 @@ def test_hold_import(tmp_path):
     # The articulation is stored flat (HOLD's + hands_mean): with add_mean=False it poses the
     # same hand, whose joints were projected into joints2d.
     np.testing.assert_allclose(reader.joints2d, hand_px, atol=1e-3)
-    joints = hand_forward(model, init.hand_betas, init.hand_pose, init.hand_global_orient,
-                          init.hand_transl).joints
+    joints = hand_forward(
+        model, init.hand_betas, init.hand_pose, init.hand_global_orient, init.hand_transl
+    ).joints
     for t in range(N):
         uv, _, _ = project_points(reader.K[t], reader.R_wc[t], reader.t_wc[t], joints[t])
         np.testing.assert_allclose(np.asarray(uv), hand_px[t], atol=1e-6)

@@ -16,8 +16,18 @@ from grag_jax.hand import default_hand, hand_forward
 
 
 def _import(scene, out, **kwargs):
-    args = {k: scene.paths[k] for k in
-            ("frames", "object_masks", "hand_masks", "da3", "dynhamr", "sam3d_ply", "sam3d_poses")}
+    args = {
+        k: scene.paths[k]
+        for k in (
+            "frames",
+            "object_masks",
+            "hand_masks",
+            "da3",
+            "dynhamr",
+            "sam3d_ply",
+            "sam3d_poses",
+        )
+    }
     args.update(kwargs)
     return import_sequence(out, **args)
 
@@ -68,8 +78,9 @@ def test_da3_pointmap_backprojects_the_depth(imported):
 def _dynhamr_pixels(scene):
     """Hand joints in pixels, computed entirely in Dyn-HaMR's conventions and world."""
     model = default_hand("right")
-    out = hand_forward(model, scene.hand["betas"], scene.hand["pose"], scene.hand["orient"],
-                       scene.hand["transl"])
+    out = hand_forward(
+        model, scene.hand["betas"], scene.hand["pose"], scene.hand["orient"], scene.hand["transl"]
+    )
     joints = np.asarray(out.joints)
     R_dh = scene.R_wc @ scene.A.T
     t_dh = scene.t_wc - np.einsum("tij,j->ti", R_dh, scene.a)
@@ -84,22 +95,33 @@ def test_dynhamr_hand_projects_to_the_same_pixel(imported):
     # The right-hand track (track 1) was chosen, its articulation copied unchanged.
     np.testing.assert_allclose(init.hand_pose, scene.hand["pose"], atol=1e-12)
     np.testing.assert_allclose(init.hand_betas, scene.hand["betas"], atol=1e-12)
-    out = hand_forward(default_hand("right"), init.hand_betas, init.hand_pose,
-                       init.hand_global_orient, init.hand_transl, init.hand_scale)
+    out = hand_forward(
+        default_hand("right"),
+        init.hand_betas,
+        init.hand_pose,
+        init.hand_global_orient,
+        init.hand_transl,
+        init.hand_scale,
+    )
     # The hand now lives in DA3's world and is seen through DA3's cameras.
     for t in range(scene.n):
         uv, _, _ = project_points(reader.K[t], reader.R_wc[t], reader.t_wc[t], out.joints[t])
         np.testing.assert_allclose(np.asarray(uv), expected[t], atol=2e-3)
     # The stored 2D joints are those projections (float32 on disk).
     np.testing.assert_allclose(reader.joints2d, expected, atol=2e-3)
-    inside = ((expected[..., 0] >= -0.5) & (expected[..., 0] < W - 0.5)
-              & (expected[..., 1] >= -0.5) & (expected[..., 1] < H - 0.5))
+    inside = (
+        (expected[..., 0] >= -0.5)
+        & (expected[..., 0] < W - 0.5)
+        & (expected[..., 1] >= -0.5)
+        & (expected[..., 1] < H - 0.5)
+    )
     np.testing.assert_array_equal(reader.joints2d_conf, inside.astype(np.float32))
 
 
 def test_dynhamr_cameras_option(shared_scene, tmp_path):
-    out = _import(shared_scene, tmp_path / "seq", cameras="dynhamr", depth_kind="depth",
-                  joints2d="none")
+    out = _import(
+        shared_scene, tmp_path / "seq", cameras="dynhamr", depth_kind="depth", joints2d="none"
+    )
     assert validate_sequence(out) == []
     reader = open_sequence(out)
     init = reader.init()
@@ -119,8 +141,10 @@ def test_sam3d_object_point_projects_to_the_same_pixel(imported):
         R = Rotation.from_quat(scene.sam3d["rotation"][t], scalar_first=True).as_matrix()
         Xp = (scene.sam3d["scale"][t] * x) @ R + scene.sam3d["translation"][t]
         K = reader.K[t]
-        expected = np.stack([K[0, 2] - K[0, 0] * Xp[:, 0] / Xp[:, 2],
-                             K[1, 2] - K[1, 1] * Xp[:, 1] / Xp[:, 2]], axis=-1)
+        expected = np.stack(
+            [K[0, 2] - K[0, 0] * Xp[:, 0] / Xp[:, 2], K[1, 2] - K[1, 1] * Xp[:, 1] / Xp[:, 2]],
+            axis=-1,
+        )
         Xw = init.object_scale * x @ init.object_R[t].T + init.object_t[t]
         uv, _, valid = project_points(K, reader.R_wc[t], reader.t_wc[t], Xw)
         assert np.all(valid)
@@ -151,15 +175,28 @@ def test_vlm_contact_and_video_resampling(shared_scene, tmp_path):
     np.savez(tmp_path / "results7.npz", **da3)
     dh = dict(np.load(scene.paths["dynhamr"]))
     for key in ("trans", "root_orient", "pose_body", "is_right", "cam_R", "cam_t"):
-        dh[key] = np.concatenate([dh[key], dh[key], dh[key][:, :1]], axis=1)[:, [0, 4, 1, 5, 2,
-                                                                               6, 3]]
+        dh[key] = np.concatenate([dh[key], dh[key], dh[key][:, :1]], axis=1)[
+            :, [0, 4, 1, 5, 2, 6, 3]
+        ]
     np.savez(tmp_path / "dh7.npz", **dh)
     vlm = tmp_path / "vlm.json"
-    vlm.write_text(json.dumps({"timeline_reasoning": "...",
-                               "contact_intervals": [{"start_sec": 0.15, "end_sec": 0.25}],
-                               "no_contact_before_sec": 0.1}))
-    out = _import(scene, tmp_path / "seq", frames=video, da3=tmp_path / "results7.npz",
-                  dynhamr=tmp_path / "dh7.npz", contact=vlm)
+    vlm.write_text(
+        json.dumps(
+            {
+                "timeline_reasoning": "...",
+                "contact_intervals": [{"start_sec": 0.15, "end_sec": 0.25}],
+                "no_contact_before_sec": 0.1,
+            }
+        )
+    )
+    out = _import(
+        scene,
+        tmp_path / "seq",
+        frames=video,
+        da3=tmp_path / "results7.npz",
+        dynhamr=tmp_path / "dh7.npz",
+        contact=vlm,
+    )
     assert validate_sequence(out) == []
     reader = open_sequence(out)
     assert reader.meta.source["source_frame_indices"] == [0, 2, 4, 6]
@@ -189,8 +226,10 @@ def test_flipped_sam3d_frame_is_repaired(shared_scene, tmp_path):
     reader = open_sequence(out)
     assert reader.meta.source["sam3d"]["flipped_frames"] == [2]
     R = reader.init().object_R
-    angles = [np.degrees(np.arccos(np.clip((np.trace(R[i].T @ R[i + 1]) - 1) / 2, -1, 1)))
-              for i in range(scene.n - 1)]
+    angles = [
+        np.degrees(np.arccos(np.clip((np.trace(R[i].T @ R[i + 1]) - 1) / 2, -1, 1)))
+        for i in range(scene.n - 1)
+    ]
     assert max(angles) < 10.0
 
 
@@ -210,8 +249,13 @@ def test_errors_name_the_file_and_field(shared_scene, tmp_path):
         bad = dict(np.load(scene.paths["dynhamr"]))
         bad["is_right"] = np.ones_like(bad["is_right"])
         np.savez(tmp_path / "allright.npz", **bad)
-        _import(scene, tmp_path / "seq", dynhamr=tmp_path / "allright.npz", hand_side="left",
-                hand_model=default_hand("left"))
+        _import(
+            scene,
+            tmp_path / "seq",
+            dynhamr=tmp_path / "allright.npz",
+            hand_side="left",
+            hand_model=default_hand("left"),
+        )
     assert not (tmp_path / "seq").exists()
 
 
@@ -221,11 +265,27 @@ def test_cli_import_then_validate(shared_scene, tmp_path, capsys):
     p = shared_scene.paths
     out = tmp_path / "seq"
     argv = [
-        "import", "video", str(out), "--frames", str(p["frames"]),
-        "--object-masks", str(p["object_masks"]), "--hand-masks", str(p["hand_masks"]),
-        "--da3", str(p["da3"]), "--dynhamr", str(p["dynhamr"]),
-        "--sam3d-ply", str(p["sam3d_ply"]), "--sam3d-poses", str(p["sam3d_poses"]),
-        "--depth-kind", "depth", "--contact-dilation", "5",
+        "import",
+        "video",
+        str(out),
+        "--frames",
+        str(p["frames"]),
+        "--object-masks",
+        str(p["object_masks"]),
+        "--hand-masks",
+        str(p["hand_masks"]),
+        "--da3",
+        str(p["da3"]),
+        "--dynhamr",
+        str(p["dynhamr"]),
+        "--sam3d-ply",
+        str(p["sam3d_ply"]),
+        "--sam3d-poses",
+        str(p["sam3d_poses"]),
+        "--depth-kind",
+        "depth",
+        "--contact-dilation",
+        "5",
     ]
     assert main(argv) == 0
     assert "imported and valid" in capsys.readouterr().out

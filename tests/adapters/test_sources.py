@@ -49,8 +49,9 @@ def test_image_folder_with_source_fps(tmp_path):
 
 
 def test_align_to_frames():
-    src = FrameSource(np.zeros((3, 1, 1, 3), np.uint8), np.array([0, 3, 6]), np.zeros(3),
-                      30.0, 8, 10.0)
+    src = FrameSource(
+        np.zeros((3, 1, 1, 3), np.uint8), np.array([0, 3, 6]), np.zeros(3), 30.0, 8, 10.0
+    )
     np.testing.assert_array_equal(align_to_frames(np.arange(3), src, what="x"), [0, 1, 2])
     np.testing.assert_array_equal(align_to_frames(np.arange(8) * 10, src, what="x"), [0, 30, 60])
     with pytest.raises(AdapterError, match="depth: has 5 frames; expected 3"):
@@ -98,8 +99,9 @@ def test_rescaled_intrinsics_map_pixel_areas():
     Xc = rng.normal(size=(20, 3)) + np.array([0, 0, 3.0])
     uv, _, _ = project_camera_points(K, Xc)
     uv2, _, _ = project_camera_points(K2, Xc)
-    np.testing.assert_allclose(np.asarray(uv2), (np.asarray(uv) + 0.5) * [4.0, 3.0] - 0.5,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(uv2), (np.asarray(uv) + 0.5) * [4.0, 3.0] - 0.5, atol=1e-12
+    )
     # Round trip back to the processed size.
     np.testing.assert_allclose(rescale_intrinsics(K2, (63, 112), (21, 28)), K, atol=1e-12)
 

@@ -11,10 +11,15 @@ from grag_jax.evaluation import TrackResult, load_result, save_result
 def _result(n=3):
     rng = np.random.default_rng(0)
     return TrackResult(
-        object_R=np.tile(np.eye(3), (n, 1, 1)), object_t=rng.normal(size=(n, 3)),
-        object_scale=1.1, hand_pose=rng.normal(size=(n, 45)),
-        hand_global_orient=rng.normal(size=(n, 3)), hand_transl=rng.normal(size=(n, 3)),
-        hand_betas=rng.normal(size=10), hand_scale=1.0, joints3d=rng.normal(size=(n, 21, 3)),
+        object_R=np.tile(np.eye(3), (n, 1, 1)),
+        object_t=rng.normal(size=(n, 3)),
+        object_scale=1.1,
+        hand_pose=rng.normal(size=(n, 45)),
+        hand_global_orient=rng.normal(size=(n, 3)),
+        hand_transl=rng.normal(size=(n, 3)),
+        hand_betas=rng.normal(size=10),
+        hand_scale=1.0,
+        joints3d=rng.normal(size=(n, 21, 3)),
     )
 
 
@@ -30,9 +35,19 @@ def test_round_trip(tmp_path):
 
 def test_bad_result_names_file_and_field(tmp_path):
     r = _result()
-    arrays = {k: getattr(r, k) for k in ("object_R", "object_t", "object_scale", "hand_pose",
-                                         "hand_global_orient", "hand_transl", "hand_betas",
-                                         "hand_scale")}
+    arrays = {
+        k: getattr(r, k)
+        for k in (
+            "object_R",
+            "object_t",
+            "object_scale",
+            "hand_pose",
+            "hand_global_orient",
+            "hand_transl",
+            "hand_betas",
+            "hand_scale",
+        )
+    }
     np.savez(tmp_path / "result.npz", **arrays)
     with pytest.raises(ValueError, match="missing keys.*joints3d"):
         load_result(tmp_path)

@@ -130,9 +130,11 @@ def test_files_that_are_not_hand_models_get_clear_errors(tmp_path):
     text.write_text("hello")
     with pytest.raises(MANOFormatError, match="notes.pkl"):
         load_mano_pkl(text)
+
     class Evil:
         def __reduce__(self):
             return (print, ("side effect",))
+
     evil = tmp_path / "evil.pkl"
     evil.write_bytes(pickle.dumps({"v_template": Evil()}))
     with pytest.raises(MANOFormatError, match="refusing"):

@@ -14,6 +14,7 @@ from grag_jax.objective import (
     lookup_neighbours,
     masked_median,
     object_contour,
+    order_statistics,
     pixel_lookup,
     pointmap_median_depths,
     rendered_median_depth,
@@ -115,6 +116,26 @@ def test_neighbour_table_with_few_valid_gaussians_points_to_padding():
     assert np.all(~valid[table[..., 2:]])
     empty = build_neighbour_table(means, np.zeros(4, bool), 16, 32, k=4, cell=8)
     assert np.all(empty == 0)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_order_statistics_equal_a_stable_sort(dtype):
+    rng = np.random.default_rng(3)
+    # signs, zeros, ties and extreme magnitudes: the key order must be the float order
+    x = np.concatenate([rng.normal(size=300) * 10.0 ** rng.integers(-30, 30, 300), [0.0] * 5])
+    x = np.concatenate([x, x[:40], [np.inf, -np.inf, 1e-40, -1e-40]]).astype(dtype)
+    ranks = np.array([0, 1, 17, len(x) // 2, len(x) - 2, len(x) - 1])
+    got = np.asarray(order_statistics(jnp.asarray(x), jnp.asarray(ranks)))
+    stable = np.argsort(x, kind="stable")
+    np.testing.assert_array_equal(x[got], x[stable[ranks]])
+    # ties resolve to the first index, as the stable sort does
+    first = [int(np.flatnonzero(x == x[stable[r]])[0]) for r in ranks]
+    np.testing.assert_array_equal(got, first)
+    # masked entries rank last, whatever their value
+    mask = np.arange(len(x)) % 3 != 0
+    sub = np.flatnonzero(mask)[np.argsort(x[mask], kind="stable")]
+    got = np.asarray(order_statistics(jnp.asarray(x), jnp.asarray([0, 5, mask.sum() - 1]), mask))
+    np.testing.assert_array_equal(x[got], x[sub[[0, 5, mask.sum() - 1]]])
 
 
 def test_masked_median_matches_numpy_and_is_safe_when_empty():

@@ -24,6 +24,7 @@ from grag_jax.objective import (
 _terms = jax.jit(stage3_objective_with_terms)
 _value = jax.jit(stage3_objective)
 _grad = jax.jit(jax.grad(stage3_objective))
+_grad_and_value = jax.jit(lambda y, a: (stage3_objective(y, a), jax.grad(stage3_objective)(y, a)))
 
 
 @pytest.fixture(scope="module")
@@ -75,41 +76,61 @@ def test_weights_scale_terms_and_switches_remove_them(window):
     np.testing.assert_allclose(float(total), sum(float(v) for v in t3.values()), rtol=1e-12)
 
 
+def _only(weights: LossWeights, name: str) -> LossWeights:
+    """The weights with every term but ``name`` set to 0 (inner weights kept)."""
+    keep = {"sog", "silhouette", "depth", "joints2d", "contact", "smoothness"} - {name}
+    return eqx.tree_at(
+        lambda w: [getattr(w, k) for k in sorted(keep)], weights, [jnp.zeros(()) for _ in keep]
+    )
+
+
 def test_every_term_gradient_matches_finite_differences(window):
-    """Directional derivatives of every weighted term (forward mode, one program) and of the
-    total (reverse mode) against central differences along random directions (float64)."""
+    """Directional derivatives of every weighted term (the total with the other weights at
+    0: one compiled program, new weight values) in forward and reverse mode against central
+    differences along random directions (float64)."""
     y, args, _ = window
     yp = _perturbed(y, seed=2)
     flat, unravel = jax.flatten_util.ravel_pytree(yp)
-
-    def terms(z):
-        t = stage3_objective_with_terms(unravel(z), args)[1]
-        return jnp.stack([t[n] for n in TERM_NAMES])
-
-    f = jax.jit(terms)
-    jvp = jax.jit(lambda z, v: jax.jvp(terms, (z,), (v,))[1])
-    grad_total = np.asarray(jax.flatten_util.ravel_pytree(_grad(yp, args))[0])
-    assert np.all(np.isfinite(grad_total))
+    value = jax.jit(lambda z, a: stage3_objective(unravel(z), a))
+    jvp = jax.jit(lambda z, v, a: jax.jvp(lambda q: stage3_objective(unravel(q), a), (z,), (v,))[1])
+    grad = jax.jit(jax.grad(lambda z, a: stage3_objective(unravel(z), a)))
     rng = np.random.default_rng(0)
-    checked, skipped = 0, 0
-    while checked < 3:
-        assert skipped < 4, "too many directions cross a discrete selection"
-        v = rng.normal(size=flat.shape)
-        v = jnp.asarray(v / np.linalg.norm(v))
-        fds = [
-            (np.asarray(f(flat + h * v)) - np.asarray(f(flat - h * v))) / (2 * h)
-            for h in (1e-7, 2e-7, 4e-7)
-        ]
-        if np.max(np.abs(fds[0] - fds[2]) / (1.0 + np.abs(fds[0]))) > 1e-4:
-            skipped += 1  # a selection (gate, contour, median element) switched: skip
-            continue
-        directional = np.asarray(jvp(flat, v))
-        np.testing.assert_allclose(directional, fds[0], rtol=2e-4, atol=1e-5)
-        # reverse mode of the total agrees with forward mode of the terms
-        np.testing.assert_allclose(
-            grad_total @ np.asarray(v), directional.sum(), rtol=1e-8, atol=1e-8
-        )
-        checked += 1
+    for name in TERM_NAMES:
+        only = args.replace(weights=_only(args.weights, name))
+        # the term alone is the total with the other weights at 0
+        total, terms = _terms(yp, only)
+        np.testing.assert_allclose(float(total), float(_terms(yp, args)[1][name]), rtol=1e-12)
+        g = np.asarray(grad(flat, only))
+        assert np.all(np.isfinite(g))
+        checked, skipped = 0, 0
+        while checked < 2:
+            assert skipped < 4, f"{name}: too many directions cross a discrete selection"
+            v = rng.normal(size=flat.shape)
+            v = jnp.asarray(v / np.linalg.norm(v))
+            fds = [
+                (float(value(flat + h * v, only)) - float(value(flat - h * v, only))) / (2 * h)
+                for h in (1e-7, 2e-7, 4e-7)
+            ]
+            if abs(fds[0] - fds[2]) / (1.0 + abs(fds[0])) > 1e-4:
+                skipped += 1  # a selection (gate, contour, median element) switched: skip
+                continue
+            directional = float(jvp(flat, v, only))
+            np.testing.assert_allclose(directional, fds[0], rtol=2e-4, atol=1e-5, err_msg=name)
+            np.testing.assert_allclose(g @ np.asarray(v), directional, rtol=1e-8, atol=1e-8)
+            checked += 1
+
+
+def test_terms_carry_no_derivative(window):
+    """The breakdown is for logging (like has_aux): its tangents are zero, the total's not."""
+    y, args, _ = window
+    yp = _perturbed(y, seed=5)
+    flat, unravel = jax.flatten_util.ravel_pytree(yp)
+    v = jnp.ones_like(flat)
+    t_total, t_terms = jax.jvp(
+        lambda q: stage3_objective_with_terms(unravel(q), args), (flat,), (v,)
+    )[1]
+    assert all(float(t_terms[n]) == 0.0 for n in TERM_NAMES)
+    assert float(t_total) != 0.0
 
 
 @pytest.mark.slow
@@ -259,11 +280,27 @@ def test_normalised_image_units_divide_by_the_width(window):
     normalised = args.replace(config=args.config.replace(image_units="normalised"))
     _, norm = _terms(yp, normalised)
     width = args.data.object_sdt.shape[-1]
-    np.testing.assert_allclose(float(norm["silhouette"]), float(pixels["silhouette"]) / width,
-                               rtol=1e-10)
-    np.testing.assert_allclose(float(norm["joints2d"]), float(pixels["joints2d"]) / width**2,
-                               rtol=1e-10)
+    np.testing.assert_allclose(
+        float(norm["silhouette"]), float(pixels["silhouette"]) / width, rtol=1e-10
+    )
+    np.testing.assert_allclose(
+        float(norm["joints2d"]), float(pixels["joints2d"]) / width**2, rtol=1e-10
+    )
     for name in ("sog", "depth", "contact", "smoothness"):
         np.testing.assert_allclose(float(norm[name]), float(pixels[name]), rtol=1e-12)
     with pytest.raises(ValueError, match="image_units"):
         args.config.replace(image_units="inches")
+
+
+def test_frame_loops_agree(window):
+    """Frames one after another (CPU default) or batched (accelerators): same value, same
+    gradient."""
+    y, args, _ = window
+    yp = _perturbed(y, seed=6)
+    out = {}
+    for loop in ("map", "vmap"):
+        variant = args.replace(config=args.config.replace(frame_loop=loop))
+        out[loop] = _grad_and_value(yp, variant)
+    np.testing.assert_allclose(float(out["map"][0]), float(out["vmap"][0]), rtol=1e-12)
+    for a, b in zip(jax.tree.leaves(out["map"][1]), jax.tree.leaves(out["vmap"][1]), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)

@@ -136,7 +136,10 @@ def _reference(rgb, mask, max_depth, thr, min_cell, pad, ratio):
             rx = (uu.max() - uu.min() + 1) / 2
             ry = (vv.max() - vv.min() + 1) / 2
             out[(x0, y0, x1, y1)] = (
-                np.array([uu.mean() + x0, vv.mean() + y0]), np.sqrt(rx * ry), px.mean(0), n
+                np.array([uu.mean() + x0, vv.mean() + y0]),
+                np.sqrt(rx * ry),
+                px.mean(0),
+                n,
             )
             return
         xm = (x0 + x1) // 2 if sx else x1

@@ -163,8 +163,9 @@ def test_object_sog_from_mesh_matches_ply_path(tmp_path):
     )
     np.testing.assert_array_equal(sog.means, via_file.means)
     np.testing.assert_allclose(sog.radii, via_file.radii, rtol=1e-6)
-    np.testing.assert_allclose(sog.radii, 1.75 * cloud.scales[:, 0][
-        farthest_point_sampling(cloud.means, 300)], rtol=1e-6)
+    np.testing.assert_allclose(
+        sog.radii, 1.75 * cloud.scales[:, 0][farthest_point_sampling(cloud.means, 300)], rtol=1e-6
+    )
 
 
 @pytest.mark.assets

@@ -29,8 +29,9 @@ def test_rasterised_constant_region_keeps_its_colour():
     sog, n = build_image_sog(rgb, mask)
     raster, alpha = rasterize_image_sog(sog, h, w)
     covered = alpha > 1e-3
-    np.testing.assert_allclose(raster[covered], np.tile([200 / 255, 40 / 255, 90 / 255],
-                                                        (covered.sum(), 1)), atol=1e-9)
+    np.testing.assert_allclose(
+        raster[covered], np.tile([200 / 255, 40 / 255, 90 / 255], (covered.sum(), 1)), atol=1e-9
+    )
     assert alpha[mask].min() > 0.5  # the mask is covered
     assert alpha[0, 0] < 1e-3  # far outside it is not
 
@@ -50,8 +51,15 @@ def test_object_render_lands_where_projected():
     )
     K = np.array([[400.0, 0, 50], [0, 400.0, 40], [0, 0, 1]])
     rgb, alpha = render_object_sog(
-        sog, K, np.eye(3), np.zeros(3), np.eye(3), np.array([0.0, 0.0, 0.5]), 1.0,
-        height=80, width=100,
+        sog,
+        K,
+        np.eye(3),
+        np.zeros(3),
+        np.eye(3),
+        np.array([0.0, 0.0, 0.5]),
+        1.0,
+        height=80,
+        width=100,
     )
     # Centres at (50, 40) and (50 + 400 * 0.05 / 0.5, 40) = (90, 40), sigma 4 px.
     assert alpha[40, 50] == pytest.approx(0.9) and alpha[40, 90] == pytest.approx(0.9)

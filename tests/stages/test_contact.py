@@ -58,8 +58,10 @@ def test_recorded_frame_times_are_used():
 
 
 def test_fenced_json_answer_and_file(tmp_path):
-    text = 'Step 1 ...\n```json\n{"timeline_reasoning": "x", "contact_intervals": [],' \
-           ' "no_contact_before_sec": 3.0}\n```\n'
+    text = (
+        'Step 1 ...\n```json\n{"timeline_reasoning": "x", "contact_intervals": [],'
+        ' "no_contact_before_sec": 3.0}\n```\n'
+    )
     parsed = parse_contact_intervals(text)
     assert parsed.intervals == () and parsed.no_contact_before_sec == 3.0
     path = tmp_path / "vlm.json"

@@ -40,8 +40,13 @@ def test_guided_ode_matches_closed_form(method, steps, tol):
     x0, y, p = rng.normal(size=(3, 8))
     for lam in (0.0, 0.5, 2.0, 8.0):
         out = sample_flow(
-            linear_field, jnp.asarray(x0), cond=jnp.asarray(y), x_prev=jnp.asarray(p),
-            lambda_temp=lam, num_steps=steps, method=method,
+            linear_field,
+            jnp.asarray(x0),
+            cond=jnp.asarray(y),
+            x_prev=jnp.asarray(p),
+            lambda_temp=lam,
+            num_steps=steps,
+            method=method,
         )
         np.testing.assert_allclose(np.asarray(out), closed_form(x0, y, p, lam), atol=tol)
 
@@ -52,8 +57,15 @@ def test_stronger_guidance_stays_closer_to_previous_latent():
     x0 = p + 0.1 * rng.normal(size=16)  # start near the previous frame, as a tracker would
     dists = []
     for lam in (0.0, 0.25, 1.0, 4.0, 16.0):
-        out = sample_flow(linear_field, jnp.asarray(x0), cond=jnp.asarray(y),
-                          x_prev=jnp.asarray(p), lambda_temp=lam, num_steps=100, method="heun")
+        out = sample_flow(
+            linear_field,
+            jnp.asarray(x0),
+            cond=jnp.asarray(y),
+            x_prev=jnp.asarray(p),
+            lambda_temp=lam,
+            num_steps=100,
+            method="heun",
+        )
         dists.append(float(jnp.linalg.norm(out - p)))
     assert all(a > b for a, b in zip(dists, dists[1:], strict=False)), dists
 
@@ -67,8 +79,9 @@ def test_zero_lambda_is_exactly_unguided():
 
     for method in ("euler", "heun"):
         unguided = sample_flow(nonlinear, x0, cond=y, num_steps=30, method=method)
-        guided = sample_flow(nonlinear, x0, cond=y, x_prev=p, lambda_temp=0.0, num_steps=30,
-                             method=method)
+        guided = sample_flow(
+            nonlinear, x0, cond=y, x_prev=p, lambda_temp=0.0, num_steps=30, method=method
+        )
         np.testing.assert_array_equal(np.asarray(guided), np.asarray(unguided))
 
 
@@ -80,8 +93,14 @@ def test_sequence_sampling_jit_vmap_and_smoothing():
     noise = rng.normal(size=(frames, dim))
 
     def run(lam):
-        return sample_sequence(linear_field, jnp.asarray(noise), conds=jnp.asarray(targets),
-                               lambda_temp=lam, num_steps=40, method="heun")
+        return sample_sequence(
+            linear_field,
+            jnp.asarray(noise),
+            conds=jnp.asarray(targets),
+            lambda_temp=lam,
+            num_steps=40,
+            method="heun",
+        )
 
     free = np.asarray(run(0.0))
     smooth = np.asarray(jax.jit(run)(4.0))
@@ -90,8 +109,9 @@ def test_sequence_sampling_jit_vmap_and_smoothing():
     # Frame 0 has no previous frame: identical with and without guidance.
     np.testing.assert_allclose(smooth[0], free[0], atol=1e-12)
     # lambda 0 reproduces independent per-frame sampling.
-    per_frame = jax.vmap(lambda x, c: sample_flow(linear_field, x, cond=c, num_steps=40,
-                                                  method="heun"))(noise, targets)
+    per_frame = jax.vmap(
+        lambda x, c: sample_flow(linear_field, x, cond=c, num_steps=40, method="heun")
+    )(noise, targets)
     np.testing.assert_allclose(free, np.asarray(per_frame), atol=1e-12)
 
 
@@ -99,8 +119,9 @@ def test_gradient_through_sampler_is_finite():
     x0 = jnp.linspace(-1.0, 1.0, 4)
 
     def loss(lam):
-        out = sample_flow(linear_field, x0, cond=jnp.ones(4), x_prev=jnp.zeros(4),
-                          lambda_temp=lam, num_steps=20)
+        out = sample_flow(
+            linear_field, x0, cond=jnp.ones(4), x_prev=jnp.zeros(4), lambda_temp=lam, num_steps=20
+        )
         return jnp.sum(out**2)
 
     g = jax.grad(loss)(0.7)

@@ -11,15 +11,31 @@ from grag_jax.synth import SurfaceSDF, SynthConfig, generate_sequence, load_text
 
 @pytest.fixture(scope="module")
 def clean_seq(tmp_path_factory):
-    cfg = SynthConfig(object="bottle", num_frames=6, width=160, height=120, noise="none",
-                      seed=3, camera="orbit", num_gaussians=1500)
+    cfg = SynthConfig(
+        object="bottle",
+        num_frames=6,
+        width=160,
+        height=120,
+        noise="none",
+        seed=3,
+        camera="orbit",
+        num_gaussians=1500,
+    )
     return generate_sequence(cfg, tmp_path_factory.mktemp("synth") / "bottle")
 
 
 @pytest.fixture(scope="module")
 def noisy_seq(tmp_path_factory):
-    cfg = SynthConfig(object="printed_box", num_frames=6, width=160, height=120,
-                      noise="medium", seed=1, occlusion="heavy", num_gaussians=1500)
+    cfg = SynthConfig(
+        object="printed_box",
+        num_frames=6,
+        width=160,
+        height=120,
+        noise="medium",
+        seed=1,
+        occlusion="heavy",
+        num_gaussians=1500,
+    )
     return generate_sequence(cfg, tmp_path_factory.mktemp("synth") / "box")
 
 
@@ -81,8 +97,9 @@ def test_hand_parameters_reproduce_vertices_and_contact(clean_seq):
 
     rd = open_sequence(clean_seq)
     gt = rd.ground_truth()
-    v, j = posed_hand(default_hand(rd.meta.hand_side), gt.hand_betas, gt.hand_pose,
-                      gt.hand_global_orient)
+    v, j = posed_hand(
+        default_hand(rd.meta.hand_side), gt.hand_betas, gt.hand_pose, gt.hand_global_orient
+    )
     v = gt.hand_scale * v + gt.hand_transl[:, None]
     np.testing.assert_allclose(v, rd.gt_hand_vertices(), atol=2e-6)
     phase = np.asarray(rd.meta.source["phase"])
@@ -106,9 +123,18 @@ def test_evaluation_ground_truth_is_perfect_and_init_is_not(noisy_seq):
     rd = open_sequence(noisy_seq)
     gt = rd.ground_truth()
     mesh = load_textured_mesh(rd.gt_mesh_path, texture_size=None)
-    perfect = TrackResult(gt.object_R, gt.object_t, gt.object_scale, gt.hand_pose,
-                          gt.hand_global_orient, gt.hand_transl, gt.hand_betas, gt.hand_scale,
-                          gt.joints3d, object_points=mesh.vertices)
+    perfect = TrackResult(
+        gt.object_R,
+        gt.object_t,
+        gt.object_scale,
+        gt.hand_pose,
+        gt.hand_global_orient,
+        gt.hand_transl,
+        gt.hand_betas,
+        gt.hand_scale,
+        gt.joints3d,
+        object_points=mesh.vertices,
+    )
     s = evaluate_sequence(perfect, noisy_seq, icp_random_starts=0)["summary"]
     assert s["mpjpe_mm"] == pytest.approx(0.0, abs=1e-6)
     assert s["cd_sq_cm2"] == pytest.approx(0.0, abs=1e-9) and s["f10_pct"] == 100.0
@@ -117,8 +143,9 @@ def test_evaluation_ground_truth_is_perfect_and_init_is_not(noisy_seq):
     assert s["cd_h_sq_cm2"] < 0.3
     assert s["mrrpe_ho_mm"] == pytest.approx(0.0, abs=1e-6)
     assert s["rot_err_deg"] == pytest.approx(0.0, abs=1e-4)
-    i = evaluate_sequence(result_from_initialisation(noisy_seq), noisy_seq,
-                          icp_random_starts=0)["summary"]
+    i = evaluate_sequence(result_from_initialisation(noisy_seq), noisy_seq, icp_random_starts=0)[
+        "summary"
+    ]
     assert i["mpjpe_mm"] > 1.0 and i["cd_h_sq_cm2"] > 3 * s["cd_h_sq_cm2"]
     assert i["scale_err_pct"] >= 10.0
     assert i["success"] == 1.0

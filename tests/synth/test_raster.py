@@ -29,8 +29,10 @@ def test_triangle_mask_matches_edge_test_and_depth_is_the_plane():
     # Back-projected pixels lie on the triangle's plane.
     n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
     z = r.depth[inside]
-    rays = np.stack([(uu[inside] - K[0, 2]) / K[0, 0], (vv[inside] - K[1, 2]) / K[1, 1],
-                     np.ones(inside.sum())], 1)
+    rays = np.stack(
+        [(uu[inside] - K[0, 2]) / K[0, 0], (vv[inside] - K[1, 2]) / K[1, 1], np.ones(inside.sum())],
+        1,
+    )
     pts = rays * z[:, None]
     np.testing.assert_allclose((pts - tri[0]) @ n / np.linalg.norm(n), 0.0, atol=1e-6)
 
@@ -54,11 +56,18 @@ def test_box_depth_backprojects_onto_its_surface_and_texture_is_used():
     K, w, h = _camera()
     box = make_printed_box()
     R = np.array([[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1.0]]) @ np.array(
-        [[1, 0, 0], [0, 0.6, -0.8], [0, 0.8, 0.6]])
+        [[1, 0, 0], [0, 0.6, -0.8], [0, 0.8, 0.6]]
+    )
     t = np.array([0.0, 0.0, 0.45])
     verts = box.vertices @ R.T + t
-    r = render_scene([RenderMesh(verts, box.faces, 1, uv=box.uv, texture=box.texture)], K,
-                     np.eye(3), np.zeros(3), w, h)
+    r = render_scene(
+        [RenderMesh(verts, box.faces, 1, uv=box.uv, texture=box.texture)],
+        K,
+        np.eye(3),
+        np.zeros(3),
+        w,
+        h,
+    )
     m = r.mask(1)
     vv, uu = np.nonzero(m)
     z = r.depth[m].astype(np.float64)

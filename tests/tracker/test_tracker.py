@@ -238,9 +238,19 @@ def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     out = tmp_path / "sharded.npz"
     proc = subprocess.run(
-        [sys.executable, "-c", _SHARDED, json.dumps(OVERRIDES), str(sequences[0]),
-         str(sequences[1]), str(out)],
-        env=env, capture_output=True, text=True, check=True,
+        [
+            sys.executable,
+            "-c",
+            _SHARDED,
+            json.dumps(OVERRIDES),
+            str(sequences[0]),
+            str(sequences[1]),
+            str(out),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     layout = json.loads(proc.stdout.strip().splitlines()[-1])
     assert layout == {"devices": 2, "strategy": "vmap"}

@@ -1,0 +1,67 @@
+"""Per-frame evaluation with the gradient in the primal pass (``map_frames``)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+
+from grag_jax.objective import map_frames
+
+
+def _loss(variables, frame_data, shared):
+    x, s = variables
+    target, weight = frame_data
+    value = weight * jnp.sum(jnp.sin(x * s) - target) ** 2 + shared * s**3
+    return value, {"value": value, "norm": jnp.sum(x * x)}
+
+
+def _problem():
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.normal(size=(5, 7)))
+    s = jnp.asarray(rng.uniform(0.5, 1.5, size=5))
+    frame_data = (jnp.asarray(rng.normal(size=(5, 7))), jnp.asarray(rng.uniform(size=5)))
+    return (x, s), frame_data, jnp.asarray(0.3)
+
+
+def _plain(variables, frame_data, shared):
+    return jnp.sum(jax.vmap(_loss, in_axes=(0, 0, None))(variables, frame_data, shared)[0])
+
+
+@pytest.mark.parametrize("loop", ["map", "vmap"])
+def test_values_and_derivatives_equal_plain_autodiff(loop):
+    variables, frame_data, shared = _problem()
+
+    def fused(v):
+        return jnp.sum(map_frames(_loss, v, frame_data, shared, loop=loop)[0])
+
+    np.testing.assert_allclose(fused(variables), _plain(variables, frame_data, shared))
+    g_fused = jax.grad(fused)(variables)
+    g_plain = jax.grad(lambda v: _plain(v, frame_data, shared))(variables)
+    for a, b in zip(jax.tree.leaves(g_fused), jax.tree.leaves(g_plain), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12)
+    # forward and reverse mode, first and second order, against finite differences
+    check_grads(fused, (variables,), order=2, modes=("fwd", "rev"))
+    values, aux = jax.jit(lambda v: map_frames(_loss, v, frame_data, shared, loop=loop))(variables)
+    np.testing.assert_allclose(aux["value"], values)
+
+
+def test_data_and_shared_are_constants_and_aux_has_no_tangent():
+    variables, frame_data, shared = _problem()
+
+    def of_data(target):
+        return jnp.sum(map_frames(_loss, variables, (target, frame_data[1]), shared)[0])
+
+    assert np.all(np.asarray(jax.grad(of_data)(frame_data[0])) == 0.0)
+    aux_tangent = jax.jvp(
+        lambda v: map_frames(_loss, v, frame_data, shared)[1]["norm"],
+        (variables,),
+        (jax.tree.map(jnp.ones_like, variables),),
+    )[1]
+    assert np.all(np.asarray(aux_tangent) == 0.0)
+
+
+def test_unknown_loop_is_rejected():
+    variables, frame_data, shared = _problem()
+    with pytest.raises(ValueError, match="frame loop"):
+        map_frames(_loss, variables, frame_data, shared, loop="scan")
