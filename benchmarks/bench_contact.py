@@ -83,8 +83,13 @@ def main(argv=None) -> None:
     parser.add_argument("--width", type=int, default=160)
     parser.add_argument("--height", type=int, default=120)
     parser.add_argument("--kernels", type=int, nargs="+", default=[3, 5, 7, 9, 11, 15])
-    parser.add_argument("--mask-jitter", type=int, nargs="+", default=[0, 2],
-                        help="max random erosion/dilation of each mask, pixels")
+    parser.add_argument(
+        "--mask-jitter",
+        type=int,
+        nargs="+",
+        default=[0, 2],
+        help="max random erosion/dilation of each mask, pixels",
+    )
     parser.add_argument("--workdir", default=None, help="where sequences are generated")
     args = parser.parse_args(argv)
 
@@ -96,13 +101,13 @@ def main(argv=None) -> None:
     t_start = time.perf_counter()
     sequences = []
     for spec in _suite(args.quick):
-        cfg = SynthConfig(num_frames=args.frames, width=args.width, height=args.height,
-                          noise="none", **spec)
+        cfg = SynthConfig(
+            num_frames=args.frames, width=args.width, height=args.height, noise="none", **spec
+        )
         name = f"{spec['object']}_{spec['occlusion']}_s{spec['seed']}_{spec['camera']}"
         reader = open_sequence(generate_sequence(cfg, work / name, overwrite=True))
         batch = reader.frames(0, reader.num_frames)
-        sequences.append((name, batch.hand_mask, batch.object_mask,
-                          reader.ground_truth().contact))
+        sequences.append((name, batch.hand_mask, batch.object_mask, reader.ground_truth().contact))
     rng = np.random.default_rng(0)
     results = {}
     for jitter in args.mask_jitter:
@@ -142,16 +147,23 @@ def main(argv=None) -> None:
         }
     last_masks = (sequences[-1][1], sequences[-1][2]) if sequences else None
     timing = _timing(*last_masks, kernel=3) if last_masks is not None else None
-    print(json.dumps({
-        "benchmark": "contact_mask_proximity",
-        "units": {"f1": "fraction", "balanced_accuracy": "fraction", "time": "s / ms"},
-        "ground_truth": f"min hand-object distance < {CONTACT_THRESHOLD * 1e3:.1f} mm (synth)",
-        "image_size": [args.height, args.width],
-        "frames_per_sequence": args.frames,
-        "results": results,
-        "timing_kernel3": timing,
-        "total_wall_s": time.perf_counter() - t_start,
-    }, indent=2))
+    print(
+        json.dumps(
+            {
+                "benchmark": "contact_mask_proximity",
+                "units": {"f1": "fraction", "balanced_accuracy": "fraction", "time": "s / ms"},
+                "ground_truth": (
+                    f"min hand-object distance < {CONTACT_THRESHOLD * 1e3:.1f} mm (synth)"
+                ),
+                "image_size": [args.height, args.width],
+                "frames_per_sequence": args.frames,
+                "results": results,
+                "timing_kernel3": timing,
+                "total_wall_s": time.perf_counter() - t_start,
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -133,8 +133,11 @@ def main():
     result = {
         "benchmark": "sog",
         "units": "milliseconds",
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
-                    "jax_backend": jax.default_backend()},  # fmt: skip
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "jax_backend": jax.default_backend(),
+        },  # fmt: skip
         "image_sog": bench_image_sog(args.repeats),
         "object_sog": bench_object_sog(args.repeats),
         "knn": bench_knn(args.repeats),

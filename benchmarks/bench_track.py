@@ -2,7 +2,7 @@
 
     python benchmarks/bench_track.py [--frames 100] [--width 640] [--height 480]
         [--mode sequential|parallel] [--solver adamw|bfgs|nonlinear_cg] [--dir DIR]
-        [--set key=value ...] [--evaluate]
+        [--set key=value ...] [--evaluate] [--cpu-devices N]
 
 Generates (once, into DIR) a synthetic sequence with ground truth, tracks it in a fresh
 process and prints JSON: compile time (first window minus a steady window), steady-state
@@ -36,9 +36,17 @@ def main(argv=None) -> int:
     parser.add_argument("--dir", type=Path, default=ROOT / "bench_output" / "track")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--evaluate", action="store_true", help="also score before/after")
+    parser.add_argument(
+        "--cpu-devices", type=int, default=1, help="host devices (parallel mode: one per core)"
+    )
     args = parser.parse_args(argv)
 
     import jax
+
+    if args.cpu_devices != 1:
+        from grag_jax.tracker import use_cpu_devices
+
+        use_cpu_devices(args.cpu_devices)
 
     from grag_jax.config import load_config
     from grag_jax.synth import SynthConfig, generate_sequence
@@ -72,6 +80,7 @@ def main(argv=None) -> int:
     report = {
         "benchmark": "stage3_track",
         "device": str(jax.devices()[0]),
+        "devices": len(jax.devices()),
         "platform": jax.devices()[0].platform,
         "frames": args.frames,
         "image_size": [args.width, args.height],

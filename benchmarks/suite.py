@@ -42,12 +42,15 @@ SUITE: tuple[SuiteEntry, ...] = (
     SuiteEntry("box_static_light", "printed_box", 30, "static", "light", "medium", 101),
     SuiteEntry("bottle_orbit_heavy", "bottle", 30, "orbit", "heavy", "medium", 102),
     SuiteEntry("mug_handheld_light", "mug", 120, "handheld", "light", "medium", 103),
-    SuiteEntry("cracker_static_heavy", "003_cracker_box", 30, "static", "heavy", "medium", 201,
-               True),
-    SuiteEntry("mustard_orbit_light", "006_mustard_bottle", 120, "orbit", "light", "medium",
-               202, True),
-    SuiteEntry("bleach_handheld_heavy", "021_bleach_cleanser", 30, "handheld", "heavy",
-               "heavy", 203, True),
+    SuiteEntry(
+        "cracker_static_heavy", "003_cracker_box", 30, "static", "heavy", "medium", 201, True
+    ),
+    SuiteEntry(
+        "mustard_orbit_light", "006_mustard_bottle", 120, "orbit", "light", "medium", 202, True
+    ),
+    SuiteEntry(
+        "bleach_handheld_heavy", "021_bleach_cleanser", 30, "handheld", "heavy", "heavy", 203, True
+    ),
     SuiteEntry("ycbmug_static_light", "025_mug", 30, "static", "light", "light", 204, True),
     SuiteEntry("banana_orbit_heavy", "011_banana", 30, "orbit", "heavy", "medium", 205, True),
 )
@@ -59,9 +62,16 @@ def generate(entry: SuiteEntry, out: Path, *, width: int, height: int, frames_di
     path = out / entry.name
     if (path / "meta.json").is_file():
         return path
-    cfg = SynthConfig(object=entry.object, num_frames=max(8, entry.frames // frames_div),
-                      width=width, height=height, camera=entry.camera,
-                      occlusion=entry.occlusion, noise=entry.noise, seed=entry.seed)
+    cfg = SynthConfig(
+        object=entry.object,
+        num_frames=max(8, entry.frames // frames_div),
+        width=width,
+        height=height,
+        camera=entry.camera,
+        occlusion=entry.occlusion,
+        noise=entry.noise,
+        seed=entry.seed,
+    )
     return generate_sequence(cfg, path)
 
 
@@ -73,8 +83,11 @@ def track_into(seq: Path, out: Path, mode: str, overrides: list[str]) -> dict:
     config = load_config(overrides=overrides)
     result = track_sequence(seq, out, config, mode=mode, restart=True)
     write_result(out, result, config, extra={"sequence": str(seq), "mode": mode})
-    print(f"{seq.name}: tracked {result.timings['windows']} windows in "
-          f"{result.timings['total_seconds']:.1f} s", flush=True)
+    print(
+        f"{seq.name}: tracked {result.timings['windows']} windows in "
+        f"{result.timings['total_seconds']:.1f} s",
+        flush=True,
+    )
     return result.timings
 
 
@@ -82,18 +95,37 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="folder for the generated sequences")
     parser.add_argument("--only", nargs="*", default=None, help="entry names to run")
-    parser.add_argument("--quick", action="store_true",
-                        help="320x240 images and a third of the frames (a smoke run)")
-    parser.add_argument("--results", default=None,
-                        help="folder with <name>/result.npz tracker outputs to score too")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="320x240 images and a third of the frames (a smoke run)",
+    )
+    parser.add_argument(
+        "--results", default=None, help="folder with <name>/result.npz tracker outputs to score too"
+    )
     parser.add_argument("--icp-starts", type=int, default=8)
-    parser.add_argument("--track", action="store_true",
-                        help="run the tracker on each sequence into --results/<name> first")
+    parser.add_argument(
+        "--track",
+        action="store_true",
+        help="run the tracker on each sequence into --results/<name> first",
+    )
     parser.add_argument("--mode", default="sequential", choices=("sequential", "parallel"))
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        help="config override for --track (repeatable)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        help="config override for --track (repeatable)",
+    )
+    parser.add_argument(
+        "--cpu-devices", type=int, default=1, help="host devices for --track (see README)"
+    )
     args = parser.parse_args(argv)
 
+    if args.cpu_devices != 1:
+        from grag_jax.tracker import use_cpu_devices
+
+        use_cpu_devices(args.cpu_devices)
     from grag_jax.evaluation import (
         evaluate_sequence,
         format_table,
@@ -121,8 +153,9 @@ def main(argv=None) -> int:
             print(f"{e.name}: invalid sequence: {problems[:3]}")
             return 1
         t_gen = time.perf_counter() - t0
-        rep = evaluate_sequence(result_from_initialisation(seq), seq,
-                                icp_random_starts=args.icp_starts)
+        rep = evaluate_sequence(
+            result_from_initialisation(seq), seq, icp_random_starts=args.icp_starts
+        )
         reports["init"].append(rep)
         rows[f"{e.name} init"] = rep["summary"]
         if args.results is not None:
@@ -140,9 +173,14 @@ def main(argv=None) -> int:
         rows["mean result"] = summarise(reports["result"])
     table = format_table(rows)
     print(table)
-    (out / "suite_report.json").write_text(json.dumps(
-        {"entries": [replace(e).__dict__ for e in entries], "rows": rows, "table": table},
-        indent=2, default=float) + "\n")
+    (out / "suite_report.json").write_text(
+        json.dumps(
+            {"entries": [replace(e).__dict__ for e in entries], "rows": rows, "table": table},
+            indent=2,
+            default=float,
+        )
+        + "\n"
+    )
     return 0
 
 

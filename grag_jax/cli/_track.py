@@ -62,6 +62,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--float64", action="store_true", help="compute in float64 (default float32, as on GPUs)"
     )
+    parser.add_argument(
+        "--cpu-devices",
+        type=int,
+        default=1,
+        metavar="N",
+        help="split the CPU into N JAX devices; with --mode parallel (or several sequences) "
+        "windows then run side by side, one per core (default 1)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -69,6 +77,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import jax
 
+    if args.cpu_devices != 1:
+        from ..tracker import use_cpu_devices
+
+        use_cpu_devices(args.cpu_devices)
     if args.float64:
         jax.config.update("jax_enable_x64", True)
     from tqdm import tqdm

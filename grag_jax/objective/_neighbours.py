@@ -34,12 +34,14 @@ def build_neighbour_table(
     *,
     k: int = 64,
     cell: int = 8,
+    workers: int = 1,
 ) -> Int[np.ndarray, "GY GX k"]:
     """Host-side table of the ``k`` valid image Gaussians nearest to each block centre.
 
     Entries beyond the number of valid Gaussians point at an invalid (padding) slot, so their
     contributions are masked by the image SoG's ``valid`` flag; with no valid Gaussian at all
-    every entry is 0 (invalid too, or the only slot). ``k`` is clipped to ``M``.
+    every entry is 0 (invalid too, or the only slot). ``k`` is clipped to ``M``. ``workers``
+    is the k-d tree query's thread count. The order of a list is arbitrary.
     """
     means = np.asarray(means, np.float64)
     valid = np.asarray(valid, bool)
@@ -67,14 +69,25 @@ def build_neighbour_table(
     # Gaussian inside the block (distance 0) is never dropped for one just outside it.
     kc = min(2 * k, idx_valid.size)
     pts = means[idx_valid]
-    _, cand = cKDTree(pts).query(centres, k=kc)
+    _, cand = cKDTree(pts).query(centres, k=kc, workers=workers)
     cand = np.asarray(cand).reshape(-1, kc)
     half = cell / 2.0
-    off = np.abs(pts[cand] - centres[:, None, :]) - half
-    to_block = np.sum(np.maximum(off, 0.0) ** 2, axis=-1)
-    to_centre = np.sum((pts[cand] - centres[:, None, :]) ** 2, axis=-1)
-    order = np.lexsort((to_centre, to_block), axis=-1)[:, :kk]
-    nn = np.take_along_axis(cand, order, axis=-1).reshape(gy, gx, kk)
+    # Per coordinate and in float32 (pixel distances of a few hundred): a [cells, kc, 2]
+    # array reduced over its last axis costs several times more.
+    dx = pts[:, 0].astype(np.float32)[cand] - centres[:, 0:1].astype(np.float32)
+    dy = pts[:, 1].astype(np.float32)[cand] - centres[:, 1:2].astype(np.float32)
+    to_centre = dx * dx + dy * dy
+    ox = np.maximum(np.abs(dx) - half, 0.0)
+    oy = np.maximum(np.abs(dy) - half, 0.0)
+    to_block = ox * ox + oy * oy
+    # The kk smallest by (to_block, to_centre): inside the block (to_block = 0) by distance to
+    # the centre (at most cell^2 / 2), then outside by distance to the block, offset past
+    # every inside key. The order within a list does not matter (the energy sums over it),
+    # so a partition replaces the sort.
+    key = np.where(to_block > 0, to_block + cell * cell, to_centre)
+    order = np.argpartition(key, kk - 1, axis=-1)[:, :kk] if kk < kc else np.arange(kc)[None]
+    nn = np.take_along_axis(cand, np.broadcast_to(order, (cand.shape[0], kk)), axis=-1)
+    nn = nn.reshape(gy, gx, kk)
     table[..., :kk] = idx_valid[nn]
     table[..., kk:] = filler
     return table

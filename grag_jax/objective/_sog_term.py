@@ -88,31 +88,18 @@ def sog_energy(
     image_colors: Float[ArrayLike, "M 3"],
     image_valid: Bool[ArrayLike, " M"],
     sigma_color,
-    *,
-    neighbour_table: Int[ArrayLike, "GY GX k"] | None = None,
-    neighbour_cell: int = 8,
-    num_neighbours: int = 64,
-    anisotropic: bool = False,
+    **options,
 ) -> tuple[Float[Array, ""], Float[Array, ""]]:
     """``(E_t, sum_i E_ii)`` of one frame; E_t is unnormalised (pixel^2).
 
     With ``neighbour_table`` the neighbour lists come from the table (see ``_neighbours``),
     otherwise from the exact k-NN of the projected centres. ``gate`` is v_j (in front of the
-    camera and, with the visibility gate, not covered by the hand mask). See
-    :func:`sog_energy_from_planes` for the form the objective uses.
+    camera and, with the visibility gate, not covered by the hand mask). ``options`` are the
+    keywords of :func:`sog_energy_from_planes`, the form the objective uses.
     """
     planes = image_planes(image_means, image_sigmas, image_colors, image_valid)
     return sog_energy_from_planes(
-        uv,
-        footprint,
-        gate,
-        object_colors,
-        planes,
-        sigma_color,
-        neighbour_table=neighbour_table,
-        neighbour_cell=neighbour_cell,
-        num_neighbours=num_neighbours,
-        anisotropic=anisotropic,
+        uv, footprint, gate, object_colors, planes, sigma_color, **options
     )
 
 

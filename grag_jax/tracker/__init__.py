@@ -10,7 +10,7 @@ from ._models import (
 )
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
 from ._output import write_meshes, write_result
-from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count
+from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices
 from ._track import MODES, SequenceResult, SequenceTracker, track_sequence, track_sequences
 
 __all__ = [
@@ -34,6 +34,7 @@ __all__ = [
     "trace_count",
     "track_sequence",
     "track_sequences",
+    "use_cpu_devices",
     "write_meshes",
     "write_result",
 ]

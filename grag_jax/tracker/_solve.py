@@ -27,7 +27,7 @@ from ..sog import ObjectSoG
 from ._models import pad_object_shape
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
 
-__all__ = ["WindowTask", "solve_tasks", "stack_tasks", "trace_count"]
+__all__ = ["WindowTask", "solve_tasks", "stack_tasks", "trace_count", "use_cpu_devices"]
 
 _TRACES = {"count": 0}
 _LAYOUT = {"devices": 0, "strategy": None}
@@ -102,26 +102,65 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
 
 
 @functools.partial(eqx.filter_jit, donate="none")
-def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items, strategy):
+def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items, strategy, devices):
     _TRACES["count"] += 1
     opt = dict(opt_items)
-    solve = lambda t: _solve_one(t, hand, weights, rates, objective_config, opt)
     if strategy == "map":
+        solve = lambda t: _solve_one(t, hand, weights, rates, objective_config, opt)
         return jax.lax.map(solve, tasks)
+    if strategy == "shard_map":
+        # Each device loops over its own share of the windows (host devices of a CPU).
+        mesh = Mesh(np.asarray(jax.devices()[:devices]), ("batch",))
+        arrays, static = eqx.partition((tasks, hand, weights, rates), eqx.is_array)
+        batch_spec = jax.tree.map(lambda _: PartitionSpec("batch"), arrays[0])
+        rest_spec = jax.tree.map(lambda _: PartitionSpec(), arrays[1:])
+
+        def local(arrs):
+            t, h, w, r = eqx.combine(arrs, static)
+            return jax.lax.map(lambda ti: _solve_one(ti, h, w, r, objective_config, opt), t)
+
+        return jax.shard_map(
+            local,
+            mesh=mesh,
+            in_specs=((batch_spec, *rest_spec),),
+            out_specs=PartitionSpec("batch"),
+        )(arrays)
+    solve = lambda t: _solve_one(t, hand, weights, rates, objective_config, opt)
     return jax.vmap(solve)(tasks)
 
 
 def batch_strategy(num_devices: int) -> str:
     """How a batch of windows is laid out: ``vmap`` (one wide program) or ``map`` (a loop).
 
-    On accelerators, and when the batch is sharded over several devices, ``vmap`` runs the
-    windows side by side. On a single CPU device the batched gathers and scatters of the SoG
-    term are several times slower than the unbatched ones (measured: 3x), and the cores are
-    already busy within one window, so the windows run one after another in ``lax.map``.
+    On accelerators ``vmap`` runs the windows side by side. On a single CPU device the
+    batched gathers and scatters of the SoG term are several times slower than the unbatched
+    ones (measured: 3x), and the cores are already busy within one window, so the windows run
+    one after another in ``lax.map``. Over several CPU (host) devices each device loops over
+    its share of the batch (``shard_map`` of ``lax.map``).
     """
-    if num_devices > 1 or jax.default_backend() != "cpu":
+    if jax.default_backend() != "cpu":
         return "vmap"
-    return "map"
+    return "shard_map" if num_devices > 1 else "map"
+
+
+def use_cpu_devices(count: int) -> None:
+    """Split the host CPU into ``count`` JAX devices (call before any JAX computation).
+
+    A batch of windows (parallel mode, or several sequences) is then sharded over them and
+    each device loops over its share (``shard_map`` + ``lax.map``), so independent windows
+    run side by side, one per core, instead of sharing every small operation between the
+    cores. On the 2-core CPU of our benchmarks this takes Stage 3 on 100 frames from 45 s
+    (sequential) to 26 s (parallel, 2 devices); see README.
+    """
+    if count < 1:
+        raise ValueError(f"cpu devices must be >= 1, got {count}")
+    try:
+        jax.config.update("jax_num_cpu_devices", int(count))
+    except RuntimeError as err:
+        raise RuntimeError(
+            f"cannot split the CPU into {count} devices: JAX has already run a computation "
+            "in this process; choose the device count first"
+        ) from err
 
 
 def _shard(tree, num_devices: int):
@@ -160,7 +199,9 @@ def solve_tasks(
         tasks = _shard(tasks, devices)
     strategy = batch_strategy(devices if sharded else 1)
     _LAYOUT.update(devices=devices if sharded else 1, strategy=strategy)
-    y, history = _solve_batch(tasks, hand, weights, rates, objective_config, opt_items, strategy)
+    y, history = _solve_batch(
+        tasks, hand, weights, rates, objective_config, opt_items, strategy, devices
+    )
     return jax.block_until_ready((y, history))
 
 

@@ -15,6 +15,12 @@ the windows' scales, and each overlapping frame the average of its two estimates
 
 Finished windows are checkpointed (see `CheckpointStore`); an interrupted run resumes and
 produces the same result as an uninterrupted one.
+
+The host-side preprocessing of a window (reading its frames, image SoGs, neighbour tables,
+signed distance transforms) depends on the frames only, so it runs ahead in a background
+thread while the device solves the current windows (`SequenceTracker.prefetch`); only the
+rotation references, which follow the sequential warm start, are filled in when a window's
+turn comes.
 """
 
 from __future__ import annotations
@@ -22,8 +28,10 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -97,6 +105,8 @@ class SequenceTracker:
         self.histories: dict[int, np.ndarray] = {}
         self._parallel_results: dict[int, dict[str, np.ndarray]] = {}
         self._resumed: list[int] | None = None
+        self._prepared: dict[int, Future] = {}
+        self._pool: ThreadPoolExecutor | None = None
         self.store = None
         if self.out is not None:
             meta_text = (self.reader.root / "meta.json").read_text()
@@ -138,28 +148,18 @@ class SequenceTracker:
             so3_log(d_hand @ np.asarray(so3_exp(init.hand_global_orient[new])))
         )
 
-    def task(self, k: int, *, from_init: bool = False) -> WindowTask:
-        """Window k's inputs. ``from_init``: start from the initialisation (parallel mode)."""
-        size = self.config.window.size
+    def _preprocess(self, k: int, from_init: bool):
+        """Window k's preprocessed data with the initialisation's rotation references."""
         sl = self.window_slice(k)
         t = sl.stop - sl.start
-        if from_init:
-            src = {key: np.asarray(getattr(self.init, key), np.float64) for key in _PER_FRAME_KEYS}
-            object_scale, hand_scale = float(self.init.object_scale), float(self.init.hand_scale)
-            frozen = None
-        else:
-            if k > 0:
-                self._warm_start(k)
-            src = self.estimate
-            object_scale, hand_scale = self.object_scale, self.hand_scale
-            frozen = np.arange(t) == 0 if k > 0 else None
+        frozen = None if from_init or k == 0 else np.arange(t) == 0
         frames = self.reader.frames(sl.start, t)
         q = self.config.quadtree
-        data = preprocess_window(
+        return preprocess_window(
             frames,
-            src["object_R"][sl],
-            src["hand_global_orient"][sl],
-            window_length=size,
+            np.asarray(self.init.object_R, np.float64)[sl],
+            np.asarray(self.init.hand_global_orient, np.float64)[sl],
+            window_length=self.config.window.size,
             frozen=frozen,
             max_image_gaussians=self.config.sog.max_image_gaussians,
             num_neighbours=self.config.sog.num_neighbours,
@@ -172,7 +172,49 @@ class SequenceTracker:
             ),
             dtype=np.dtype(jnp.result_type(float)),
         )
+
+    def prefetch(self, k: int, *, from_init: bool = False) -> None:
+        """Start preprocessing window k in the background (no-op if done or out of range)."""
+        if not 0 <= k < self.num_windows or k in self._prepared or k in self.histories:
+            return
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="grag-prefetch")
+        self._prepared[k] = self._pool.submit(self._preprocess, k, from_init)
+
+    def close(self) -> None:
+        """Drop pending background preprocessing (finished results are discarded)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        self._prepared.clear()
+
+    def task(self, k: int, *, from_init: bool = False) -> WindowTask:
+        """Window k's inputs. ``from_init``: start from the initialisation (parallel mode)."""
+        size = self.config.window.size
+        sl = self.window_slice(k)
+        t = sl.stop - sl.start
+        pending = self._prepared.pop(k, None)
+        data = pending.result() if pending is not None else self._preprocess(k, from_init)
+        if from_init:
+            src = {key: np.asarray(getattr(self.init, key), np.float64) for key in _PER_FRAME_KEYS}
+            object_scale, hand_scale = float(self.init.object_scale), float(self.init.hand_scale)
+        else:
+            if k > 0:
+                self._warm_start(k)
+            src = self.estimate
+            object_scale, hand_scale = self.object_scale, self.hand_scale
         pad = lambda a: np.concatenate([a, np.repeat(a[-1:], size - t, axis=0)]) if t < size else a
+        if not from_init:
+            # The rotation variables are deltas around the warm-started estimate.
+            dtype = data.object_rotation_ref.dtype
+            data = eqx.tree_at(
+                lambda d: (d.object_rotation_ref, d.hand_orient_ref),
+                data,
+                (
+                    jnp.asarray(pad(src["object_R"][sl]), dtype),
+                    jnp.asarray(pad(src["hand_global_orient"][sl]), dtype),
+                ),
+            )
         y0 = WindowVariables.initial(
             pad(src["object_t"][sl]),
             object_scale,
@@ -367,20 +409,33 @@ def track_sequences(
                 yield pending[c : c + chunk], chunk
 
     from_init = mode == "parallel"
-    for part, size in batches():
-        t0 = time.perf_counter()
-        tasks = [t.task(k, from_init=from_init) for t, k in part]
-        timings["prepare_seconds"] += time.perf_counter() - t0
-        stacked, y, hist = run(tasks, size)
-        for i, (t, k) in enumerate(part):
-            yi, di = jax.tree.map(lambda a, i=i: a[i], (y, stacked.data))
-            t.accept(k, t.window_arrays(k, yi, di, hist[i]))
-        done += len(part)
-        solves += 1
-        if progress is not None:
-            progress(done, total, float(np.mean(np.asarray(hist)[: len(part), -1])))
-        if stop_after is not None and solves >= stop_after:
-            return None
+    schedule = batches()
+    part_size = next(schedule, None)
+    try:
+        while part_size is not None:
+            part, size = part_size
+            t0 = time.perf_counter()
+            tasks = [t.task(k, from_init=from_init) for t, k in part]
+            # Preprocess the windows that follow while this batch is solved. In sequential
+            # mode that is window k + 1 of each sequence (its frames do not depend on this
+            # solve); in parallel mode the next chunk.
+            for t, k in _following(trackers, part, mode, parallel_chunk):
+                t.prefetch(k, from_init=from_init)
+            timings["prepare_seconds"] += time.perf_counter() - t0
+            stacked, y, hist = run(tasks, size)
+            for i, (t, k) in enumerate(part):
+                yi, di = jax.tree.map(lambda a, i=i: a[i], (y, stacked.data))
+                t.accept(k, t.window_arrays(k, yi, di, hist[i]))
+            done += len(part)
+            solves += 1
+            if progress is not None:
+                progress(done, total, float(np.mean(np.asarray(hist)[: len(part), -1])))
+            if stop_after is not None and solves >= stop_after:
+                return None
+            part_size = next(schedule, None)
+    finally:
+        for t in trackers:
+            t.close()
     if from_init:
         for t in trackers:
             t.reconcile()
@@ -394,6 +449,16 @@ def track_sequences(
         "windows": total,
     }
     return [t.result(summary) for t in trackers]
+
+
+def _following(trackers, part, mode: str, parallel_chunk: int):
+    """The (tracker, window) pairs to preprocess while ``part`` is being solved."""
+    if mode == "sequential":
+        return [(t, k + 1) for t, k in part]
+    pending = [(t, k) for t in trackers for k in range(t.num_windows) if k not in t.histories]
+    in_part = set((id(t), k) for t, k in part)
+    rest = [(t, k) for t, k in pending if (id(t), k) not in in_part]
+    return rest[: max(1, parallel_chunk)]
 
 
 def track_sequence(

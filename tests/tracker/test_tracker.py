@@ -1,5 +1,6 @@
 """The tracker: windowed optimisation, resume after interruption, modes, batches, retrace."""
 
+import jax
 import numpy as np
 import pytest
 
@@ -216,9 +217,10 @@ def test_padded_object_sdf_grid_gives_the_same_field():
 
 _SHARDED = r"""
 import sys, json, numpy as np, jax
+from grag_jax.tracker import SequenceTracker, track_sequences, use_cpu_devices
+use_cpu_devices(2)
 jax.config.update("jax_enable_x64", True)
 from grag_jax.config import load_config
-from grag_jax.tracker import SequenceTracker, track_sequences
 from grag_jax.tracker._solve import last_layout
 config = load_config(overrides=json.loads(sys.argv[1]))
 trackers = [SequenceTracker(s, None, config) for s in sys.argv[2:4]]
@@ -229,13 +231,14 @@ print(json.dumps({"devices": len(jax.devices()), **last_layout()}))
 
 
 def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
-    """Two sequences on two CPU devices (XLA_FLAGS), sharded along the batch axis."""
+    """Two sequences on two CPU (host) devices, sharded along the batch axis: each device
+    solves its own sequence (shard_map), with the results of single-sequence runs."""
     import json
     import os
     import subprocess
     import sys
 
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env = dict(os.environ)
     out = tmp_path / "sharded.npz"
     proc = subprocess.run(
         [
@@ -253,9 +256,19 @@ def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
         check=True,
     )
     layout = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert layout == {"devices": 2, "strategy": "vmap"}
+    assert layout == {"devices": 2, "strategy": "shard_map"}
     sharded = np.load(out)
     for i, seq in enumerate(sequences):
         single = track_sequence(seq, None, config).state.object_t
         np.testing.assert_allclose(sharded[f"arr_{i}"][:8], single[:8], atol=1e-6)
         np.testing.assert_allclose(sharded[f"arr_{i}"], single, atol=5e-3)
+
+
+def test_cpu_devices_must_be_chosen_before_jax_runs():
+    from grag_jax.tracker import use_cpu_devices
+
+    jax.numpy.zeros(1).block_until_ready()  # the backend of this process is initialised
+    with pytest.raises(RuntimeError, match="already run a computation"):
+        use_cpu_devices(2)
+    with pytest.raises(ValueError, match=">= 1"):
+        use_cpu_devices(0)
