@@ -8,7 +8,7 @@ Prints one JSON object: compile time and the minimum / median steady-state time 
 value-and-gradient evaluation (seconds and milliseconds), for the default isotropic
 objective and, for comparison, the anisotropic variant.
 
-    python benchmarks/bench_objective.py [--repeats 30] [--frames 8]
+    python benchmarks/bench_objective.py [--repeats 30] [--frames 8] [--terms]
 """
 
 from __future__ import annotations
@@ -150,6 +150,9 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--frames", type=int, default=8)
     parser.add_argument("--no-anisotropic", action="store_true")
+    parser.add_argument(
+        "--terms", action="store_true", help="also time each data term alone (others off)"
+    )
     ns = parser.parse_args(argv)
     y, args = build_window(frames=ns.frames)
     result = {
@@ -168,6 +171,13 @@ def main(argv=None) -> int:
         "repeats": ns.repeats,
         "isotropic": time_value_and_grad(y, args, ns.repeats),
     }
+    if ns.terms:
+        switches = ("use_sog", "use_silhouette", "use_depth", "use_joints2d", "use_contact")
+        result["term_alone_step_min_ms"] = {}
+        for name in switches:
+            only = args.config.replace(**{s: s == name for s in switches}, use_smoothness=False)
+            timing = time_value_and_grad(y, args.replace(config=only), ns.repeats)
+            result["term_alone_step_min_ms"][name[4:]] = timing["step_min_ms"]
     if not ns.no_anisotropic:
         aniso = args.replace(config=args.config.replace(anisotropic=True))
         result["anisotropic"] = time_value_and_grad(y, aniso, ns.repeats)

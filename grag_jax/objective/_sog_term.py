@@ -117,14 +117,19 @@ def sog_neighbours(
     them for the whole window before its differentiable per-frame pass, so the colour
     gathers arrive there as data (see ``sog_energy_from_planes``).
     """
-    planes = jax.lax.stop_gradient(jnp.asarray(planes))
     idx = lookup_neighbours(neighbour_table, uv, neighbour_cell)
+    return idx, _colour_distances(planes, idx, object_colors)
+
+
+def _colour_distances(planes, idx, object_colors) -> Array:
+    """``|c_i - c_j|^2`` for every listed pair (no gradient), one gather per channel."""
+    planes = jax.lax.stop_gradient(jnp.asarray(planes))
     object_colors = jax.lax.stop_gradient(jnp.asarray(object_colors))
     colour_dist = 0.0
     for q in range(3):
         diff = planes[3 + q][idx] - object_colors[:, q : q + 1]
         colour_dist = colour_dist + diff * diff
-    return idx, colour_dist
+    return colour_dist
 
 
 def sog_energy_from_planes(
@@ -163,8 +168,7 @@ def sog_energy_from_planes(
         image_means = planes[:2].T
         idx, found = knn_image_gaussians(uv, image_means, planes[2] > 0, k=num_neighbours)
         gate = gate[:, None] & found
-        object_colors = jax.lax.stop_gradient(jnp.asarray(object_colors))
-        colour_dist = sum((planes[3 + q][idx] - object_colors[:, q : q + 1]) ** 2 for q in range(3))
+        colour_dist = _colour_distances(planes, idx, object_colors)
     # One gather per plane: on XLA's CPU backend a gather of [M, 6] rows becomes a gather
     # plus transposed copies, several times slower than separate scalar gathers.
     near = tuple(planes[q][idx] for q in range(3))
