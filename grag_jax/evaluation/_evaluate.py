@@ -15,7 +15,9 @@ Which point sets enter which metric (the protocol's choices for this project's d
   centre. ACC_o is the topology-agnostic variant GraG uses (root trajectory), ACC_h the
   root-relative hand vertices; both in camera coordinates, at the sequence's fps.
 - Object pose: geodesic rotation error (deg), translation error |t_pred - t_gt| (mm), scale
-  error |s_pred / s_gt - 1| (%).
+  error |s_pred / s_gt - 1| (%). ``gt.object_scale`` maps the sequence's asset to the true object
+  (an asset at 0.8 x true size has s_gt = 1.25), so this compares the predicted and the true
+  *world* size of the object; the true mesh enters every metric at its true size.
 """
 
 from __future__ import annotations
@@ -97,8 +99,13 @@ def evaluate_sequence(
     def pose(R, t, s, x):
         return s * np.einsum("tij,pj->tpi", R, x) + t[:, None]
 
-    gt_obj = pose(gt.object_R, gt.object_t, gt.object_scale, x_gt)
-    pr_obj_corr = pose(result.object_R, result.object_t, result.object_scale, x_gt)
+    # The true mesh is in metres in the asset's frame up to the asset's size error:
+    # x_mesh = gt.object_scale * x_asset (docs/FORMAT.md). In asset coordinates it is posed by
+    # any (R, t, s) like the asset itself, so the truth poses it at true size and a prediction
+    # at the size its scale implies.
+    x_gt_asset = x_gt / gt.object_scale
+    gt_obj = pose(gt.object_R, gt.object_t, gt.object_scale, x_gt_asset)
+    pr_obj_corr = pose(result.object_R, result.object_t, result.object_scale, x_gt_asset)
     pr_pts = pose(result.object_R[:1], result.object_t[:1], result.object_scale, pred_local)
 
     summary: dict[str, float] = {}
@@ -124,7 +131,7 @@ def evaluate_sequence(
     per_frame["cd_h_sq_cm2"] = cdh_sq.tolist()
 
     # Object roots: bounding-box centre of the true mesh, moved by each pose.
-    root_local = 0.5 * (x_gt.min(0) + x_gt.max(0))
+    root_local = 0.5 * (x_gt_asset.min(0) + x_gt_asset.max(0))
     gt_root = pose(gt.object_R, gt.object_t, gt.object_scale, root_local[None])[:, 0]
     pr_root = pose(result.object_R, result.object_t, result.object_scale, root_local[None])[:, 0]
     mr = M.mrrpe_mm(result.joints3d[:, 0], pr_root, gt.joints3d[:, 0], gt_root)

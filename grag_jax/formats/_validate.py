@@ -344,7 +344,50 @@ def validate_sequence(root: str | Path) -> list[Problem]:
     gt = c.npz(L.GT_FILE, required=False)
     if gt is not None:
         _check_state(c, L.GT_FILE, gt, n, ground_truth=True)
+        mesh_name = meta.gt_object_mesh
+        if mesh_name is not None and (root / mesh_name).is_file() and not c.problems:
+            _check_gt_scale(c, root, mesh_name, gaussians, gt)
     return c.problems
+
+
+#: Largest relative difference between the scaled asset's and the true mesh's extents.
+GT_SCALE_TOLERANCE = 0.15
+
+
+def _check_gt_scale(c: _Collector, root: Path, mesh_name: str, asset_path: Path, gt) -> None:
+    """gt.object_scale x the asset's extent must match the true mesh's extent (docs/FORMAT.md).
+
+    The extents are compared along the mesh's longest principal axis, where a generated
+    asset's smooth shape errors matter least, so those pass while a scale that does not map the
+    asset to the true size (e.g. 1 for an asset at 0.8 x true size) is reported.
+    """
+    import trimesh
+
+    from ._gaussian_ply import read_gaussian_ply
+
+    try:
+        mesh = trimesh.load(root / mesh_name, force="mesh", process=False)
+        x_mesh = np.asarray(mesh.vertices, np.float64)
+        means = np.asarray(read_gaussian_ply(asset_path).means, np.float64)
+    except Exception as err:  # an unreadable mesh is a finding, not a crash
+        c.add(mesh_name, "", f"cannot read the ground-truth mesh: {err}")
+        return
+    if len(x_mesh) < 4 or len(means) < 4:
+        return
+    scale = float(np.asarray(gt["object_scale"]))
+    centre = x_mesh.mean(0)
+    _, _, axes = np.linalg.svd(x_mesh - centre, full_matrices=False)
+    extent_mesh = np.ptp((x_mesh - centre) @ axes[0])
+    extent_asset = np.ptp((scale * means - centre) @ axes[0])
+    ratio = extent_asset / max(extent_mesh, 1e-9)
+    if abs(ratio - 1.0) > GT_SCALE_TOLERANCE:
+        c.add(
+            L.GT_FILE,
+            "object_scale",
+            f"object_scale {scale:.4g} makes the asset {ratio:.2f} x the length of the "
+            f"ground-truth mesh; expected the scale that maps the asset to the true object "
+            f"(within {GT_SCALE_TOLERANCE:.0%}, docs/FORMAT.md)",
+        )
 
 
 def require_valid(root: str | Path) -> None:

@@ -13,7 +13,8 @@ from ._generate import (
     generate_sequence,
     render_frame,
 )
-from ._grasp import Grasp, SurfaceSDF, hand_frame, posed_hand, principal_axes, synthesize_grasp
+from ._grasp import Grasp, hand_frame, posed_hand, principal_axes, synthesize_grasp
+from ._mesh_sdf import MeshSDF
 from ._montage import HAND_BONES, draw_frame, sequence_montage
 from ._noise import NOISE_LEVELS, NoiseLevel, noise_level, smooth_noise
 from ._objects import (
@@ -37,10 +38,10 @@ __all__ = [
     "PROCEDURAL_OBJECTS",
     "Backdrop",
     "Grasp",
+    "MeshSDF",
     "NoiseLevel",
     "RenderMesh",
     "RenderResult",
-    "SurfaceSDF",
     "SynthConfig",
     "SynthScene",
     "TexturedMesh",

@@ -7,8 +7,9 @@ Anything's cameras are): a static camera then has R_wc = I and t_wc = 0.
 Per frame the renderer draws object and hand into one z-buffer (so masks respect mutual
 occlusion), with the object's texture and Lambertian shading, in front of a textured backdrop
 plane. The files the tracker reads carry the errors of :mod:`grag_jax.synth._noise`; ``gt/``
-holds the truth: object poses (scale 1: meshes are in metres), hand parameters, 3D joints and
-vertices, contact flags computed from the geometry, and the object mesh.
+holds the truth: object poses and the scale that maps the (deliberately mis-sized) Gaussian asset
+to the true object, hand parameters, 3D joints and vertices, contact flags from the exact
+hand-object distance, and the true object mesh (metres).
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ._grasp import SurfaceSDF, posed_hand, principal_axes, synthesize_grasp
+from ._grasp import posed_hand, principal_axes, synthesize_grasp
+from ._mesh_sdf import MeshSDF
 from ._noise import (
     NoiseLevel,
     noise_level,
@@ -190,7 +192,10 @@ def build_scene(config: SynthConfig) -> SynthScene:
     A_grasp = np.einsum("tij,jk->tik", object_R, grasp.R)
     b_grasp = np.einsum("tij,j->ti", object_R, grasp.b) + object_t
     d_t = np.einsum("tij,j->ti", R_obj, d)
-    away = 1.0 - ph.reach + ph.release  # 1 far, 0 at the grasp
+    # 1 far, 0 at the grasp. On release the fingers open before the hand withdraws, so fingers
+    # wrapped around the far side are not dragged through the object.
+    withdraw = np.clip((ph.release - 0.4) / 0.6, 0.0, 1.0)
+    away = 1.0 - ph.reach + withdraw * withdraw * (3.0 - 2.0 * withdraw)
     offset = away[:, None] * (-0.14 * d_t + 0.05 * up[None])
     turn = Rotation.from_rotvec(np.outer(away, up) * np.radians(25.0)).as_matrix()
     wrist0 = np.einsum("tij,j->ti", A_grasp, posed_hand(model, betas, grasp.pose)[1][0, 0])
@@ -199,7 +204,7 @@ def build_scene(config: SynthConfig) -> SynthScene:
     hand_b = np.einsum("tij,tj->ti", turn, b_grasp - (wrist0 + b_grasp)) + (wrist0 + b_grasp)
     hand_b = hand_b + offset
     closed = np.clip(ph.grasp - ph.release, 0.0, 1.0)
-    hand_pose = (1 - closed)[:, None] * grasp.open_pose[None] + closed[:, None] * grasp.pose[None]
+    hand_pose = grasp.pose_at(closed)
 
     # Cameras around the object's mean position (scene frame), then world = first camera.
     target = c_t.mean(0) + np.array([0, 0, 0.01])
@@ -217,7 +222,7 @@ def build_scene(config: SynthConfig) -> SynthScene:
     hv, joints = posed_hand(model, betas, hand_pose, orient, transl)
 
     # True contact from the geometry: hand vertices in the object frame against its surface.
-    sdf = SurfaceSDF(obj.vertices, obj.faces, seed=cfg.seed)
+    sdf = MeshSDF(obj.vertices, obj.faces)
     local = np.einsum("tji,tvj->tvi", object_R_w, hv - object_t_w[:, None])
     min_d = sdf(local).min(axis=1)
     contact = (min_d < CONTACT_THRESHOLD).astype(np.float32)
@@ -300,11 +305,24 @@ def generate_sequence(
     n = cfg.num_frames
     rng = np.random.default_rng([cfg.seed, 1])
 
-    # Initialisation (what Stages 1-2 would give).
+    # The Gaussian asset is the true shape at a x its size (a generated asset's size is only
+    # roughly right), so the scale that maps it to the true object is 1 / a.
+    lo, hi = level.asset_size_error
+    asset_size = 1.0 + rng.uniform(lo, hi) * rng.choice([-1.0, 1.0])
+    gt_scale = 1.0 / asset_size
+
+    # Initialisation (what Stages 1-2 would give), in the asset's coordinates.
     cam_centres = -np.einsum("tji,tj->ti", scene.R_wc, scene.t_wc)
     centre_local, axes, _ = principal_axes(scene.obj.vertices)
     R_i, t_i, s_i, flipped = perturb_object_poses(
-        rng, level, scene.object_R, scene.object_t, 1.0, cam_centres, axes, centre_local
+        rng,
+        level,
+        scene.object_R,
+        scene.object_t,
+        gt_scale,
+        cam_centres,
+        axes,
+        asset_size * centre_local,
     )
     cam_fwd = scene.R_wc[:, 2, :]
     pose_i, orient_i, transl_i, betas_i = perturb_hand(
@@ -329,7 +347,7 @@ def generate_sequence(
     gt = HandObjectState(
         object_R=scene.object_R,
         object_t=scene.object_t,
-        object_scale=1.0,
+        object_scale=gt_scale,
         hand_pose=scene.hand_pose,
         hand_global_orient=scene.hand_global_orient,
         hand_transl=scene.hand_transl,
@@ -348,10 +366,10 @@ def generate_sequence(
     )
     means, colors = perturb_asset(rng, level, np.asarray(cloud.means), np.asarray(cloud.colors))
     asset = GaussianCloud(
-        means=means.astype(np.float32),
+        means=(asset_size * means).astype(np.float32),
         colors=colors.astype(np.float32),
         opacities=np.asarray(cloud.opacities),
-        scales=np.asarray(cloud.scales),
+        scales=(asset_size * np.asarray(cloud.scales)).astype(np.float32),
         rotations=np.asarray(cloud.rotations),
     )
 
@@ -369,6 +387,7 @@ def generate_sequence(
             "object": scene.obj.name,
             "flipped_init_frames": np.nonzero(flipped)[0].tolist(),
             "depth_scale": depth_scale,
+            "asset_size": asset_size,
             "phase": scene.phase.tolist(),
             "gt_min_hand_object_distance_m": [round(float(x), 6) for x in scene.min_distance],
         },

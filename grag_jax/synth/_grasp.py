@@ -6,13 +6,15 @@ The construction is geometric and deterministic given a seed:
    along the hand's knuckle line (pinky -> index), the shortest along the palm normal, so the
    fingers wrap around the object's thinnest section.
 2. The object is moved along the palm normal until its surface lies ``palm_gap`` in front of the
-   palm vertices.
-3. Each finger closes (all three joints together, distal ones a little less) until one of its
-   vertices comes within ``contact_gap`` of the object surface; the thumb first swings across
-   the palm (opposition), then closes the same way.
+   palm vertices (the thenar eminence included).
+3. Each finger closes from slightly extended (all three joints together, distal ones a little
+   less) until its closest vertex is ``contact_gap`` from the object surface (a scan for the
+   first contact, then a bisection); the thumb swings across the palm (opposition) as it
+   closes. A finger that wraps past a thin object without touching closes fully.
 
-Distances to the object use :class:`SurfaceSDF`, a signed distance from dense oriented surface
-samples (sign from the nearest sample's normal), exact enough at the millimetre scale of contact.
+Distances to the object use :class:`MeshSDF`: the exact distance to the triangles, signed by the
+generalised winding number, so the palm bisection starts from a correctly "inside" palm and the
+fingers stop at the true surface.
 Hand geometry comes from ``grag_jax.hand`` in its canonical frame: for a right hand the fingers
 point along -x, the palm faces -y and the thumb sits on +z.
 """
@@ -22,10 +24,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from ._mesh_sdf import MeshSDF
 
 __all__ = [
-    "SurfaceSDF",
     "Grasp",
     "synthesize_grasp",
     "hand_frame",
@@ -80,44 +82,6 @@ def posed_hand(
     return np.asarray(v, np.float64)[:b], np.asarray(j, np.float64)[:b]
 
 
-class SurfaceSDF:
-    """Approximate signed distance to a triangle mesh (positive outside), from surface samples."""
-
-    def __init__(
-        self, vertices: np.ndarray, faces: np.ndarray, *, num_samples: int = 40000, seed: int = 0
-    ):
-        v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces, dtype=np.int64)
-        tri = v[f]
-        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        area = 0.5 * np.linalg.norm(cross, axis=1)
-        keep = area > 0
-        normals = cross[keep] / (2 * area[keep, None])
-        rng = np.random.default_rng(seed)
-        pick = rng.choice(np.count_nonzero(keep), size=num_samples, p=area[keep] / area[keep].sum())
-        r1, r2 = rng.uniform(size=(2, num_samples))
-        s1 = np.sqrt(r1)
-        w = np.stack([1 - s1, s1 * (1 - r2), s1 * r2], axis=1)
-        t = tri[keep][pick]
-        pts = np.einsum("nk,nkj->nj", w, t)
-        self.points = np.concatenate([pts, v])
-        # Vertex normals for the vertex samples: area-weighted face normals.
-        vn = np.zeros_like(v)
-        for k in range(3):
-            np.add.at(vn, f[keep][:, k], cross[keep])
-        vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-30)
-        self.normals = np.concatenate([normals[pick], vn])
-        self.tree = cKDTree(self.points)
-
-    def __call__(self, query: np.ndarray) -> np.ndarray:
-        q = np.asarray(query, dtype=np.float64)
-        shape = q.shape[:-1]
-        q = q.reshape(-1, 3)
-        d, i = self.tree.query(q, k=1)
-        side = np.sum((q - self.points[i]) * self.normals[i], axis=1)
-        return (np.where(side < 0, -d, d)).reshape(shape)
-
-
 def principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(centre, axes [3, 3] rows sorted by decreasing extent, half extents [3]) of a point set."""
     p = np.asarray(points, dtype=np.float64)
@@ -158,10 +122,21 @@ class Grasp:
 
     Hand vertices in object-local coordinates are ``x_obj = R @ x_canon + b`` where ``x_canon``
     are the canonical (identity global orientation, zero translation) articulated vertices.
+    ``closing`` [K, 45] samples the closing path from ``open_pose`` (first) to ``pose`` (last)
+    along which the fingers were scanned: the thumb's opposition is not linear in the pose
+    parameters, so a straight line between the two poses could pass through the object.
     """
+
+    def pose_at(self, closure: np.ndarray) -> np.ndarray:
+        """Poses [T, 45] at closures [T] in [0, 1] (0 open, 1 closed), along ``closing``."""
+        x = np.clip(np.asarray(closure, np.float64), 0.0, 1.0) * (len(self.closing) - 1)
+        lo = np.minimum(np.floor(x).astype(int), len(self.closing) - 2)
+        w = (x - lo)[:, None]
+        return (1.0 - w) * self.closing[lo] + w * self.closing[lo + 1]
 
     pose: np.ndarray
     open_pose: np.ndarray
+    closing: np.ndarray
     R: np.ndarray
     b: np.ndarray
     finger_angles: np.ndarray
@@ -171,16 +146,11 @@ class Grasp:
 
 
 def _finger_vertex_sets(weights: np.ndarray) -> list[np.ndarray]:
+    """Vertices owned (largest skinning weight) by each finger's three joints."""
     from ..hand._model import FINGER_JOINTS
 
     owner = np.argmax(np.asarray(weights), axis=1)
-    # The thumb's metacarpal sits against the palm (and the object); only its two distal
-    # segments decide when it has closed.
-    sets = [
-        np.nonzero(np.isin(owner, joints[1:] if k == 0 else joints))[0]
-        for k, joints in enumerate(FINGER_JOINTS)
-    ]
-    return sets
+    return [np.nonzero(np.isin(owner, joints))[0] for joints in FINGER_JOINTS]
 
 
 def synthesize_grasp(
@@ -193,20 +163,37 @@ def synthesize_grasp(
     palm_gap: float = 0.004,
     contact_gap: float = 0.002,
     max_flexion: float = 1.6,
-    steps: int = 48,
+    max_extension: float = 0.5,
+    steps: int = 96,
+    refine_steps: int = 12,
     twist_deg: float = 15.0,
+    open_fraction: float = 0.1,
+    attempts: int = 8,
 ) -> Grasp:
     """A power grasp of the object mesh (object-local ``vertices``, ``faces``) by ``model``.
+
+    The palm is placed ``palm_gap`` from the surface; each finger then closes from extended
+    (the thumb swinging across the palm as it closes) until its closest vertex is
+    ``contact_gap`` from the surface, or to ``max_flexion`` when it wraps past the object
+    without touching. Closing stops at the first
+    contact, so no finger ends inside the object and the partly open poses on the way there are
+    free of the object too.
 
     Args:
         model: a ``grag_jax.hand.HandModel``.
         betas: hand shape [10].
-        seed: chooses the axis signs and a small twist about the knuckle line.
-        palm_gap: distance kept between palm and object surface (metres).
-        contact_gap: a finger stops closing when within this distance of the surface (metres).
+        seed: chooses the axis signs and a small twist about the knuckle line of each attempt.
+        palm_gap: distance kept between the flat hand and the object surface (metres).
+        contact_gap: a finger stops closing at this distance from the surface (metres).
         max_flexion: the largest flexion per joint tried (radians).
-        steps: flexion values scanned per finger.
+        max_extension: the largest extension (negative flexion) tried (radians).
+        steps: flexion values scanned per finger to find the first contact.
+        refine_steps: bisection steps between the last free and the first touching value.
         twist_deg: range of the random rotation of the object about the knuckle line.
+        open_fraction: the pre-grasp (reach and release) pose closes each finger this fraction
+            of the way from fully extended to its final flexion.
+        attempts: seeded placements (axis signs, twist) tried until one touches with at least
+            two fingers and does not penetrate.
     """
     import jax.numpy as jnp
 
@@ -215,7 +202,7 @@ def synthesize_grasp(
     rng = np.random.default_rng(seed)
     side = model.side
     betas = np.asarray(betas, dtype=np.float64)
-    sdf = SurfaceSDF(vertices, faces, seed=seed)
+    sdf = MeshSDF(vertices, faces)
 
     def forward(poses):
         return posed_hand(model, betas, np.asarray(poses))
@@ -234,81 +221,129 @@ def synthesize_grasp(
     thumb_dir /= np.linalg.norm(thumb_dir)
     thumb_flex = np.cross(thumb_dir, nrm)
     thumb_flex /= np.linalg.norm(thumb_flex)
+    opposition = 0.9
+    opp_axis = fdir if side == "right" else -fdir
 
-    # Open pre-grasp: slightly flexed fingers, thumb partly opposed.
-    def articulation(angles: np.ndarray, opposition: float) -> np.ndarray:
+    def articulation(angles: np.ndarray) -> np.ndarray:
+        """Poses [B, 45] from per-finger closing angles [B, 5] (thumb first)."""
         pose = np.zeros((len(angles), 45))
         for k, joints in enumerate(FINGER_JOINTS[1:], start=1):
             for q, ratio in zip(joints, (1.0, 1.1, 0.8), strict=True):
                 pose[:, 3 * (q - 1) : 3 * q] = (angles[:, k] * ratio)[:, None] * flex_axis
         t1, t2, t3 = FINGER_JOINTS[0]
-        # Opposition: swing the thumb about the finger direction towards the palm side.
-        opp_axis = fdir if side == "right" else -fdir
-        pose[:, 3 * (t1 - 1) : 3 * t1] = opposition * opp_axis + 0.3 * angles[:, :1] * thumb_flex
-        pose[:, 3 * (t2 - 1) : 3 * t2] = (0.8 * angles[:, 0])[:, None] * thumb_flex
-        pose[:, 3 * (t3 - 1) : 3 * t3] = (0.7 * angles[:, 0])[:, None] * thumb_flex
+        a = angles[:, 0]
+        # The thumb opposes (swings about the finger direction across the palm) during the
+        # first third of its closing and flexes throughout.
+        swing = opposition * np.clip(a / (max_flexion / 3), 0.0, 1.0)
+        pose[:, 3 * (t1 - 1) : 3 * t1] = swing[:, None] * opp_axis + (0.3 * a)[:, None] * thumb_flex
+        pose[:, 3 * (t2 - 1) : 3 * t2] = (0.8 * a)[:, None] * thumb_flex
+        pose[:, 3 * (t3 - 1) : 3 * t3] = (0.7 * a)[:, None] * thumb_flex
         return pose
 
-    # Object placement in the canonical hand frame.
     centre, axes, half = principal_axes(np.asarray(vertices))
-    signs = rng.choice([-1.0, 1.0], size=2)
-    a_lat, a_nrm = signs[0] * axes[0], signs[1] * axes[2]
-    # (lat, f, n) is right-handed for a right hand and left-handed for a left one.
-    a_f = np.cross(a_nrm, a_lat) * (1.0 if side == "right" else -1.0)
-    obj_frame = np.stack([a_lat, a_f, a_nrm])  # rows in object coordinates
-    twist = np.radians(rng.uniform(-twist_deg, twist_deg))
-    c, s = np.cos(twist), np.sin(twist)
-    twist_m = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])  # about the lateral axis
     hand_axes = np.stack([lat, fdir, nrm])
-    # R_oh maps object coordinates to canonical hand coordinates: obj axis k -> hand axis k.
-    R_oh = hand_axes.T @ twist_m @ obj_frame
-    palm_vertices = np.nonzero(
-        (np.argmax(np.asarray(model.weights), axis=1) == 0) & ((v_flat[0] - palm_c) @ nrm > 0.0)
-    )[0]
-    opposition = 0.9
-    open_angles = np.full((1, 5), 0.25)
-    v_open = np.asarray(forward(jnp.asarray(articulation(open_angles, opposition)))[0])[0]
-    palm_pts = v_open[palm_vertices] if len(palm_vertices) else v_open
+    # The scan starts from extended fingers, so a finger that the rest pose already curls into
+    # the object straightens to its first contact instead of staying inside.
+    grid = np.linspace(-max_extension, max_flexion, steps)
+    owner = np.argmax(np.asarray(model.weights), axis=1)
+    # The palm includes the thenar eminence (skinned to the thumb's metacarpal), which bulges
+    # towards the object whatever the thumb does.
+    thumb_base = FINGER_JOINTS[0][0]
+    palm_side = (v_flat[0] - palm_c) @ nrm > 0.0
+    palm_ids = np.nonzero(np.isin(owner, (0, thumb_base)) & palm_side)[0]
 
-    def place(depth: float) -> tuple[np.ndarray, np.ndarray]:
-        b_oh = palm_c + nrm * depth - R_oh @ centre
-        return R_oh, b_oh
+    def to_object(points: np.ndarray, R_oh: np.ndarray, b_oh: np.ndarray) -> np.ndarray:
+        return (points - b_oh) @ R_oh  # canonical hand -> object coordinates
 
-    # Smallest depth along the palm normal with the palm ``palm_gap`` off the surface.
-    lo_d, hi_d = 0.0, float(2.0 * np.linalg.norm(half) + 0.05)
-    for _ in range(40):
-        mid = 0.5 * (lo_d + hi_d)
-        R_oh, b_oh = place(mid)
-        pts_obj = (palm_pts - b_oh) @ R_oh  # canonical hand -> object coordinates
-        if sdf(pts_obj).min() < palm_gap:
-            lo_d = mid
-        else:
-            hi_d = mid
-    R_oh, b_oh = place(hi_d)
+    def attempt(signs: np.ndarray, twist: float):
+        """One grasp for one choice of axis signs and twist: (R_oh, b_oh, angles, touching)."""
+        # Object placement in the canonical hand frame.
+        a_lat, a_nrm = signs[0] * axes[0], signs[1] * axes[2]
+        # (lat, f, n) is right-handed for a right hand and left-handed for a left one.
+        a_f = np.cross(a_nrm, a_lat) * (1.0 if side == "right" else -1.0)
+        obj_frame = np.stack([a_lat, a_f, a_nrm])  # rows in object coordinates
+        c, s = np.cos(twist), np.sin(twist)
+        twist_m = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])  # about the lateral axis
+        # R_oh maps object coordinates to canonical hand coordinates: obj axis k -> hand axis k.
+        R_oh = hand_axes.T @ twist_m @ obj_frame
 
-    # Close every finger: scan the flexion, stop just before contact.
-    grid = np.linspace(0.0, max_flexion, steps)
-    cand = np.repeat(grid[:, None], 5, axis=1)
-    verts = np.asarray(forward(jnp.asarray(articulation(cand, opposition)))[0])
-    d_all = sdf((verts - b_oh) @ R_oh)  # [steps, V]
-    angles = np.empty(5)
-    for k, ids in enumerate(fingers):
-        dk = d_all[:, ids].min(axis=1)
-        hit = np.nonzero(dk < contact_gap)[0]
-        if len(hit) == 0:
-            angles[k] = grid[-1]
-        else:
-            angles[k] = grid[max(hit[0] - 1, 0)] if dk[hit[0]] < -contact_gap else grid[hit[0]]
-    pose = articulation(angles[None], opposition)[0]
-    open_pose = articulation(np.full((1, 5), 0.15), 0.5 * opposition)[0]
-    v_final = np.asarray(forward(jnp.asarray(pose[None]))[0])[0]
-    dmin = float(sdf((v_final - b_oh) @ R_oh).min())
+        def place(depth: float) -> tuple[np.ndarray, np.ndarray]:
+            b_oh = palm_c + nrm * depth - R_oh @ centre
+            return R_oh, b_oh
+
+        def finger_distances(angles: np.ndarray, b_oh: np.ndarray) -> np.ndarray:
+            """Closest distance of each finger [B, 5] when finger k closes to angles[:, k]."""
+            verts = np.asarray(forward(jnp.asarray(articulation(angles)))[0])
+            d = sdf(to_object(verts, R_oh, b_oh))
+            return np.stack([d[:, ids].min(axis=1) for ids in fingers], axis=1)
+
+        # Two rounds: place the palm of the open hand and close the fingers, then place the
+        # palm of that closed hand (the thumb's swing moves the thenar) and close again.
+        palm_pts = v_flat[0][palm_ids]
+        for _ in range(2):
+            # Smallest depth along the palm normal with the palm ``palm_gap`` off the surface
+            # (at depth 0 the object's centre sits on the palm, inside the object).
+            # Two grid passes (64 depths, then 64 within the cell found) in one query each.
+            lo_d, hi_d = 0.0, float(2.0 * np.linalg.norm(half) + 0.05)
+            for _ in range(2):
+                depths = np.linspace(lo_d, hi_d, 64)
+                pts = np.stack([to_object(palm_pts, R_oh, place(d)[1]) for d in depths])
+                blocked = sdf(pts).min(axis=1) < palm_gap
+                last = int(np.nonzero(blocked)[0].max()) if blocked.any() else -1
+                if last < 0:
+                    hi_d = depths[0]
+                    break
+                lo_d, hi_d = depths[last], depths[min(last + 1, 63)]
+            R_oh, b_oh = place(hi_d)
+
+            # Close every finger: scan to the first value within contact_gap, then bisect
+            # between the last free value and that one (the fingers move independently, so
+            # all close at once).
+            d_grid = finger_distances(np.repeat(grid[:, None], 5, axis=1), b_oh)  # [steps, 5]
+            touching = d_grid < contact_gap
+            first = np.where(touching.any(axis=0), np.argmax(touching, axis=0), -1)
+            lo = grid[np.maximum(first - 1, 0)]
+            hi = grid[np.maximum(first, 0)]
+            for _ in range(refine_steps):
+                mid = 0.5 * (lo + hi)
+                free = finger_distances(mid[None], b_oh)[0] >= contact_gap
+                lo, hi = np.where(free, mid, lo), np.where(free, hi, mid)
+            angles = np.where(first > 0, lo, np.where(first < 0, grid[-1], grid[0]))
+            closed = np.asarray(forward(jnp.asarray(articulation(angles[None])))[0])[0]
+            palm_pts = closed[palm_ids]
+        return R_oh, b_oh, angles, int(np.sum(first > 0))
+
+    # Seeded candidates: the first grasp that touches with at least two fingers and stays out
+    # of the object wins (a thin or irregular part can let every finger wrap past, or a
+    # concave one let a finger slip through between scan steps); else the best of them.
+    best = None
+    for _ in range(attempts):
+        signs = rng.choice([-1.0, 1.0], size=2)
+        twist = float(np.radians(rng.uniform(-twist_deg, twist_deg)))
+        R_oh, b_oh, angles, touching = attempt(signs, twist)
+        pose = articulation(angles[None])[0]
+        v_final = np.asarray(forward(jnp.asarray(pose[None]))[0])[0]
+        dmin = float(sdf(to_object(v_final, R_oh, b_oh)).min())
+        ok = touching >= 2 and -0.25 * contact_gap <= dmin <= palm_gap
+        score = (ok, touching, -abs(min(dmin, 0.0)))
+        if best is None or score > best[0]:
+            best = (score, R_oh, b_oh, angles, pose, dmin)
+        if ok:
+            break
+    _, R_oh, b_oh, angles, pose, dmin = best
+    # Partly open: between the extended start of the scan and the closed pose, so every finger
+    # is still short of its first contact.
+    open_angles = grid[0] + open_fraction * (angles - grid[0])
+    path = np.linspace(0.0, 1.0, 65)[:, None]
+    closing = articulation((1.0 - path) * open_angles[None] + path * angles[None])
+    open_pose = closing[0]
     # Object -> hand is x_h = R_oh x_o + b_oh; the grasp stores hand -> object.
     R = R_oh.T
     b = -R_oh.T @ b_oh
     return Grasp(
         pose=pose,
         open_pose=open_pose,
+        closing=closing,
         R=R,
         b=b,
         finger_angles=angles,

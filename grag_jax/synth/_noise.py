@@ -47,6 +47,9 @@ class NoiseLevel:
         object_scale_error: (low, high) range of |s_init / s_gt - 1|; the sign is random.
         scale_depth_coupling: fraction of the scale error that also moves the object along the
             ray (monocular scale-depth ambiguity: a bigger object further away looks the same).
+        asset_size_error: (low, high) range of |a - 1| for the asset's size a x the true size
+            (random sign): a single-image 3D generator gets the form right and the size only
+            roughly, so ``gt.object_scale = 1 / a`` maps the asset to the true object.
         asset_shape_sigma: amplitude of the smooth displacement of the Gaussian asset (metres).
         asset_color_sigma: per-Gaussian colour noise plus a global colour cast (RGB in [0, 1]).
     Hand (Dyn-HaMR-like):
@@ -75,6 +78,7 @@ class NoiseLevel:
     object_lateral_sigma: float = 0.0
     object_scale_error: tuple[float, float] = (0.0, 0.0)
     scale_depth_coupling: float = 0.5
+    asset_size_error: tuple[float, float] = (0.0, 0.0)
     asset_shape_sigma: float = 0.0
     asset_color_sigma: float = 0.0
     hand_transl_sigma: float = 0.0
@@ -104,6 +108,7 @@ NOISE_LEVELS: dict[str, NoiseLevel] = {
         object_ray_rel_sigma=0.02,
         object_lateral_sigma=0.004,
         object_scale_error=(0.10, 0.15),
+        asset_size_error=(0.05, 0.10),
         asset_shape_sigma=0.002,
         asset_color_sigma=0.04,
         hand_transl_sigma=0.006,
@@ -127,6 +132,7 @@ NOISE_LEVELS: dict[str, NoiseLevel] = {
         object_ray_rel_sigma=0.04,
         object_lateral_sigma=0.008,
         object_scale_error=(0.10, 0.30),
+        asset_size_error=(0.10, 0.20),
         asset_shape_sigma=0.004,
         asset_color_sigma=0.08,
         hand_transl_sigma=0.012,
@@ -150,6 +156,7 @@ NOISE_LEVELS: dict[str, NoiseLevel] = {
         object_ray_rel_sigma=0.08,
         object_lateral_sigma=0.015,
         object_scale_error=(0.20, 0.30),
+        asset_size_error=(0.15, 0.25),
         asset_shape_sigma=0.007,
         asset_color_sigma=0.12,
         hand_transl_sigma=0.025,

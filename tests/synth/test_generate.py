@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from grag_jax.formats import open_sequence, validate_sequence
-from grag_jax.synth import SurfaceSDF, SynthConfig, generate_sequence, load_textured_mesh
+from grag_jax.synth import MeshSDF, SynthConfig, generate_sequence, load_textured_mesh
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +57,7 @@ def test_masks_and_depth_agree_with_the_meshes(clean_seq):
     rd = open_sequence(clean_seq)
     gt = rd.ground_truth()
     mesh = load_textured_mesh(rd.gt_mesh_path, texture_size=None)
-    sdf = SurfaceSDF(mesh.vertices, mesh.faces, num_samples=200000)
+    sdf = MeshSDF(mesh.vertices, mesh.faces)
     hv = rd.gt_hand_vertices()
     from grag_jax.hand import default_hand
 
@@ -74,10 +74,10 @@ def test_masks_and_depth_agree_with_the_meshes(clean_seq):
             pw = (pc - fb.t_wc[t]) @ fb.R_wc[t]
             if kind == "object":
                 local = (pw - gt.object_t[t]) @ gt.object_R[t] / gt.object_scale
-                # On the object's surface (sample spacing of the SDF ~1 mm).
+                # On the object's surface (exact distances: what is left is the pixel sampling).
                 assert np.percentile(np.abs(sdf(local)), 95) < 1.5e-3
             else:
-                hand_sdf = SurfaceSDF(hv[t], faces, num_samples=100000)
+                hand_sdf = MeshSDF(hv[t], faces)
                 assert np.percentile(np.abs(hand_sdf(pw)), 95) < 1.5e-3
         # Projected object vertices that are in front of everything fall inside the mask.
         xw = mesh.vertices @ gt.object_R[t].T * gt.object_scale + gt.object_t[t]
@@ -113,6 +113,9 @@ def test_noise_levels_corrupt_inputs(noisy_seq):
     gt, init = rd.ground_truth(), rd.init()
     err = abs(init.object_scale / gt.object_scale - 1.0)
     assert 0.10 <= err <= 0.30
+    # The asset is mis-sized (medium: 10-20 %) and gt.object_scale maps it to the true object.
+    assert 0.10 <= abs(1.0 / gt.object_scale - 1.0) <= 0.20
+    assert rd.meta.source["asset_size"] == pytest.approx(1.0 / gt.object_scale)
     assert np.abs(init.hand_transl - gt.hand_transl).max() > 1e-3
     assert np.any(rd.joints2d_conf < 1.0)
 
@@ -133,7 +136,7 @@ def test_evaluation_ground_truth_is_perfect_and_init_is_not(noisy_seq):
         gt.hand_betas,
         gt.hand_scale,
         gt.joints3d,
-        object_points=mesh.vertices,
+        object_points=mesh.vertices / gt.object_scale,  # asset coordinates
     )
     s = evaluate_sequence(perfect, noisy_seq, icp_random_starts=0)["summary"]
     assert s["mpjpe_mm"] == pytest.approx(0.0, abs=1e-6)
@@ -149,3 +152,30 @@ def test_evaluation_ground_truth_is_perfect_and_init_is_not(noisy_seq):
     assert i["mpjpe_mm"] > 1.0 and i["cd_h_sq_cm2"] > 3 * s["cd_h_sq_cm2"]
     assert i["scale_err_pct"] >= 10.0
     assert i["success"] == 1.0
+
+
+def test_validate_checks_that_the_gt_scale_maps_the_asset_to_the_mesh(noisy_seq, tmp_path):
+    import shutil
+
+    seq = tmp_path / "seq"
+    shutil.copytree(noisy_seq, seq)
+    gt_file = seq / "gt" / "gt.npz"
+    arrays = dict(np.load(gt_file))
+    # A scale 30 % off the one that maps the asset to the true object.
+    arrays["object_scale"] = np.asarray(1.3 * arrays["object_scale"])
+    np.savez(gt_file, **arrays)
+    problems = validate_sequence(seq)
+    assert len(problems) == 1 and "object_scale" in str(problems[0])
+
+
+def test_eval_scale_error_compares_world_sizes(noisy_seq):
+    from grag_jax.evaluation import evaluate_sequence, result_from_initialisation
+
+    rd = open_sequence(noisy_seq)
+    gt, init = rd.ground_truth(), rd.init()
+    report = evaluate_sequence(result_from_initialisation(noisy_seq), noisy_seq, icp_random_starts=0)
+    # World sizes: the asset at init.object_scale against the asset at gt.object_scale (= the
+    # true object); not the bare init scale, which is off by the asset's own size error too.
+    world_size_error = abs(init.object_scale / gt.object_scale - 1.0)
+    assert report["summary"]["scale_err_pct"] == pytest.approx(100.0 * world_size_error)
+    assert abs(init.object_scale - 1.0) != pytest.approx(world_size_error, abs=0.01)
