@@ -99,6 +99,8 @@ def build_window(frames=8, num_object=2000, num_image=1024, k=64, height=480, wi
         mask_pixels=f32(np.full((frames, 2), 1000.0)),
         depth_median=f32(np.tile([0.45, 0.47], (frames, 1))),
         depth_valid=jnp.ones((frames, 2), bool),
+        # The object's depth inside its ellipse, the hand's nearer, the background behind.
+        depth_map=f32(np.where(np.stack(osdt) < 0, 0.45, np.where(np.stack(hsdt) < 0, 0.42, 0.9))),
         joints2d=f32(rng.uniform(200, 400, size=(frames, 21, 2))),
         joints2d_conf=f32(np.ones((frames, 21))),
         contact=f32(np.ones(frames)),

@@ -3,8 +3,6 @@
 from ._config import (
     ConfigError,
     GragConfig,
-    InputConfig,
-    KeyframesConfig,
     OptimizerConfig,
     QuadtreeConfig,
     SoGConfig,
@@ -21,8 +19,6 @@ from ._config import (
 __all__ = [
     "ConfigError",
     "GragConfig",
-    "InputConfig",
-    "KeyframesConfig",
     "OptimizerConfig",
     "QuadtreeConfig",
     "SoGConfig",

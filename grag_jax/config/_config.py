@@ -112,6 +112,19 @@ class TermsConfig:
     image_units: str = "normalised"
     """Unit of the silhouette distance and 2D joint residual: "pixels" or "normalised" (by the
     image width), in which the paper's weights balance the terms (ours; docs/OBJECTIVE.md)."""
+    visibility_gate: bool = True
+    """The hand-mask gate v_j of the SoG term and of the silhouette boundaries (paper)."""
+    depth_mode: str = "unbiased"
+    """"unbiased" (rendered depth read at the points' pixels, coupling of depth errors; ours)
+    or "paper" (medians, c_t (z_o - z_h)^2 as written); docs/OBJECTIVE.md."""
+    exact_contact_distance: bool = False
+    """L_near as the exact nearest-Gaussian distance instead of the SDF grid (ours: the grid)."""
+    contour_grid: int = 24
+    """Cells per side of the occupancy grid that finds the rendered object contour (ours)."""
+    knn_mode: str = "table"
+    """SoG neighbours from the per-frame pixel table ("table", ours) or exact k-NN ("exact")."""
+    frame_loop: str = "auto"
+    """How a window's frames are evaluated: "auto", "map" or "vmap" (speed only)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,26 +165,6 @@ class QuadtreeConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class KeyframesConfig:
-    """Stage 1 keyframe selection (paper, Supp. "Keyframe Selection Details")."""
-
-    count: int = 4
-    """K, the number of keyframes (paper: 4)."""
-    lambda_div: float = 1.0
-    """Diversity penalty weight; the paper does not state it (our choice)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class InputConfig:
-    """How inputs are read."""
-
-    fps: float = 10.0
-    """Frame rate videos are resampled to (paper, Supp.: 10 fps)."""
-    contact_dilation: int = 3
-    """Max-pool window of the mask-proximity contact fallback (paper: 3x3)."""
-
-
-@dataclasses.dataclass(frozen=True)
 class GragConfig:
     """The whole configuration."""
 
@@ -187,10 +180,6 @@ class GragConfig:
     """SoG representations."""
     quadtree: QuadtreeConfig = dataclasses.field(default_factory=QuadtreeConfig)
     """Image SoG quadtree."""
-    keyframes: KeyframesConfig = dataclasses.field(default_factory=KeyframesConfig)
-    """Keyframe selection."""
-    input: InputConfig = dataclasses.field(default_factory=InputConfig)
-    """Input handling."""
 
     def replace(self, **overrides: Any) -> GragConfig:
         """A copy with dotted-key overrides, e.g. ``replace(**{"window.steps": 50})``."""

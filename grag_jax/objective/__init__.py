@@ -5,7 +5,14 @@ variables (:class:`WindowVariables`), ``args`` its preprocessed data, the static
 the dynamic weights (:class:`ObjectiveArgs`). See docs/OBJECTIVE.md.
 """
 
-from ._config import IMAGE_UNITS, KNN_MODES, SOG_NORMALISATIONS, LossWeights, ObjectiveConfig
+from ._config import (
+    DEPTH_MODES,
+    IMAGE_UNITS,
+    KNN_MODES,
+    SOG_NORMALISATIONS,
+    LossWeights,
+    ObjectiveConfig,
+)
 from ._contact import near_distance_sq, object_sdf_world, penetration
 from ._data import (
     WindowData,
@@ -13,7 +20,13 @@ from ._data import (
     preprocess_window,
     signed_distance_transform,
 )
-from ._depth import depth_frame_loss, masked_median, order_statistics, rendered_median_depth
+from ._depth import (
+    depth_frame_loss,
+    depth_residual_frame_loss,
+    masked_median,
+    order_statistics,
+    rendered_median_depth,
+)
 from ._frames import FRAME_LOOPS, map_frames
 from ._joints import joints2d_frame_loss
 from ._neighbours import build_neighbour_table, lookup_neighbours
@@ -52,6 +65,7 @@ from ._variables import (
 __all__ = [
     "FRAME_LOOPS",
     "map_frames",
+    "DEPTH_MODES",
     "IMAGE_UNITS",
     "KNN_MODES",
     "SOG_NORMALISATIONS",
@@ -68,6 +82,7 @@ __all__ = [
     "build_object_shape",
     "colour_kernel",
     "depth_frame_loss",
+    "depth_residual_frame_loss",
     "ewa_footprint",
     "freeze_frames",
     "hand_world",

@@ -19,7 +19,14 @@ from jaxtyping import Array, Float
 
 from ._frames import FRAME_LOOPS
 
-__all__ = ["IMAGE_UNITS", "KNN_MODES", "SOG_NORMALISATIONS", "LossWeights", "ObjectiveConfig"]
+__all__ = [
+    "DEPTH_MODES",
+    "IMAGE_UNITS",
+    "KNN_MODES",
+    "SOG_NORMALISATIONS",
+    "LossWeights",
+    "ObjectiveConfig",
+]
 
 #: ``"table"``: per-frame neighbour table on a pixel grid, looked up at every evaluation;
 #: ``"exact"``: true k nearest neighbours by ``lax.top_k`` at every evaluation (slow; reference).
@@ -29,6 +36,10 @@ SOG_NORMALISATIONS = ("none", "self")
 #: ``"pixels"``: silhouette distances in px and joint residuals in px^2, as the paper writes
 #: them; ``"normalised"``: both in units of the image width (px / W and px^2 / W^2).
 IMAGE_UNITS = ("pixels", "normalised")
+#: ``"unbiased"``: rendered depth read where the pointmap is (at the points' pixels), coupling
+#: of the two shapes' depth errors; ``"paper"``: medians and c_t (z_o - z_h)^2 as written
+#: (biased at the truth; see ``_depth``).
+DEPTH_MODES = ("unbiased", "paper")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +66,7 @@ class ObjectiveConfig:
             :data:`grag_jax.objective.FRAME_LOOPS` (``"auto"``: one after another on a CPU,
             where it keeps each frame's working set in cache, batched elsewhere). Changes
             speed only.
+        depth_mode: see :data:`DEPTH_MODES`.
         exact_contact_distance: L_near as the exact nearest-centre distance over all object
             Gaussians (the paper's min over the object surface) instead of phi_O^2 read from
             the object SDF grid (the default: the same distance up to trilinear interpolation,
@@ -71,11 +83,12 @@ class ObjectiveConfig:
     anisotropic: bool = False
     knn_mode: str = "table"
     num_neighbours: int = 64
-    sog_normalisation: str = "none"
-    image_units: str = "pixels"
+    sog_normalisation: str = "self"
+    image_units: str = "normalised"
     contour_grid: int = 24
     exact_contact_distance: bool = False
     frame_loop: str = "auto"
+    depth_mode: str = "unbiased"
 
     def __post_init__(self):
         if self.knn_mode not in KNN_MODES:
@@ -91,6 +104,10 @@ class ObjectiveConfig:
             raise ValueError(
                 f"ObjectiveConfig.sog_normalisation must be one of "
                 f"{SOG_NORMALISATIONS}, got {self.sog_normalisation!r}"
+            )
+        if self.depth_mode not in DEPTH_MODES:
+            raise ValueError(
+                f"ObjectiveConfig.depth_mode must be one of {DEPTH_MODES}, got {self.depth_mode!r}"
             )
         if self.frame_loop not in FRAME_LOOPS:
             raise ValueError(

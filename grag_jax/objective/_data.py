@@ -37,6 +37,7 @@ class WindowData(eqx.Module):
     mask_pixels: Float[Array, "T 2"]  # (object, hand) mask pixel counts
     depth_median: Float[Array, "T 2"]  # pointmap median depth in the (object, hand) masks
     depth_valid: Bool[Array, "T 2"]
+    depth_map: Float[Array, "T H W"]  # observed z-depth, 0 where invalid
     joints2d: Float[Array, "T 21 2"]
     joints2d_conf: Float[Array, "T 21"]
     contact: Float[Array, " T"]
@@ -167,6 +168,7 @@ def preprocess_window(
     depth_median = np.array([[v for v, _ in row] for row in med])
     depth_valid = np.array([[ok for _, ok in row] for row in med])
     mask_pixels = np.stack([obj_mask.sum(axis=(1, 2)), hand_mask.sum(axis=(1, 2))], axis=-1)
+    depth_map = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
     frozen_arr = np.zeros(t, bool) if frozen is None else np.asarray(frozen, bool)[:t]
     if frozen_arr.shape != (t,):
         raise ValueError(f"preprocess_window: frozen must have {t} entries, got {frozen_arr.shape}")
@@ -196,6 +198,7 @@ def preprocess_window(
         mask_pixels=f(mask_pixels),
         depth_median=f(depth_median),
         depth_valid=jnp.asarray(pad(depth_valid)),
+        depth_map=f(depth_map),
         joints2d=f(fields["joints2d"][0]),
         joints2d_conf=f(fields["joints2d_conf"][0]),
         contact=f(fields["contact"][0]),

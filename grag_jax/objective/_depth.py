@@ -1,6 +1,27 @@
-"""Depth term: medians of rendered depth against the pointmap's, and contact coupling.
+"""Depth term: rendered depth against the pointmap's, and the contact coupling.
+
+The paper's form (``depth_mode = "paper"``) compares medians and couples the two shapes' depths:
 
     L_depth = sum_t (z^h_t - z^pm,h_t)^2 + (z^o_t - z^pm,o_t)^2 + c_t (z^o_t - z^h_t)^2
+
+It is biased at the truth, for two reasons. The coupling pulls the median depths of hand and
+object together, but in a grasp the visible hand is truly 4-6 cm nearer the camera than the
+visible object, so even exact inputs are pushed apart from the truth. And the median of the
+visible points' depth weighs the points as they are spread over the surface, the pointmap's
+median weighs pixels: the hand's vertices, dense on the fingers and including front-facing
+points hidden behind other fingers, read 6-18 mm deeper than the depth map over the hand mask.
+
+The unbiased form (``depth_mode = "unbiased"``, the default; :func:`depth_residual_frame_loss`)
+measures the rendered depth where the pointmap is measured: at the pixel each visible point
+projects to. r^x_t = median over the visible points of x inside mask x of (z_j - D_t(u_j)), the
+depth map D read at the point's pixel; a point hidden behind another part of the same shape
+reads a nearer D and a positive residual, which the median ignores while such points are a
+minority. The coupling compares the two shapes' depth errors, i.e. the rendered hand-object
+depth difference with the pointmap's:
+
+    L_depth = sum_t (r^h_t)^2 + (r^o_t)^2 + c_t (r^o_t - r^h_t)^2
+
+Both forms are 0 at the truth with exact depth only in the unbiased one.
 
 Rendered depth without a rasteriser: the median of the camera z of the visible surface points
 of each shape that project into its own mask, which is what the median of a rendered depth
@@ -21,7 +42,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-__all__ = ["depth_frame_loss", "masked_median", "order_statistics", "rendered_median_depth"]
+__all__ = [
+    "depth_frame_loss",
+    "depth_residual_frame_loss",
+    "masked_median",
+    "order_statistics",
+    "rendered_median_depth",
+]
 
 
 def _order_key(values: Array) -> Array:
@@ -120,4 +147,29 @@ def depth_frame_loss(
     obj = jnp.where(has_object & pm_valid[0], (z_object - pm_median[0]) ** 2, 0.0)
     hand = jnp.where(has_hand & pm_valid[1], (z_hand - pm_median[1]) ** 2, 0.0)
     couple = jnp.where(has_object & has_hand, contact * (z_object - z_hand) ** 2, 0.0)
+    return obj + hand + couple
+
+
+def depth_residual_frame_loss(
+    z_object,
+    d_object,
+    visible_object,
+    z_hand,
+    d_hand,
+    visible_hand,
+    contact,
+) -> Float[Array, ""]:
+    """One frame's unbiased L_depth (see the module docstring).
+
+    ``z_*`` are the camera depths of the points, ``d_*`` the observed depth at their pixels
+    (0 = invalid), ``visible_*`` which points are visible and inside their own mask.
+    """
+    d_object, d_hand = jnp.asarray(d_object), jnp.asarray(d_hand)
+    sel_o = jnp.asarray(visible_object, bool) & (d_object > 0)
+    sel_h = jnp.asarray(visible_hand, bool) & (d_hand > 0)
+    r_o, has_o = masked_median(jnp.asarray(z_object) - jax.lax.stop_gradient(d_object), sel_o)
+    r_h, has_h = masked_median(jnp.asarray(z_hand) - jax.lax.stop_gradient(d_hand), sel_h)
+    obj = jnp.where(has_o, r_o * r_o, 0.0)
+    hand = jnp.where(has_h, r_h * r_h, 0.0)
+    couple = jnp.where(has_o & has_h, contact * (r_o - r_h) ** 2, 0.0)
     return obj + hand + couple

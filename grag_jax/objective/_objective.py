@@ -28,7 +28,7 @@ from ..sog import ObjectSoG
 from ._config import LossWeights, ObjectiveConfig
 from ._contact import near_distance_sq, object_sdf_world, penetration
 from ._data import WindowData
-from ._depth import depth_frame_loss, rendered_median_depth
+from ._depth import depth_frame_loss, depth_residual_frame_loss, rendered_median_depth
 from ._frames import map_frames, resolve_frame_loop
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
@@ -142,15 +142,26 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         normals = jax.lax.stop_gradient(shape.normals @ (d.rotation_wc @ rot).T)
         facing = jnp.sum(normals * jax.lax.stop_gradient(cam), axis=-1) < 0
         obj_in_mask = inside & (pixel_lookup(d.object_sdt, uv) < 0)
-        z_o, has_o = rendered_median_depth(z, gate & facing, obj_in_mask)
         camh = transform_points(d.rotation_wc, d.translation_wc, jax.lax.stop_gradient(verts))
         nh = _vertex_normals(verts, hand.faces) @ d.rotation_wc.T
         facingh = jnp.sum(nh * camh, axis=-1) < 0
         hand_in_mask = insideh & (pixel_lookup(d.hand_sdt, uvh) < 0)
-        z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
-        out["depth"] = depth_frame_loss(
-            z_o, has_o, z_h, has_h, d.depth_median, d.depth_valid, d.contact
-        )
+        if cfg.depth_mode == "paper":
+            z_o, has_o = rendered_median_depth(z, gate & facing, obj_in_mask)
+            z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
+            out["depth"] = depth_frame_loss(
+                z_o, has_o, z_h, has_h, d.depth_median, d.depth_valid, d.contact
+            )
+        else:
+            out["depth"] = depth_residual_frame_loss(
+                z,
+                pixel_lookup(d.depth_map, uv),
+                gate & facing & obj_in_mask,
+                zh,
+                pixel_lookup(d.depth_map, uvh),
+                fronth & facingh & hand_in_mask,
+                d.contact,
+            )
     if cfg.use_joints2d:
         out["joints2d"] = joints2d_frame_loss(
             joints, d.intrinsics, d.rotation_wc, d.translation_wc, d.joints2d, d.joints2d_conf

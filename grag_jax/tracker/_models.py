@@ -39,7 +39,8 @@ class SequenceModels:
 
 
 def objective_config(config: GragConfig) -> ObjectiveConfig:
-    """The objective's static switches from the config's ``[terms]`` and ``[sog]``."""
+    """The objective's static switches from the config's ``[terms]`` and ``[sog]`` (every
+    field of ``ObjectiveConfig``; tests check the defaults agree)."""
     terms = config.terms
     return ObjectiveConfig(
         use_sog=terms.sog,
@@ -48,10 +49,16 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         use_joints2d=terms.joints2d,
         use_contact=terms.contact,
         use_smoothness=terms.smoothness,
+        use_visibility_gate=terms.visibility_gate,
         anisotropic=terms.anisotropic,
+        knn_mode=terms.knn_mode,
         num_neighbours=config.sog.num_neighbours,
         sog_normalisation=config.sog.normalisation,
         image_units=terms.image_units,
+        contour_grid=terms.contour_grid,
+        exact_contact_distance=terms.exact_contact_distance,
+        frame_loop=terms.frame_loop,
+        depth_mode=terms.depth_mode,
     )
 
 

@@ -35,7 +35,42 @@ def test_default_file_equals_dataclass_defaults():
         2,
         1e-6,
     )
-    assert config.keyframes.count == 4 and config.input.fps == 10.0
+
+
+def test_objective_config_defaults_equal_the_default_file():
+    """One configuration layer: the objective's own defaults are the TOML's, field by field,
+    and every ObjectiveConfig switch is reachable from the config file."""
+    from grag_jax.objective import ObjectiveConfig
+    from grag_jax.tracker import objective_config
+
+    from_file = objective_config(load_config())
+    assert from_file == ObjectiveConfig()
+    # Each switch maps from TOML: changing it in the file changes the objective's config.
+    changes = {
+        "terms.visibility_gate": ("use_visibility_gate", "false"),
+        "terms.knn_mode": ("knn_mode", "exact"),
+        "terms.contour_grid": ("contour_grid", "16"),
+        "terms.exact_contact_distance": ("exact_contact_distance", "true"),
+        "terms.frame_loop": ("frame_loop", "vmap"),
+        "terms.depth_mode": ("depth_mode", "paper"),
+        "terms.anisotropic": ("anisotropic", "true"),
+        "terms.image_units": ("image_units", "pixels"),
+        "sog.normalisation": ("sog_normalisation", "none"),
+        "sog.num_neighbours": ("num_neighbours", "32"),
+        "terms.sog": ("use_sog", "false"),
+    }
+    for key, (field, value) in changes.items():
+        changed = objective_config(load_config(overrides=[f"{key}={value}"]))
+        assert getattr(changed, field) != getattr(from_file, field), key
+    names = {f.name for f in dataclasses.fields(ObjectiveConfig)}
+    reached = {field for field, _ in changes.values()} | {
+        "use_silhouette",
+        "use_depth",
+        "use_joints2d",
+        "use_contact",
+        "use_smoothness",
+    }
+    assert names == reached
 
 
 def test_every_field_has_a_docstring_in_the_default_file():

@@ -173,7 +173,8 @@ def test_eval_scale_error_compares_world_sizes(noisy_seq):
 
     rd = open_sequence(noisy_seq)
     gt, init = rd.ground_truth(), rd.init()
-    report = evaluate_sequence(result_from_initialisation(noisy_seq), noisy_seq, icp_random_starts=0)
+    init_result = result_from_initialisation(noisy_seq)
+    report = evaluate_sequence(init_result, noisy_seq, icp_random_starts=0)
     # World sizes: the asset at init.object_scale against the asset at gt.object_scale (= the
     # true object); not the bare init scale, which is off by the asset's own size error too.
     world_size_error = abs(init.object_scale / gt.object_scale - 1.0)
