@@ -102,6 +102,7 @@ def main(argv=None) -> int:
     parser.add_argument("--result", default=None, help="RUNS_DIR with <name>/result.npz")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--json", default=None, help="write the figures here too")
+    parser.add_argument("--norms", action="store_true", help="also print the gradient norms")
     args = parser.parse_args(argv)
 
     from grag_jax.config import load_config
@@ -113,6 +114,7 @@ def main(argv=None) -> int:
     report = {}
     for point in ("init",) + (("tracked",) if args.result else ()):
         acc = {t: {g: [] for g, _ in GROUPS} for t in TERM_NAMES}
+        raw = {t: {g: [] for g, _ in GROUPS} for t in TERM_NAMES}
         values = {t: [] for t in TERM_NAMES}
         for seq in map(Path, args.sequences):
             rpath = Path(args.result) / seq.name if point == "tracked" else None
@@ -123,21 +125,36 @@ def main(argv=None) -> int:
                     total = sum(norms[t][g] for t in TERM_NAMES) or 1.0
                     for t in TERM_NAMES:
                         acc[t][g].append(100.0 * norms[t][g] / total)
+                        raw[t][g].append(norms[t][g])
                 for t in TERM_NAMES:
                     values[t].append(vals[t])
         share = {t: {g: float(np.mean(v)) for g, v in acc[t].items()} for t in TERM_NAMES}
         report[point] = {
             "share_pct": share,
             "mean_weighted_value": {t: float(np.mean(values[t])) for t in TERM_NAMES},
+            "mean_gradient_norm": {
+                t: {g: float(np.mean(v)) for g, v in raw[t].items()} for t in TERM_NAMES
+            },
         }
         head = f"{point:10s}" + "".join(f"{g:>12s}" for g, _ in GROUPS) + f"{'value':>12s}"
         print(head)
         for t in TERM_NAMES:
             row = "".join(f"{share[t][g]:11.1f}%" for g, _ in GROUPS)
             print(f"{t:10s}{row}{report[point]['mean_weighted_value'][t]:12.3g}")
+        if args.norms:
+            print("gradient norms (objective units per variable unit)")
+            for t in TERM_NAMES:
+                row = "".join(
+                    f"{report[point]['mean_gradient_norm'][t][g]:12.3g}" for g, _ in GROUPS
+                )
+                print(f"{t:10s}{row}")
     out = {
         "benchmark": "gradient_share",
-        "units": {"share_pct": "% of the sum of term gradient norms per group", "value": "1"},
+        "units": {
+            "share_pct": "% of the sum of term gradient norms per group",
+            "value": "objective units",
+            "gradient_norm": "objective units per metre / radian / unit scale",
+        },
         "sequences": [str(s) for s in args.sequences],
         "overrides": args.overrides,
         "report": report,

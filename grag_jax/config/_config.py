@@ -119,8 +119,12 @@ class TermsConfig:
     or "paper" (medians, c_t (z_o - z_h)^2 as written); docs/OBJECTIVE.md."""
     exact_contact_distance: bool = False
     """L_near as the exact nearest-Gaussian distance instead of the SDF grid (ours: the grid)."""
-    contour_grid: int = 24
+    contour_grid: int = 48
     """Cells per side of the occupancy grid that finds the rendered object contour (ours)."""
+    hand_contour_grid: int = 24
+    """The same for the hand's silhouette vertices (ours)."""
+    contact_fraction: float = 0.1
+    """L_near averages the closest fraction of the contact zone (ours; 1 = the paper's mean)."""
     knn_mode: str = "table"
     """SoG neighbours from the per-frame pixel table ("table", ours) or exact k-NN ("exact")."""
     frame_loop: str = "auto"

@@ -13,7 +13,7 @@ from ._config import (
     LossWeights,
     ObjectiveConfig,
 )
-from ._contact import near_distance_sq, object_sdf_world, penetration
+from ._contact import closest_mean, near_distance_sq, object_sdf_world, penetration
 from ._data import (
     WindowData,
     pointmap_median_depths,
@@ -92,6 +92,7 @@ __all__ = [
     "lookup_neighbours",
     "masked_median",
     "order_statistics",
+    "closest_mean",
     "near_distance_sq",
     "object_contour",
     "object_points_world",

@@ -61,7 +61,14 @@ class ObjectiveConfig:
         image_units: see :data:`IMAGE_UNITS`: the unit of the silhouette distance and the 2D
             joint residual, pixels as written, or normalised image coordinates (divided by
             the image width), in which the paper's weights balance the terms (docs/OBJECTIVE.md).
-        contour_grid: cells per side of the occupancy grid that finds the object contour.
+        contour_grid: cells per side of the occupancy grid (over the footprint's bounding box)
+            that finds the object contour. Finer cells keep the contour on the outermost
+            Gaussians: at 24 cells the contour Gaussians of a true pose sit 1.8 px inside the
+            mask on average and the silhouette term inflates the object, at 48 cells 0.8 px.
+        hand_contour_grid: the same for the hand's vertices (fewer points: coarser).
+        contact_fraction: L_near averages the closest ``contact_fraction`` of the contact-zone
+            vertices (1: the paper's mean over the whole zone, which pulls fingers that do not
+            touch onto the surface too).
         frame_loop: how the frames of a window are evaluated, see
             :data:`grag_jax.objective.FRAME_LOOPS` (``"auto"``: one after another on a CPU,
             where it keeps each frame's working set in cache, batched elsewhere). Changes
@@ -85,7 +92,9 @@ class ObjectiveConfig:
     num_neighbours: int = 64
     sog_normalisation: str = "self"
     image_units: str = "normalised"
-    contour_grid: int = 24
+    contour_grid: int = 48
+    hand_contour_grid: int = 24
+    contact_fraction: float = 0.1
     exact_contact_distance: bool = False
     frame_loop: str = "auto"
     depth_mode: str = "unbiased"
@@ -117,8 +126,15 @@ class ObjectiveConfig:
             raise ValueError(
                 f"ObjectiveConfig.num_neighbours must be >= 1, got {self.num_neighbours}"
             )
-        if self.contour_grid < 4:
-            raise ValueError(f"ObjectiveConfig.contour_grid must be >= 4, got {self.contour_grid}")
+        if self.contour_grid < 4 or self.hand_contour_grid < 4:
+            raise ValueError(
+                f"ObjectiveConfig contour grids must be >= 4, got {self.contour_grid} and "
+                f"{self.hand_contour_grid}"
+            )
+        if not 0.0 < self.contact_fraction <= 1.0:
+            raise ValueError(
+                f"ObjectiveConfig.contact_fraction must lie in (0, 1], got {self.contact_fraction}"
+            )
 
     def replace(self, **changes) -> ObjectiveConfig:
         return dataclasses.replace(self, **changes)

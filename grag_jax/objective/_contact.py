@@ -1,6 +1,6 @@
 """Contact term: contact-zone attraction and two-sided penetration, gated by the contact flag.
 
-    L_near = sum_t c_t mean_{v in C_t} min_y |v - y|^2
+    L_near = sum_t c_t mean_{v in C_t} min_y |v - y|^2     (C_t: the closest fraction of the zone)
     L_pen  = sum_t c_t ( mean_{v in V(H_t)} max(0, -phi_O(v))^2
                          + mean_{y in V(O_t)} max(0, -phi_H(y))^2 )
     L_contact = L_near + lambda_pen L_pen                              (metres^2)
@@ -20,7 +20,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._object_shape import ObjectShape, object_sdf
 
-__all__ = ["near_distance_sq", "object_sdf_world", "penetration"]
+__all__ = ["closest_mean", "near_distance_sq", "object_sdf_world", "penetration"]
 
 
 def object_sdf_world(
@@ -36,7 +36,7 @@ def near_distance_sq(
     object_points: Float[ArrayLike, "N 3"],
     centre: Float[ArrayLike, " 3"] | None = None,
 ) -> Float[Array, ""]:
-    """``mean_v min_y |v - y|^2`` over the object points (exact).
+    """``min_y |v - y|^2`` [C] of each contact vertex over the object points (exact).
 
     The nearest point is chosen from a matrix-product distance table (no gradient; relative to
     ``centre``, e.g. the object translation, so that float32 cancellation stays far below the
@@ -51,7 +51,27 @@ def near_distance_sq(
     d2 = jnp.sum(vs * vs, -1)[:, None] + jnp.sum(ys * ys, -1)[None, :] - 2.0 * vs @ ys.T
     nearest = jnp.argmin(d2, axis=-1)
     diff = v - y[nearest]
-    return jnp.mean(jnp.sum(diff * diff, axis=-1))
+    return jnp.sum(diff * diff, axis=-1)
+
+
+def closest_mean(d2: Float[ArrayLike, " C"], fraction: float) -> Float[Array, ""]:
+    """Mean of the smallest ``ceil(fraction * C)`` values of ``d2`` (``fraction`` static).
+
+    With fraction 1 this is the paper's mean over the whole contact zone, which pulls every
+    zone vertex onto the surface, also those of fingers that truly do not touch (a bias at the
+    truth). A fraction keeps only the part of the zone that is closest, i.e. where the hand
+    touches. The threshold is found without gradient (``order_statistics``).
+    """
+    from ._depth import order_statistics
+
+    d2 = jnp.asarray(d2)
+    count = d2.shape[0]
+    k = max(1, min(count, int(-(-fraction * count // 1))))
+    if k == count:
+        return jnp.mean(d2)
+    threshold = d2[order_statistics(d2, jnp.asarray([k - 1]))[0]]
+    keep = d2 <= jax.lax.stop_gradient(threshold)
+    return jnp.sum(jnp.where(keep, d2, 0.0)) / jnp.maximum(jnp.sum(keep), 1)
 
 
 def penetration(phi: Float[ArrayLike, " P"]) -> Float[Array, ""]:

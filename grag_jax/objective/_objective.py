@@ -26,7 +26,7 @@ from ..geometry import project_points, transform_points
 from ..hand import HandModel, HandOutput, hand_capsules, hand_sdf, silhouette_weights
 from ..sog import ObjectSoG
 from ._config import LossWeights, ObjectiveConfig
-from ._contact import near_distance_sq, object_sdf_world, penetration
+from ._contact import closest_mean, near_distance_sq, object_sdf_world, penetration
 from ._data import WindowData
 from ._depth import depth_frame_loss, depth_residual_frame_loss, rendered_median_depth
 from ._frames import map_frames, resolve_frame_loop
@@ -130,7 +130,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         sil_w = silhouette_weights(verts, hand, d.rotation_wc, d.translation_wc)
         # Contour-generator vertices include inner contours (a finger over the palm); keeping
         # those on the outline of the projected vertex footprint leaves the outer silhouette.
-        keep = fronth & insideh & object_contour(uvh, fronth, cfg.contour_grid)
+        keep = fronth & insideh & object_contour(uvh, fronth, cfg.hand_contour_grid)
         if cfg.use_visibility_gate:
             keep = keep & ~obj_occ
         l_hand = boundary_mean_abs(d.hand_sdt, uvh, jnp.where(keep, sil_w, 0.0))
@@ -176,12 +176,13 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         ids = hand.contact_ids
         if len(ids) == 0:
             near = jnp.zeros((), pts.dtype)
-        elif cfg.exact_contact_distance:
-            near = near_distance_sq(verts[jnp.asarray(ids)], pts, trans)
         else:
-            near = jnp.mean(
-                object_sdf_world(shape, rot, trans, scale, verts[jnp.asarray(ids)]) ** 2
-            )
+            zone = verts[jnp.asarray(ids)]
+            if cfg.exact_contact_distance:
+                d2 = near_distance_sq(zone, pts, trans)
+            else:
+                d2 = object_sdf_world(shape, rot, trans, scale, zone) ** 2
+            near = closest_mean(d2, cfg.contact_fraction)
         pen_hand = penetration(object_sdf_world(shape, rot, trans, scale, verts))
         caps = hand_capsules(hand, HandOutput(vertices=verts, joints=joints))
         pen_obj = penetration(hand_sdf(caps, pts))

@@ -8,13 +8,21 @@ from ._models import (
     loss_weights,
     objective_config,
 )
-from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
+from ._optimise import (
+    WINDOW_STATUSES,
+    ScaleBounds,
+    learning_rates,
+    optimise_window,
+    optimise_window_optimistix,
+    window_status,
+)
 from ._output import write_meshes, write_result
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices
 from ._track import MODES, SequenceResult, SequenceTracker, track_sequence, track_sequences
 
 __all__ = [
     "MODES",
+    "WINDOW_STATUSES",
     "CheckpointStore",
     "ScaleBounds",
     "SequenceModels",
@@ -35,6 +43,7 @@ __all__ = [
     "track_sequence",
     "track_sequences",
     "use_cpu_devices",
+    "window_status",
     "write_meshes",
     "write_result",
 ]

@@ -56,6 +56,8 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         sog_normalisation=config.sog.normalisation,
         image_units=terms.image_units,
         contour_grid=terms.contour_grid,
+        hand_contour_grid=terms.hand_contour_grid,
+        contact_fraction=terms.contact_fraction,
         exact_contact_distance=terms.exact_contact_distance,
         frame_loop=terms.frame_loop,
         depth_mode=terms.depth_mode,

@@ -22,10 +22,12 @@ from ..config import OptimizerConfig
 from ..objective import ObjectiveArgs, WindowVariables, stage3_objective
 
 __all__ = [
+    "WINDOW_STATUSES",
     "ScaleBounds",
     "learning_rates",
     "optimise_window",
     "optimise_window_optimistix",
+    "window_status",
 ]
 
 
@@ -91,25 +93,49 @@ def optimise_window(
     beta2: float = 0.95,
     weight_decay: float | Array = 0.0,
 ) -> tuple[WindowVariables, Float[Array, " steps"]]:
-    """Run ``steps`` AdamW steps from ``y0``; return the final variables and loss per step.
+    """Run ``steps`` AdamW steps from ``y0``; return the best variables and loss per step.
 
     ``loss[k]`` is the objective at the variables before step k (so ``loss[0]`` is the
-    initial value); the returned variables are those after the last step and clamp.
+    initial value). The returned variables are those with the lowest finite loss among the
+    evaluated ones, so a window never ends worse than it started (in its own objective) and
+    never returns non-finite values: a step that overshoots or diverges (a NaN loss compares
+    false) is simply not taken. :func:`window_status` reads from the history what happened.
     ``steps``, ``beta1`` and ``beta2`` are static (Python numbers); the rest is traced.
     """
     optimiser = _adamw(beta1, beta2, jnp.asarray(weight_decay, y0.object_translation.dtype))
     value_and_grad = eqx.filter_value_and_grad(stage3_objective)
 
     def step(carry, _):
-        y, state = carry
+        y, state, best_y, best_loss = carry
         loss, grads = value_and_grad(y, args)
+        better = loss < best_loss  # False for NaN
+        best_y = jax.tree.map(lambda a, b: jnp.where(better, a, b), y, best_y)
+        best_loss = jnp.where(better, loss, best_loss)
         updates, state = optimiser.update(grads, state, y)
         updates = jax.tree.map(lambda u, lr: -lr * u, updates, rates)
         y = bounds.apply(optax.apply_updates(y, updates))
-        return (y, state), loss
+        return (y, state, best_y, best_loss), loss
 
-    (y, _), history = jax.lax.scan(step, (y0, optimiser.init(y0)), None, length=steps)
-    return y, history
+    inf = jnp.asarray(jnp.inf, y0.object_translation.dtype)
+    carry = (y0, optimiser.init(y0), y0, inf)
+    (_, _, best, _), history = jax.lax.scan(step, carry, None, length=steps)
+    return best, history
+
+
+#: Outcome of a window solve, read from its loss history (see :func:`window_status`).
+WINDOW_STATUSES = ("improved", "kept_initialisation", "diverged")
+
+
+def window_status(history) -> str:
+    """``"improved"``: some step lowered the loss; ``"kept_initialisation"``: none did (the
+    window keeps its initial values); ``"diverged"``: a loss went non-finite (the best finite
+    iterate before it is kept)."""
+    import numpy as np
+
+    h = np.asarray(history, np.float64)
+    if not np.all(np.isfinite(h)):
+        return "diverged"
+    return "improved" if h.size > 1 and np.min(h[1:]) < h[0] else "kept_initialisation"
 
 
 def optimise_window_optimistix(
@@ -143,4 +169,7 @@ def optimise_window_optimistix(
     solution = optx.minimise(scaled, method, z0, args, max_steps=max_steps, throw=False)
     y = bounds.apply(unscale(solution.value))
     history = jnp.stack([stage3_objective(y0, args), stage3_objective(y, args)])
+    # Never worse than the start, never non-finite: otherwise keep the initial values.
+    better = history[1] < history[0]
+    y = jax.tree.map(lambda a, b: jnp.where(better, a, b), y, y0)
     return y, history

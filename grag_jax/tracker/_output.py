@@ -14,6 +14,7 @@ import numpy as np
 
 from ..config import GragConfig, to_toml
 from ..formats import atomic_path, write_json, write_npz
+from ._optimise import window_status
 
 __all__ = ["write_meshes", "write_result"]
 
@@ -41,6 +42,8 @@ def write_result(out: str | Path, result, config: GragConfig, *, extra: dict | N
         "hand_scale": float(result.state.hand_scale),
         "loss_first_step_mean": float(history[:, 0].mean()),
         "loss_last_step_mean": float(history[:, -1].mean()),
+        # What each window's solve did (never worse than its start; see window_status).
+        "window_status": [window_status(h) for h in history],
         "timings": result.timings,
         **(extra or {}),
     }

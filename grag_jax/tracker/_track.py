@@ -55,6 +55,7 @@ from ._models import (
     objective_config,
     world_hand,
 )
+from ._optimise import window_status
 from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks
 
 __all__ = ["MODES", "SequenceTracker", "SequenceResult", "track_sequence", "track_sequences"]
@@ -286,8 +287,16 @@ class SequenceTracker:
     def reconcile(self) -> None:
         """Parallel mode: median scales, overlapping frames averaged between windows."""
         results = self._parallel_results
-        self.object_scale = float(np.median([results[k]["object_scale"] for k in results]))
-        self.hand_scale = float(np.median([results[k]["hand_scale"] for k in results]))
+        # Windows whose solve did not improve (kept their initialisation, or diverged and kept
+        # their best finite iterate) take no part where an improved window has a say.
+        ok = {k: window_status(results[k]["loss_history"]) == "improved" for k in results}
+        voters = [k for k in results if ok[k]] or list(results)
+        self.object_scale = float(np.median([results[k]["object_scale"] for k in voters]))
+        self.hand_scale = float(np.median([results[k]["hand_scale"] for k in voters]))
+        covered = np.zeros(self.reader.num_frames, bool)
+        for k in results:
+            if ok[k]:
+                covered[self.window_slice(k)] = True
         n = self.reader.num_frames
         sums = {key: np.zeros_like(self.estimate[key]) for key in _PER_FRAME_KEYS}
         quats = np.zeros((n, 4))
@@ -296,15 +305,17 @@ class SequenceTracker:
         for k in sorted(results):
             sl = self.window_slice(k)
             arr = results[k]
+            # A frame an improved window covers is averaged over the improved windows only.
+            w = np.where(covered[sl] & (not ok[k]), 0.0, 1.0)[:, None]
             for key in ("object_t", "hand_pose", "hand_transl"):
-                sums[key][sl] += arr[key]
+                sums[key][sl] += w * arr[key]
             q = np.asarray(matrix_to_quat(arr["object_R"]))
             qh = np.asarray(matrix_to_quat(so3_exp(arr["hand_global_orient"])))
             # Align signs with what is accumulated so far (q and -q are one rotation).
             for acc, qq in ((quats, q), (hand_quats, qh)):
                 sign = np.where(np.sum(acc[sl] * qq, axis=1, keepdims=True) < 0, -1.0, 1.0)
-                acc[sl] += sign * qq
-            counts[sl] += 1
+                acc[sl] += w * sign * qq
+            counts[sl] += w[:, 0]
         c = counts[:, None]
         for key in ("object_t", "hand_pose", "hand_transl"):
             self.estimate[key] = sums[key] / c

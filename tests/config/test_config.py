@@ -50,6 +50,8 @@ def test_objective_config_defaults_equal_the_default_file():
         "terms.visibility_gate": ("use_visibility_gate", "false"),
         "terms.knn_mode": ("knn_mode", "exact"),
         "terms.contour_grid": ("contour_grid", "16"),
+        "terms.hand_contour_grid": ("hand_contour_grid", "16"),
+        "terms.contact_fraction": ("contact_fraction", "1.0"),
         "terms.exact_contact_distance": ("exact_contact_distance", "true"),
         "terms.frame_loop": ("frame_loop", "vmap"),
         "terms.depth_mode": ("depth_mode", "paper"),

@@ -1,0 +1,116 @@
+"""The unbiased depth and contact reductions, and the optimiser's never-worse guarantee."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.test_util import check_grads
+from objective_synth import make_window
+
+from grag_jax.objective import (
+    closest_mean,
+    depth_frame_loss,
+    depth_residual_frame_loss,
+)
+
+
+def test_closest_mean_is_the_mean_of_the_smallest_values():
+    rng = np.random.default_rng(0)
+    for dtype in (jnp.float32, jnp.float64):
+        d2 = jnp.asarray(rng.uniform(size=97), dtype)
+        for fraction in (0.01, 0.1, 0.5, 1.0):
+            k = int(np.ceil(fraction * 97))
+            expected = np.sort(np.asarray(d2))[:k].mean()
+            got = jax.jit(closest_mean, static_argnums=1)(d2, fraction)
+            np.testing.assert_allclose(float(got), expected, rtol=1e-6)
+    d2 = jnp.asarray(rng.uniform(size=40))
+    check_grads(lambda x: closest_mean(x, 0.25), (d2,), order=1, modes=("fwd", "rev"))
+
+
+def test_unbiased_depth_is_zero_at_the_truth_where_the_paper_form_is_not():
+    """A grasp: the hand 5 cm nearer than the object, a third of the hand's front-facing points
+    hidden behind other fingers (their pixels read a nearer depth). Exact depth everywhere."""
+    rng = np.random.default_rng(1)
+    z_obj = 0.55 + rng.uniform(-0.02, 0.02, size=300)
+    z_hand = 0.50 + rng.uniform(-0.02, 0.02, size=200)
+    d_obj = z_obj.copy()
+    d_hand = z_hand.copy()
+    hidden = rng.uniform(size=200) < 0.33
+    d_hand[hidden] -= 0.015  # the occluding finger in front
+    vis_o, vis_h = np.ones(300, bool), np.ones(200, bool)
+    unbiased = depth_residual_frame_loss(
+        jnp.asarray(z_obj), d_obj, vis_o, jnp.asarray(z_hand), d_hand, vis_h, 1.0
+    )
+    assert float(unbiased) == pytest.approx(0.0, abs=1e-12)
+    paper = depth_frame_loss(
+        jnp.median(jnp.asarray(z_obj)),
+        True,
+        jnp.median(jnp.asarray(z_hand)),
+        True,
+        jnp.asarray([np.median(d_obj), np.median(d_hand)]),
+        jnp.asarray([True, True]),
+        1.0,
+    )
+    assert float(paper) > 1e-3  # c_t (z_o - z_h)^2 with 5 cm between them
+    # Moving the hand 1 cm away from the camera is seen, and so is its relative depth.
+    moved = depth_residual_frame_loss(
+        jnp.asarray(z_obj), d_obj, vis_o, jnp.asarray(z_hand + 0.01), d_hand, vis_h, 1.0
+    )
+    assert float(moved) == pytest.approx(2 * 0.01**2, rel=1e-6)
+
+
+def test_unbiased_depth_gradients_and_invalid_pixels():
+    rng = np.random.default_rng(2)
+    z_o = jnp.asarray(0.6 + rng.uniform(-0.02, 0.02, size=51))
+    z_h = jnp.asarray(0.5 + rng.uniform(-0.02, 0.02, size=31))
+    # Residuals spread out (no ties between the median's neighbours).
+    d_o = np.asarray(z_o) - 0.01 + rng.normal(size=51) * 0.005
+    d_h = np.asarray(z_h) + 0.004 + rng.normal(size=31) * 0.005
+    d_o[:5] = 0.0  # holes
+    f = lambda a, b: depth_residual_frame_loss(
+        a, d_o, np.ones(51, bool), b, d_h, np.ones(31, bool), 1.0
+    )
+    check_grads(f, (z_o, z_h), order=1, modes=("fwd", "rev"), eps=1e-7)
+    # No valid pixel: the term is 0 and its gradient finite (not NaN) at the empty selection.
+    g = jax.grad(
+        lambda a: depth_residual_frame_loss(
+            a, np.zeros(51), np.ones(51, bool), z_h, np.zeros(31), np.ones(31, bool), 1.0
+        )
+    )(z_o)
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+@pytest.fixture(scope="module")
+def window():
+    return make_window(num_frames=3)
+
+
+def test_optimiser_never_ends_worse_and_never_returns_nan(window):
+    from grag_jax.config import OptimizerConfig
+    from grag_jax.objective import stage3_objective
+    from grag_jax.tracker import ScaleBounds, learning_rates, optimise_window, window_status
+
+    y, args, _ = window
+    bounds = ScaleBounds.around(y.object_scale, y.hand_scale, OptimizerConfig())
+    solve = jax.jit(lambda y0, a, r: optimise_window(y0, a, r, bounds, steps=6))
+    start = float(stage3_objective(y, args))
+    # The paper's rates: the loss falls and the returned iterate is the best one seen.
+    rates = learning_rates(OptimizerConfig(), y)
+    best, history = solve(y, args, rates)
+    assert window_status(history) == "improved"
+    assert float(stage3_objective(best, args)) == pytest.approx(float(np.min(history)), rel=1e-9)
+    assert float(np.min(history)) < start
+    # Absurd rates overshoot at once: the window keeps its initial values, finite.
+    huge = jax.tree.map(lambda r: r * 1e6, rates)
+    best, history = solve(y, args, huge)
+    assert window_status(history) in ("kept_initialisation", "diverged")
+    for a, b in zip(jax.tree.leaves(best), jax.tree.leaves(y), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_window_status_reads_the_history():
+    from grag_jax.tracker import window_status
+
+    assert window_status(np.array([3.0, 2.0, 2.5])) == "improved"
+    assert window_status(np.array([3.0, 3.5, 4.0])) == "kept_initialisation"
+    assert window_status(np.array([3.0, 2.0, np.nan])) == "diverged"
