@@ -115,4 +115,20 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     print(f"\nresults: {out.resolve()}")
+    _overlay_video(out, tracked_dir, seq)
     return 0
+
+
+def _overlay_video(out: Path, tracked_dir: Path, seq: Path) -> None:
+    """The overlay video and the viewer command, when the viewer extra is installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("av") is None:
+        print("overlay video and 3D viewer: pip install 'grag_jax[viewer]'")
+        return
+    from ..viewer import load_scene, write_overlay_video
+
+    scene = load_scene([tracked_dir], seq, with_gt=False, with_metrics=False)
+    video = write_overlay_video(scene, out / "overlay.mp4")
+    print(f"overlay video: {video}")
+    print(f"3D viewer:     grag-jax view {tracked_dir} --seq {seq}")

@@ -26,6 +26,8 @@ _SUBCOMMANDS: tuple[str, ...] = (
     "_eval",
     "_import",
     "_hand",
+    "_view",
+    "_video",
 )
 
 

@@ -1,0 +1,58 @@
+"""Seeing results: a 3D viewer in the browser (viser), overlay videos and Rerun recordings.
+
+`load_scene` gathers a sequence and its layers (tracking results, the initialisation, the
+ground truth); `ViewerApp` shows them on a viser server; `write_overlay_video` draws them over
+the input frames with the project's rasteriser; `write_recording` saves them for Rerun.
+The browser viewer needs the ``viewer`` extra (``pip install 'grag_jax[viewer]'``).
+"""
+
+from ._app import ViewerApp, layer_key, start_server
+from ._cache import use_compile_cache
+from ._rerun import write_recording
+from ._scene import (
+    GT_COLOR,
+    INIT_COLOR,
+    RESULT_COLORS,
+    Layer,
+    ViewerInputError,
+    ViewerScene,
+    add_metrics,
+    layer_metrics,
+    load_scene,
+    resolve_sequence,
+)
+from ._splats import (
+    SplatAsset,
+    matrix_to_quat_wxyz,
+    most_opaque,
+    quat_wxyz_to_matrix,
+    splat_asset,
+)
+from ._video import OVERLAY_ALPHA, overlay_frame, overlay_panel, write_overlay_video
+
+__all__ = [
+    "GT_COLOR",
+    "INIT_COLOR",
+    "OVERLAY_ALPHA",
+    "RESULT_COLORS",
+    "Layer",
+    "SplatAsset",
+    "ViewerApp",
+    "ViewerInputError",
+    "ViewerScene",
+    "add_metrics",
+    "layer_key",
+    "layer_metrics",
+    "load_scene",
+    "matrix_to_quat_wxyz",
+    "most_opaque",
+    "overlay_frame",
+    "overlay_panel",
+    "quat_wxyz_to_matrix",
+    "resolve_sequence",
+    "splat_asset",
+    "start_server",
+    "use_compile_cache",
+    "write_overlay_video",
+    "write_recording",
+]
