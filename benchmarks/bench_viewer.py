@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -63,29 +62,27 @@ def _viewer_start(result: Path, seq: Path, cache: Path) -> dict:
 
 
 def _screenshot(result: Path, seq: Path, png: Path) -> None:
-    """Headless Chromium's screenshot of the viewer (after the page has drawn the scene)."""
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    if chromium is None:
-        raise RuntimeError("chromium is not installed")
-    from grag_jax.viewer import ViewerApp, load_scene, start_server
+    """Headless Chromium's screenshot of the viewer at the middle frame (256-colour PNG)."""
+    from PIL import Image
+
+    from grag_jax.viewer import HeadlessChromium, ViewerApp, load_scene, start_server
 
     server = start_server("127.0.0.1", _free_port())
     app = ViewerApp(load_scene([result], seq), server)
-    with tempfile.TemporaryDirectory() as profile:
-        flags = [
-            "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-            "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync",
-            f"--user-data-dir={profile}", "--window-size=960,600", "--hide-scrollbars",
-            "--virtual-time-budget=20000", f"--screenshot={png}",
-        ]  # fmt: skip
-        subprocess.run(
-            [chromium, *flags, f"http://127.0.0.1:{server.get_port()}"],
-            check=True,
-            capture_output=True,
-            timeout=180,
-        )
-    app.close()
+    app.slider.value = app.scene.num_frames // 2
+    try:
+        with HeadlessChromium(f"http://127.0.0.1:{server.get_port()}", width=960, height=600) as b:
+            deadline = time.monotonic() + 60
+            while not server.get_clients():
+                if time.monotonic() > deadline:
+                    raise RuntimeError("the page never connected to the viewer")
+                time.sleep(0.2)
+            b.settle()
+            b.hide_toasts()
+            shot = b.settle()
+    finally:
+        app.close()
+    Image.fromarray(shot).quantize(256).save(png, optimize=True)
 
 
 def main(argv=None) -> int:
@@ -98,8 +95,9 @@ def main(argv=None) -> int:
     parser.add_argument("--pictures", type=Path, default=None, help="write the README pictures")
     args = parser.parse_args(argv)
 
+    from PIL import Image
+
     from grag_jax.evaluation import result_from_initialisation, save_result
-    from grag_jax.formats import write_png
     from grag_jax.synth import SynthConfig, generate_sequence
     from grag_jax.viewer import load_scene, overlay_frame, write_overlay_video, write_recording
 
@@ -150,7 +148,7 @@ def main(argv=None) -> int:
             panels = [la for la in scene.layers if la.kind == "init"]
             panels += [la for la in scene.layers if la.kind == "result"]
             frame = overlay_frame(scene, n // 2, panels)
-            write_png(args.pictures / "overlay_frame.png", frame)
+            Image.fromarray(frame).quantize(256).save(args.pictures / "overlay_frame.png")
             report["pictures"] = [
                 str(args.pictures / p) for p in ("viewer.png", "overlay_frame.png")
             ]

@@ -120,8 +120,13 @@ def run(args: argparse.Namespace) -> int:
     )
 
     def numbers() -> None:
-        add_metrics(scene)
-        app.refresh_numbers()
+        try:
+            add_metrics(scene)
+            if not app.closed:
+                app.refresh_numbers()
+        except Exception as err:  # the viewer stays useful without the error columns
+            if not app.closed:
+                print(f"view: per-frame errors unavailable ({err})")
 
     threading.Thread(target=numbers, daemon=True).start()
     try:

@@ -7,6 +7,7 @@ The browser viewer needs the ``viewer`` extra (``pip install 'grag_jax[viewer]'`
 """
 
 from ._app import ViewerApp, layer_key, start_server
+from ._browser import HeadlessChromium, changed_pixels, chromium_path
 from ._cache import use_compile_cache
 from ._rerun import write_recording
 from ._scene import (
@@ -32,6 +33,7 @@ from ._video import OVERLAY_ALPHA, overlay_frame, overlay_panel, write_overlay_v
 
 __all__ = [
     "GT_COLOR",
+    "HeadlessChromium",
     "INIT_COLOR",
     "OVERLAY_ALPHA",
     "RESULT_COLORS",
@@ -41,6 +43,8 @@ __all__ = [
     "ViewerInputError",
     "ViewerScene",
     "add_metrics",
+    "changed_pixels",
+    "chromium_path",
     "layer_key",
     "layer_metrics",
     "load_scene",

@@ -344,6 +344,10 @@ class ViewerApp:
             last = time.perf_counter()
             self.set_frame((self.frame + 1) % self.scene.num_frames)
 
+    @property
+    def closed(self) -> bool:
+        return self._stop.is_set()
+
     def close(self) -> None:
         """Stop playback and the server."""
         self._stop.set()

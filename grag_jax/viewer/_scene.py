@@ -245,6 +245,11 @@ def load_scene(
     for i, (p, res, name) in enumerate(zip(paths, loaded, names, strict=True)):
         if res.hand_vertices is not None:
             verts = np.asarray(res.hand_vertices, np.float32)
+            if verts.shape[1] != model.num_vertices:
+                raise ViewerInputError(
+                    f"{_result_file(p)}: field 'hand_vertices' has {verts.shape[1]} vertices per "
+                    f"frame, expected {model.num_vertices} (the hand model of {seq_path})"
+                )
         else:
             verts, _ = _posed_hands(
                 model,

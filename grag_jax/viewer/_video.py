@@ -64,7 +64,7 @@ def _caption(image: np.ndarray, text: str) -> np.ndarray:
     img = image.copy()
     scale = max(0.35, image.shape[0] / 600)
     org = (6, int(18 * scale / 0.45))
-    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 2, cv2.LINE_AA)
     cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
     return img
 

@@ -81,3 +81,14 @@ def test_toggles_hide_layers_and_parts(app):
     app.part_toggles["object"].value = True
     shown = [k for k, h in app.nodes.items() if h["hand"].visible]
     assert shown == [k for k, t in app.layer_toggles.items() if t.value] and len(shown) == 2
+
+
+def test_view_command_serves_and_prints_url(small_result, capsys):
+    from grag_jax.cli import main
+
+    seq, res = small_result
+    port = free_port()
+    assert main(["view", str(res), "--port", str(port), "--exit-after", "0"]) == 0
+    out = capsys.readouterr().out
+    assert f"viewer: http://127.0.0.1:{port}" in out
+    assert "ready in" in out and "layers: tracked, init, ground truth" in out
