@@ -58,6 +58,8 @@ class Layer:
     object_t: np.ndarray  # [N, 3]
     object_scale: float
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
+    #: The layer's own object shape (object-local points) when its result stores one.
+    object_local: np.ndarray | None = None
 
     @property
     def num_frames(self) -> int:
@@ -76,6 +78,7 @@ class ViewerScene:
     layers: list[Layer]
     hand_faces: np.ndarray  # [F, 3]
     splats: SplatAsset
+    asset_means: np.ndarray  # [G, 3] every Gaussian's mean, object-local (for CD_h)
 
     @property
     def num_frames(self) -> int:
@@ -271,6 +274,7 @@ def load_scene(
                 object_t=res.object_t,
                 object_scale=res.object_scale,
                 metrics={} if losses is None else {"window_loss": losses},
+                object_local=res.object_points,
             )
         )
     states = []
@@ -281,15 +285,8 @@ def load_scene(
         states.append(("ground truth", "gt", GT_COLOR, gt_state))
     for name, kind, color, st in states:
         stored = reader.gt_hand_vertices() if kind == "gt" else None
-        if (
-            stored is not None
-            and st.joints3d is not None
-            and stored.shape[1:]
-            == (
-                model.num_vertices,
-                3,
-            )
-        ):
+        shape_ok = stored is not None and stored.shape[1:] == (model.num_vertices, 3)
+        if shape_ok and st.joints3d is not None:
             verts, joints = np.asarray(stored, np.float32), np.asarray(st.joints3d, np.float64)
         else:
             verts, joints = _posed_hands(
@@ -314,7 +311,11 @@ def load_scene(
         )
     splats = splat_asset(cloud, max_splats=MAX_SPLATS)
     scene = ViewerScene(
-        sequence=reader, layers=layers, hand_faces=np.asarray(model.faces), splats=splats
+        sequence=reader,
+        layers=layers,
+        hand_faces=np.asarray(model.faces),
+        splats=splats,
+        asset_means=np.asarray(cloud.means, np.float64),
     )
     if with_metrics and gt_state is not None:
         add_metrics(scene)
@@ -329,7 +330,8 @@ def add_metrics(scene: ViewerScene) -> None:
     gt_local = _gt_object_points(scene.sequence)
     for la in scene.layers:
         if la.kind != "gt":
-            la.metrics.update(layer_metrics(la, gt, scene.splats.centers, gt_local))
+            local = scene.asset_means if la.object_local is None else la.object_local
+            la.metrics.update(layer_metrics(la, gt, np.asarray(local, np.float64), gt_local))
 
 
 def _layer_names(paths: list[Path]) -> list[str]:

@@ -67,6 +67,28 @@ def test_slider_moves_hand_object_and_numbers(app):
     assert np.abs(np.array(app.camera.image, float) - image0).max() > 0
 
 
+def test_play_advances_frames_at_the_fps(app):
+    import time
+
+    seen = []
+    app.slider.on_update(lambda _: seen.append(int(app.slider.value)))
+    app.slider.value = 0
+    seen.clear()
+    app.fps.value = 20.0
+    app.playing.value = True
+    time.sleep(0.5)
+    app.playing.value = False
+    time.sleep(0.1)
+    n = app.scene.num_frames
+    # About 10 steps in 0.5 s at 20 fps, each one frame on, wrapping after the last frame.
+    assert 3 <= len(seen) <= 15, seen
+    assert all(b == (a + 1) % n for a, b in zip([0, *seen], seen, strict=False)), seen
+    count = len(seen)
+    time.sleep(0.2)
+    assert len(seen) == count  # paused
+    app.fps.value = float(app.scene.fps)
+
+
 def test_toggles_hide_layers_and_parts(app):
     key = next(k for k, h in app.nodes.items() if "points" in h and "init" in k)
     app.layer_toggles[key].value = True

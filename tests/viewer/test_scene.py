@@ -100,3 +100,13 @@ def test_most_opaque_thins_evenly():
     assert len(keep) == 500 and np.all(np.diff(keep) > 0) and keep.min() >= 10
     # Equal opacities: spread over the whole index range, not its first half.
     assert keep.max() > 900
+
+
+def test_numbers_agree_with_the_evaluation(scene, small_result):
+    from grag_jax.evaluation import evaluate_sequence, load_result
+
+    seq, res = small_result
+    report = evaluate_sequence(load_result(res), seq, icp_random_starts=0)["per_frame"]
+    tracked = scene.layers[0]
+    for key in ("cd_h_sq_cm2", "rot_err_deg", "trans_err_mm", "mpjpe_mm"):
+        np.testing.assert_allclose(tracked.metrics[key], report[key], rtol=1e-9, err_msg=key)
