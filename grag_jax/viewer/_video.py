@@ -110,11 +110,12 @@ def write_overlay_video(
     # yuv420p needs even sizes: pad by one pixel of black where needed.
     h, w = first.shape[:2]
     eh, ew = h + h % 2, w + w % 2
-    container = av.open(str(tmp), mode="w")
+    # faststart: the index goes before the data, so a browser plays while downloading.
+    container = av.open(str(tmp), mode="w", format="mp4", options={"movflags": "+faststart"})
     try:
         stream = container.add_stream("libx264", rate=_fps_fraction(fps))
         stream.width, stream.height, stream.pix_fmt = ew, eh, "yuv420p"
-        stream.options = {"crf": "20", "preset": "veryfast", "movflags": "+faststart"}
+        stream.options = {"crf": "20", "preset": "veryfast"}
         frames = range(scene.num_frames)
         bar = tqdm(frames, desc="overlay video", unit="frame", disable=not progress)
         for i in bar:

@@ -71,3 +71,34 @@ def test_viewer_draws_hand_and_object_in_chromium(small_result):
     assert full[obj].std(axis=0).mean() > 20
     # From the camera the view is another one: much of the canvas changes.
     assert changed_pixels(from_camera, full).mean() > 0.1
+
+
+_VIDEO_STATE = (
+    "(() => { const v = document.querySelector('video');"
+    " return v ? [v.readyState, v.videoWidth, v.videoHeight, v.duration, v.error ? 1 : 0] : null;"
+    " })()"
+)
+
+
+def test_overlay_video_plays_in_chromium(small_result, tmp_path):
+    pytest.importorskip("av", reason="the viewer extra (PyAV) is not installed")
+    from grag_jax.viewer import load_scene, write_overlay_video
+
+    seq, res = small_result
+    scene = load_scene([res], seq, with_gt=False, with_metrics=False)
+    video = write_overlay_video(scene, tmp_path / "overlay.mp4", progress=False)
+    meta = scene.sequence.meta
+    with HeadlessChromium(video.resolve().as_uri()) as browser:
+        deadline = time.monotonic() + 30
+        state = None
+        while time.monotonic() < deadline:
+            out = browser.call("Runtime.evaluate", expression=_VIDEO_STATE, returnByValue=True)
+            state = out["result"].get("value")
+            if state and (state[0] >= 2 or state[4]):
+                break
+            time.sleep(0.25)
+    assert state is not None, "chromium showed no video element"
+    ready, width, height, duration, error = state
+    assert not error and ready >= 2, state  # decoded frames are available
+    assert (width, height) == (2 * meta.width, meta.height)
+    assert duration == pytest.approx(meta.num_frames / meta.fps, abs=0.11)

@@ -20,6 +20,8 @@ def test_overlay_video_decodes_with_hand_drawn_over_input(small_result, tmp_path
     out = tmp_path / "overlay.mp4"
     assert main(["video", str(res), "--seq", str(seq), "--out", str(out), "--quiet"]) == 0
     assert "wrote" in capsys.readouterr().out and not list(tmp_path.glob(".*partial*"))
+    data = out.read_bytes()
+    assert 0 < data.find(b"moov") < data.find(b"mdat")  # faststart: plays while loading
     with av.open(str(out)) as container:
         stream = container.streams.video[0]
         assert stream.codec_context.name == "h264" and stream.codec_context.pix_fmt == "yuv420p"
