@@ -48,15 +48,33 @@ def test_overlay_video_decodes_with_hand_drawn_over_input(small_result, tmp_path
     assert seen >= 2
 
 
-def test_rerun_recording(small_result, tmp_path, capsys):
-    pytest.importorskip("rerun", reason="the viewer extra (rerun-sdk) is not installed")
+def test_rerun_recording(small_result, tmp_path, capsys, monkeypatch):
+    rr = pytest.importorskip("rerun", reason="the viewer extra (rerun-sdk) is not installed")
     seq, res = small_result
+    logged: dict[str, list] = {}
+    log = rr.RecordingStream.log
+
+    def spy(self, path, entity, *args, **kwargs):
+        logged.setdefault(path, []).append(type(entity).__name__)
+        return log(self, path, entity, *args, **kwargs)
+
+    monkeypatch.setattr(rr.RecordingStream, "log", spy)
     out = tmp_path / "out.rrd"
     assert main(["view", str(res), "--rrd", str(out)]) == 0
     assert "wrote" in capsys.readouterr().out
     data = out.read_bytes()
     assert data[:4] == b"RRF2" and len(data) > 50_000
     assert not list(tmp_path.glob(".*partial*"))
+    n = 6
+    assert logged["world/camera"] == ["Transform3D"] * n
+    assert logged["world/camera/image"] == ["Pinhole", "EncodedImage"] * n
+    for key in ("tracked", "init", "ground_truth"):
+        assert logged[f"world/{key}/hand"] == ["Mesh3D"] * n
+        assert logged[f"world/{key}/joints"] == ["Points3D"] * n
+        assert logged[f"world/{key}/object"] == ["Transform3D"] * n
+        assert logged[f"world/{key}/object/splats"] == ["Ellipsoids3D"]
+    for metric in ("window_loss", "cd_h_sq_cm2", "rot_err_deg", "trans_err_mm"):
+        assert logged[f"metrics/{metric}/tracked"] == ["Scalars"] * n
 
 
 def test_commands_report_bad_input_in_one_line(small_result, tmp_path, capsys):
