@@ -71,6 +71,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "windows then run side by side, one per core (default 1)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    online = parser.add_argument_group("online tracking (docs/ONLINE.md)")
+    online.add_argument(
+        "--online",
+        action="store_true",
+        help="replay one SEQ_DIR frame by frame through the online tracker: one JSON line per "
+        "frame in OUT/online.jsonl as soon as it is ready, OUT/result.npz at the end",
+    )
+    online.add_argument(
+        "--follow",
+        action="store_true",
+        help="with --online: SEQ_DIR is a stream folder another process is writing; wait for "
+        "each new frame until its END file appears",
+    )
+    online.add_argument(
+        "--idle-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="with --follow: give up after waiting S seconds for a frame (default 30)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -95,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as err:
         print(f"error: {err}")
         return 2
+    if args.online or args.follow:
+        return _run_online(args, config)
     bad = False
     for seq in args.sequences:
         problems = validate_sequence(seq)
@@ -146,4 +168,55 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{tracker.reader.root}: {t['windows']} windows in {t['total_seconds']:.1f} s -> {path}"
         )
+    return 0
+
+
+def _run_online(args: argparse.Namespace, config) -> int:
+    """``--online``: one sequence (or followed stream) through `grag_jax.online`."""
+    from ..formats import FormatError, validate_sequence
+    from ..online import ONLINE_FILE, track_online
+
+    if len(args.sequences) != 1:
+        print(f"error: --online tracks one SEQ_DIR, got {len(args.sequences)}")
+        return 2
+    source = Path(args.sequences[0])
+    if not args.follow and (source / "meta.json").is_file():
+        # Missing or unreadable per-frame images are the online tracker's to report per
+        # frame (status "partial"); anything else wrong stops here, before any compute.
+        frame_dirs = ("rgb/", "masks/", "labels/")
+        fatal = [p for p in validate_sequence(source) if not p.file.startswith(frame_dirs)]
+        if fatal:
+            print(f"{source}: INVALID, {len(fatal)} problem(s)")
+            for problem in fatal:
+                print(f"  {source}/{problem}")
+            return 1
+
+    def on_frame(result) -> None:
+        if not args.quiet:
+            missing = ",".join(result.missing)
+            flag = "" if result.status == "ok" else f" [{result.status}: {missing}]"
+            print(f"frame {result.index}: {result.latency_s * 1e3:.0f} ms{flag}", flush=True)
+
+    def on_error(position: int, err: Exception) -> None:
+        print(f"frame at stream position {position}: skipped: {err}", flush=True)
+
+    try:
+        summary = track_online(
+            source,
+            args.out,
+            config,
+            follow=args.follow,
+            idle_timeout_s=args.idle_timeout,
+            on_frame=on_frame,
+            on_error=on_error,
+        )
+    except (FormatError, TimeoutError, ValueError) as err:
+        print(f"error: {err}")
+        return 1
+    t = summary["timings"]
+    print(
+        f"{source}: {summary['frames']} frames online ({summary['statuses']}), latency p50 "
+        f"{t['latency_ms_p50']:.0f} ms, p95 {t['latency_ms_p95']:.0f} ms -> "
+        f"{args.out / ONLINE_FILE}, {args.out / 'result.npz'}"
+    )
     return 0

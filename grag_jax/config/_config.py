@@ -172,6 +172,17 @@ class InputConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class OnlineConfig:
+    """Online tracking (`grag_jax.online`): a sliding window refined as each frame arrives."""
+
+    window: int = 8
+    """Frames in the online window W (the newest and W - 1 older ones); the paper's |W|."""
+    steps: int = 8
+    """AdamW steps per arriving frame (ours: the latency budget; each frame is refined in
+    W - 1 pushes, so it receives (W - 1) x steps steps in all)."""
+
+
+@dataclasses.dataclass(frozen=True)
 class GragConfig:
     """The whole configuration."""
 
@@ -191,6 +202,8 @@ class GragConfig:
     """Keyframe selection."""
     input: InputConfig = dataclasses.field(default_factory=InputConfig)
     """Input handling."""
+    online: OnlineConfig = dataclasses.field(default_factory=OnlineConfig)
+    """Online tracking."""
 
     def replace(self, **overrides: Any) -> GragConfig:
         """A copy with dotted-key overrides, e.g. ``replace(**{"window.steps": 50})``."""
@@ -292,6 +305,11 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("normalisation", 'one of "none", "self"'))
         if config.num_neighbours < 1 or config.num_neighbours > config.max_image_gaussians:
             problems.append(("num_neighbours", "between 1 and max_image_gaussians"))
+    if isinstance(config, OnlineConfig):
+        if config.window < 2:
+            problems.append(("window", "at least 2"))
+        if config.steps < 1:
+            problems.append(("steps", "at least 1"))
     for key, expected in problems:
         raise ConfigError(f"{source}: key '{prefix}{key}' must be {expected}")
 

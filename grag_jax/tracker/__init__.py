@@ -6,6 +6,7 @@ from ._models import (
     load_hand_model,
     load_sequence_models,
     loss_weights,
+    object_models,
     objective_config,
 )
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
@@ -26,6 +27,7 @@ __all__ = [
     "load_hand_model",
     "load_sequence_models",
     "loss_weights",
+    "object_models",
     "objective_config",
     "optimise_window",
     "optimise_window_optimistix",

@@ -24,6 +24,7 @@ __all__ = [
     "load_hand_model",
     "load_sequence_models",
     "loss_weights",
+    "object_models",
     "objective_config",
 ]
 
@@ -136,7 +137,17 @@ def load_sequence_models(
     reader: SequenceReader, config: GragConfig, hand: HandModel | None = None
 ) -> SequenceModels:
     """Object SoG (FPS of the asset), object shape (SDF grid), hand model and betas."""
-    cloud = read_gaussian_ply(reader.gaussians_path)
+    sog, shape = object_models(read_gaussian_ply(reader.gaussians_path), config)
+    if hand is None:
+        hand = load_hand_model(reader.meta.hand_model, reader.meta.hand_side)
+    dtype = jnp.result_type(float)
+    betas = jnp.asarray(reader.init().hand_betas, dtype)
+    return SequenceModels(object_sog=sog, object_shape=shape, hand=hand, hand_betas=betas)
+
+
+def object_models(cloud, config: GragConfig) -> tuple[ObjectSoG, ObjectShape]:
+    """The object SoG (FPS of a Gaussian asset) and its shape (SDF grid, padded to the
+    fixed grid size so every object gives the same array shapes)."""
     threshold = config.sog.opacity_threshold or None
     sog = object_sog_from_gaussians(
         cloud,
@@ -153,8 +164,4 @@ def load_sequence_models(
     shape = build_object_shape(
         np.asarray(sog.means), grid_size=SDF_GRID_SIZE, dtype=np.dtype(dtype)
     )
-    shape = pad_object_shape(shape, (SDF_GRID_DIMS,) * 3)
-    if hand is None:
-        hand = load_hand_model(reader.meta.hand_model, reader.meta.hand_side)
-    betas = jnp.asarray(reader.init().hand_betas, dtype)
-    return SequenceModels(object_sog=sog, object_shape=shape, hand=hand, hand_betas=betas)
+    return sog, pad_object_shape(shape, (SDF_GRID_DIMS,) * 3)
