@@ -180,6 +180,10 @@ class OnlineConfig:
     steps: int = 8
     """AdamW steps per arriving frame (ours: the latency budget; each frame is refined in
     W - 1 pushes, so it receives (W - 1) x steps steps in all)."""
+    neighbour_cell: int = 16
+    """Pixel block of the SoG neighbour table (the offline tracker's is 8): the host table
+    costs about 8x less to build per frame, and each list is still the block's nearest image
+    Gaussians (ours; docs/ONLINE.md)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -310,6 +314,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("window", "at least 2"))
         if config.steps < 1:
             problems.append(("steps", "at least 1"))
+        if config.neighbour_cell < 1:
+            problems.append(("neighbour_cell", "at least 1"))
     for key, expected in problems:
         raise ConfigError(f"{source}: key '{prefix}{key}' must be {expected}")
 

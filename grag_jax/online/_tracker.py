@@ -40,14 +40,15 @@ from scipy.spatial.transform import Rotation
 
 from ..config import GragConfig
 from ..formats import GaussianCloud, HandObjectState, read_gaussian_ply
+from ..geometry import so3_exp, so3_log
 from ..hand import HandModel, hand_forward
 from ..objective import (
     WindowData,
     WindowVariables,
+    object_pose,
     pointmap_median_depths,
     preprocess_window,
     signed_distance_transform,
-    window_parameters,
 )
 from ..tracker import (
     ScaleBounds,
@@ -72,7 +73,7 @@ class PreparedFrame:
     """A frame after host preprocessing: its one-frame window data and upstream estimate."""
 
     index: int
-    data: WindowData  # leading axis 1, NumPy leaves
+    data: WindowData  # leading axis 1, device arrays
     upstream: dict[str, np.ndarray]
     missing: tuple[str, ...]
     prepare_s: float
@@ -142,9 +143,54 @@ class _Slot:
 
 
 @eqx.filter_jit
-def _window_joints(hand, betas, pose, orient, transl, scale):
-    """World joints of a window (one compile: the window's shape never changes)."""
-    return hand_forward(hand, betas, pose, orient, transl, scale).joints
+def _read_out(y: WindowVariables, data: WindowData, hand, betas):
+    """Absolute parameters and world joints of a solved window, in one compiled program.
+
+    The conversion of `grag_jax.objective.window_parameters` (which returns host arrays and
+    so cannot run under ``jit``), plus the posed hand's joints; the window's shape never
+    changes, so this compiles once.
+    """
+    y = jax.tree.map(lambda a: a[0], y)
+    data = jax.tree.map(lambda a: a[0], data)
+    rot, trans, scale = object_pose(y, data.object_rotation_ref)
+    orient = so3_log(so3_exp(y.hand_orient) @ so3_exp(data.hand_orient_ref))
+    joints = hand_forward(hand, betas, y.hand_pose, orient, y.hand_translation, y.hand_scale)
+    params = {
+        "object_R": rot,
+        "object_t": trans,
+        "hand_pose": y.hand_pose,
+        "hand_global_orient": orient,
+        "hand_transl": y.hand_translation,
+    }
+    return params, joints.joints, jnp.stack([scale, y.hand_scale])
+
+
+@eqx.filter_jit
+def _assemble(frames: tuple[WindowData, ...], flags, estimate: dict, scales):
+    """Initial variables and data of a window, with the solver's batch axis of one.
+
+    One compiled program concatenates the frames' device-resident one-frame data (no host
+    round trip of the distance transforms and neighbour tables) and sets the validity and
+    frozen flags and the rotation references (the current estimates).
+    """
+    data = jax.tree.map(lambda *xs: jnp.concatenate(xs), *frames)
+    data = eqx.tree_at(
+        lambda d: (d.valid, d.frozen, d.object_rotation_ref, d.hand_orient_ref),
+        data,
+        (flags[0], flags[1], estimate["object_R"], estimate["hand_global_orient"]),
+    )
+    t = flags.shape[1]
+    zeros = jnp.zeros((t, 3), scales.dtype)
+    y0 = WindowVariables(
+        object_rotation=zeros,
+        object_translation=estimate["object_t"],
+        object_scale=scales[0],
+        hand_pose=estimate["hand_pose"],
+        hand_orient=zeros,
+        hand_translation=estimate["hand_transl"],
+        hand_scale=scales[1],
+    )
+    return jax.tree.map(lambda a: a[None], (y0, data))
 
 
 def _status(missing: tuple[str, ...]) -> str:
@@ -300,6 +346,7 @@ class OnlineTracker:
             upstream["hand_global_orient"][None],
             max_image_gaussians=self.config.sog.max_image_gaussians,
             num_neighbours=self.config.sog.num_neighbours,
+            neighbour_cell=self.config.online.neighbour_cell,
             quadtree_kwargs=dict(
                 max_depth=q.max_depth,
                 variance_threshold=q.variance_threshold,
@@ -309,23 +356,25 @@ class OnlineTracker:
             ),
             dtype=self._dtype,
         )
-        data = jax.tree.map(np.asarray, data)
         if fields["object_mask"] is not obj_mask:
             median, ok = pointmap_median_depths(fields["depth"][0], obj_mask[0])
             pixels, medians, valid = (
-                data.mask_pixels.copy(),
-                data.depth_median.copy(),
-                data.depth_valid.copy(),
+                np.array(data.mask_pixels),
+                np.array(data.depth_median),
+                np.array(data.depth_valid),
             )
             pixels[0, 0], medians[0, 0], valid[0, 0] = obj_mask.sum(), median, ok
             data = eqx.tree_at(
                 lambda d: (d.object_sdt, d.mask_pixels, d.depth_median, d.depth_valid),
                 data,
-                (
-                    signed_distance_transform(obj_mask[0])[None].astype(self._dtype),
-                    pixels,
-                    medians,
-                    valid,
+                tuple(
+                    jnp.asarray(a)
+                    for a in (
+                        signed_distance_transform(obj_mask[0])[None].astype(self._dtype),
+                        pixels,
+                        medians,
+                        valid,
+                    )
                 ),
             )
         return PreparedFrame(
@@ -362,33 +411,20 @@ class OnlineTracker:
         slots = list(self._slots)
         n, size = len(slots), self.window
         order = [*range(n), *([n - 1] * (size - n))]
-        datas = [slots[i].prepared.data for i in order]
-        data = jax.tree.map(lambda *xs: np.concatenate(xs), *datas)
         est = {k: np.stack([slots[i].estimate[k] for i in order]) for k in _PER_FRAME}
-        valid = np.arange(size) < n
         # A full window's oldest frame is final: frozen, it anchors the smoothness term.
-        frozen = (np.arange(size) == 0) & (n == size)
-        data = eqx.tree_at(
-            lambda d: (d.valid, d.frozen, d.object_rotation_ref, d.hand_orient_ref),
-            data,
-            (
-                valid,
-                frozen,
-                est["object_R"].astype(self._dtype),
-                est["hand_global_orient"].astype(self._dtype),
-            ),
-        )
-        y0 = WindowVariables.initial(
-            est["object_t"],
-            self.object_scale,
-            est["hand_pose"],
-            est["hand_transl"],
-            self.hand_scale,
+        flags = np.stack([np.arange(size) < n, (np.arange(size) == 0) & (n == size)])
+        cast = lambda a: np.asarray(a, self._dtype)
+        y0, data = _assemble(
+            tuple(slots[i].prepared.data for i in order),
+            flags,
+            {k: cast(v) for k, v in est.items()},
+            cast([self.object_scale, self.hand_scale]),
         )
         sog, shape, betas, bounds = self._constants
         return WindowTask(
-            y0=jax.tree.map(lambda a: jnp.asarray(a)[None], y0),
-            data=jax.tree.map(lambda a: jnp.asarray(a)[None], data),
+            y0=y0,
+            data=data,
             object_sog=sog,
             object_shape=shape,
             hand_betas=betas,
@@ -411,25 +447,12 @@ class OnlineTracker:
             task, self.hand, self._weights, self._solver_config, self._objective_config
         )
         solve_s = time.perf_counter() - t_solve
-        y1 = jax.tree.map(lambda a: a[0], y)
-        data = jax.tree.map(lambda a: a[0], task.data)
-        params = window_parameters(y1, data.object_rotation_ref, data.hand_orient_ref)
-        self.object_scale = float(params["object_scale"])
-        self.hand_scale = float(params["hand_scale"])
+        params, joints, scales = jax.device_get(_read_out(y, task.data, self.hand, self.hand_betas))
+        self.object_scale, self.hand_scale = (float(v) for v in scales)
         n = len(self._slots)
         for i, slot in enumerate(self._slots):
             slot.estimate = {k: np.array(params[k][i], np.float64) for k in _PER_FRAME}
-        joints = np.asarray(
-            _window_joints(
-                self.hand,
-                self.hand_betas,
-                jnp.asarray(params["hand_pose"]),
-                jnp.asarray(params["hand_global_orient"]),
-                jnp.asarray(params["hand_transl"]),
-                jnp.asarray(self.hand_scale, self._dtype),  # an array: a float would be static
-            ),
-            np.float64,
-        )
+        joints = np.asarray(joints, np.float64)
         hist = np.asarray(history)[0]
         indices = np.asarray([s.prepared.index for s in self._slots])
         self._histories.append(hist)

@@ -32,11 +32,13 @@ from grag_jax.tracker import (
     trace_count,
 )
 
-W, STEPS, FRAMES = 4, 3, 9
-# Small everything so that one compile serves the module (shapes are what compiles).
+W, STEPS, FRAMES = 8, 4, 11
+# Small everything so that one compile serves the module (shapes are what compiles); the
+# window problem is that of tests/tracker (8 frames, 4 steps, cell 8), so the two share it.
 OVERRIDES = [
     f"online.window={W}",
     f"online.steps={STEPS}",
+    "online.neighbour_cell=8",
     "sog.num_object_gaussians=64",
     "sog.max_image_gaussians=64",
     "sog.num_neighbours=8",
@@ -111,6 +113,7 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
             frozen=np.arange(len(idx)) == 0 if len(idx) == W else None,
             max_image_gaussians=config.sog.max_image_gaussians,
             num_neighbours=config.sog.num_neighbours,
+            neighbour_cell=config.online.neighbour_cell,
             quadtree_kwargs=dict(
                 max_depth=q.max_depth,
                 variance_threshold=q.variance_threshold,
@@ -171,16 +174,16 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
 def test_one_compile_for_the_whole_stream(sequence, config, replay):
     tracker, results, before, after = replay
     assert after == before  # warm-up compiled everything; the stream, its start included, reuses it
-    assert [len(r.window_indices) for r in results] == [1, 2, 3, 4, 4, 4, 4, 4, 4]
+    assert [len(r.window_indices) for r in results] == [1, 2, 3, 4, 5, 6, 7, 8, 8, 8, 8]
     # Another stream, other values (weights, learning rates, data): still no retrace.
     other = config.replace(**{"weights.depth": 10.0, "optimizer.lr_object_translation": 1e-2})
     second = OnlineTracker(other, **sequence_info(sequence).tracker_kwargs())
-    list(second.run(sequence_frames(sequence, 2, 7)))
+    list(second.run(sequence_frames(sequence, 2, 12)))
     assert trace_count() == before
     state = tracker.state()
     assert state.object_t.shape == (FRAMES, 3) and state.joints3d.shape == (FRAMES, 21, 3)
     assert tracker.loss_history.shape == (FRAMES, STEPS)
-    assert list(tracker.window_starts) == [0, 0, 0, 0, 1, 2, 3, 4, 5]
+    assert list(tracker.window_starts) == [0] * 8 + [1, 2, 3]
 
 
 def test_drops_and_resumes_with_a_status_per_frame(sequence, config):
