@@ -175,9 +175,10 @@ class InputConfig:
 class OnlineConfig:
     """Online tracking (`grag_jax.online`): a sliding window refined as each frame arrives."""
 
-    window: int = 8
-    """Frames in the online window W (the newest and W - 1 older ones); the paper's |W|."""
-    steps: int = 8
+    window: int = 4
+    """Frames in the online window W, the newest and W - 1 older ones (ours: half the paper's
+    |W| = 8, which halves the cost of a step; README "Online" gives the measured trade-off)."""
+    steps: int = 4
     """AdamW steps per arriving frame (ours: the latency budget; each frame is refined in
     W - 1 pushes, so it receives (W - 1) x steps steps in all)."""
     neighbour_cell: int = 16
