@@ -3,9 +3,9 @@
 ``OUT/online.jsonl`` gets one JSON line per frame the moment its result exists (pose, hand,
 status, latency; flushed), so another process can read it live. At the end of the stream
 ``OUT/result.npz`` (and ``result.json``, ``config.toml``) is written exactly as the offline
-tracker writes it, holding each frame's latest revision, so ``grag-jax eval`` and the viewer
-read it unchanged; ``OUT/causal/`` holds the same for the estimate each frame had when it was
-the newest (what a live consumer saw).
+tracker writes it, holding each frame's latest revision, so ``grag-jax eval`` and anything
+else that reads ``result.npz`` work unchanged. ``OUT/causal/`` holds the same for the
+estimate each frame had when it was the newest (what a live consumer saw).
 """
 
 from __future__ import annotations
