@@ -59,7 +59,7 @@ from ..tracker import (
     objective_config,
     solve_tasks,
 )
-from ._frame import OBSERVATIONS, OnlineFrame, complete_frame
+from ._frame import OBSERVATIONS, FrameError, OnlineFrame, complete_frame
 
 __all__ = ["FrameResult", "OnlineTracker", "PreparedFrame"]
 
@@ -495,8 +495,6 @@ class OnlineTracker:
         used raises `FrameError`; with ``on_error(index_in_stream, error)`` it is reported
         and skipped instead, and the stream goes on.
         """
-        from ._frame import FrameError
-
         source = iter(frames)
         done = object()
 

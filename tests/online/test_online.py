@@ -260,3 +260,24 @@ def test_track_online_command_and_follow(sequence, config, replay, tmp_path, cap
     for a, b in zip(followed, results, strict=True):
         np.testing.assert_allclose(a.object_t, b.object_t, atol=1e-9)
         np.testing.assert_allclose(a.hand_pose, b.hand_pose, atol=1e-9)
+
+
+def test_replay_of_a_folder_with_a_missing_mask_file(sequence, tmp_path, capsys):
+    """A missing per-frame image is that frame's missing observation, not a refused folder;
+    any other problem of the folder still stops the run before any compute."""
+    import shutil
+
+    from grag_jax.cli import main
+
+    seq = shutil.copytree(sequence, tmp_path / "seq")
+    (seq / "masks" / "object" / "000004.png").unlink()
+    sets = [a for o in OVERRIDES for a in ("--set", o)]
+    assert main(["track", "--online", str(seq), "--out", str(tmp_path / "o"), *sets]) == 0
+    lines = [json.loads(s) for s in (tmp_path / "o" / "online.jsonl").read_text().splitlines()]
+    assert [r["status"] for r in lines].count("ok") == FRAMES - 1
+    assert lines[4]["status"] == "partial" and lines[4]["missing"] == ["object_mask"]
+    assert "frame 4:" in capsys.readouterr().out
+    (seq / "cameras.npz").unlink()
+    assert main(["track", "--online", str(seq), "--out", str(tmp_path / "p"), *sets]) == 1
+    assert "cameras.npz" in capsys.readouterr().out
+    assert not (tmp_path / "p").exists()
