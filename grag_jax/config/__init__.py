@@ -3,6 +3,7 @@
 from ._config import (
     ConfigError,
     GragConfig,
+    OnlineConfig,
     OptimizerConfig,
     QuadtreeConfig,
     SoGConfig,
@@ -19,6 +20,7 @@ from ._config import (
 __all__ = [
     "ConfigError",
     "GragConfig",
+    "OnlineConfig",
     "OptimizerConfig",
     "QuadtreeConfig",
     "SoGConfig",

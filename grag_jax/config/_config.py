@@ -169,6 +169,22 @@ class QuadtreeConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class OnlineConfig:
+    """Online tracking (`grag_jax.online`): a sliding window refined as each frame arrives."""
+
+    window: int = 4
+    """Frames in the online window W, the newest and W - 1 older ones (ours: half the paper's
+    |W| = 8, which halves the cost of a step; README "Online" gives the measured trade-off)."""
+    steps: int = 4
+    """AdamW steps per arriving frame (ours: the latency budget; each frame is refined in
+    W - 1 pushes, so it receives (W - 1) x steps steps in all)."""
+    neighbour_cell: int = 16
+    """Pixel block of the SoG neighbour table (the offline tracker's is 8): the host table
+    costs about 8x less to build per frame, and each list is still the block's nearest image
+    Gaussians (ours; docs/ONLINE.md)."""
+
+
+@dataclasses.dataclass(frozen=True)
 class GragConfig:
     """The whole configuration."""
 
@@ -184,6 +200,8 @@ class GragConfig:
     """SoG representations."""
     quadtree: QuadtreeConfig = dataclasses.field(default_factory=QuadtreeConfig)
     """Image SoG quadtree."""
+    online: OnlineConfig = dataclasses.field(default_factory=OnlineConfig)
+    """Online tracking."""
 
     def replace(self, **overrides: Any) -> GragConfig:
         """A copy with dotted-key overrides, e.g. ``replace(**{"window.steps": 50})``."""
@@ -285,6 +303,13 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("normalisation", 'one of "none", "self"'))
         if config.num_neighbours < 1 or config.num_neighbours > config.max_image_gaussians:
             problems.append(("num_neighbours", "between 1 and max_image_gaussians"))
+    if isinstance(config, OnlineConfig):
+        if config.window < 2:
+            problems.append(("window", "at least 2"))
+        if config.steps < 1:
+            problems.append(("steps", "at least 1"))
+        if config.neighbour_cell < 1:
+            problems.append(("neighbour_cell", "at least 1"))
     for key, expected in problems:
         raise ConfigError(f"{source}: key '{prefix}{key}' must be {expected}")
 

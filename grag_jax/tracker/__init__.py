@@ -6,6 +6,7 @@ from ._models import (
     load_hand_model,
     load_sequence_models,
     loss_weights,
+    object_models,
     objective_config,
 )
 from ._optimise import (
@@ -34,6 +35,7 @@ __all__ = [
     "load_hand_model",
     "load_sequence_models",
     "loss_weights",
+    "object_models",
     "objective_config",
     "optimise_window",
     "optimise_window_optimistix",
