@@ -13,8 +13,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Score RESULT (a folder with result.npz, or a result.npz, or the word 'init' for "
             "the sequence's own Stage 1-2 initialisation) against the ground truth of --gt. "
             "With several sequences give one RESULT per --gt (or a single 'init'); the mean "
-            "over the successful sequences is added. Writes JSON and prints a table. "
-            "See docs/EVALUATION.md."
+            "over the successful sequences is added. Prints a table and writes JSON (--out; by "
+            "default metrics.json beside the first RESULT, nothing for 'init'). A sequence "
+            "that cannot be scored is reported and skipped (exit 1). See docs/EVALUATION.md."
         ),
     )
     parser.add_argument(
@@ -26,8 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--out",
         default=None,
-        help="JSON report path (default: metrics.json beside the first RESULT, "
-        "or in the first sequence for 'init')",
+        help="JSON report path (default: metrics.json beside the first RESULT; "
+        "for 'init' no file unless --out is given)",
     )
     parser.add_argument(
         "--icp-starts",
@@ -41,6 +42,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from ._errors import EXIT_FAILED, CliError, explain
+
+    if args.icp_starts < 0:
+        raise CliError(f"--icp-starts must be >= 0, got {args.icp_starts}")
+    results = list(args.results)
+    if len(results) == 1 and len(args.gt) > 1:
+        if results[0] != "init":
+            raise CliError("eval: give one RESULT per --gt sequence (or the single word 'init')")
+        results = results * len(args.gt)
+    if len(results) != len(args.gt):
+        raise CliError(f"eval: {len(results)} result(s) for {len(args.gt)} sequence(s)")
+    if args.out is not None and Path(args.out).is_dir():
+        raise CliError(f"--out {args.out}: is a folder; give the JSON file's path")
+
     from ..evaluation import (
         evaluate_sequence,
         load_result,
@@ -48,27 +63,35 @@ def run(args: argparse.Namespace) -> int:
         write_report,
     )
 
-    results = list(args.results)
-    if len(results) == 1 and len(args.gt) > 1:
-        if results[0] != "init":
-            print("eval: give one RESULT per --gt sequence (or the single word 'init')")
-            return 2
-        results = results * len(args.gt)
-    if len(results) != len(args.gt):
-        print(f"eval: {len(results)} result(s) for {len(args.gt)} sequence(s)")
-        return 2
-    reports, names = [], []
+    reports, names, errors, scored = [], [], {}, []
     for res, seq in zip(results, args.gt, strict=True):
-        result = result_from_initialisation(seq) if res == "init" else load_result(res)
-        reports.append(evaluate_sequence(result, seq, icp_random_starts=args.icp_starts))
-        names.append(Path(seq).name + (" (init)" if res == "init" else ""))
+        name = Path(seq).name + (" (init)" if res == "init" else "")
+        try:
+            result = result_from_initialisation(seq) if res == "init" else load_result(res)
+            reports.append(evaluate_sequence(result, seq, icp_random_starts=args.icp_starts))
+            names.append(name)
+            scored.append(res)
+        except (ValueError, KeyError, OSError) as err:
+            known = explain(err)
+            message = known[1] if known is not None else str(err)
+            if isinstance(err, KeyError):
+                message = f"{seq}: missing field {err}"
+            errors[name] = message
+            print(f"error: {name}: {message}")
+    if not reports:
+        print(f"eval: no sequence could be scored ({len(errors)} error(s))")
+        return EXIT_FAILED
     if args.out is not None:
         out = Path(args.out)
-    elif results[0] == "init":
-        out = Path(args.gt[0]) / "metrics_init.json"
+    elif scored[0] == "init":
+        out = None  # the sequence folder is an input: write there only when asked
     else:
-        base = Path(results[0])
+        base = Path(scored[0])
         out = (base if base.is_dir() else base.parent) / "metrics.json"
-    print(write_report(out, reports, names))
-    print(f"report: {out}")
+    print(write_report(out, reports, names, errors=errors))
+    if out is not None:
+        print(f"report: {out}")
+    if errors:
+        print(f"eval: {len(errors)} of {len(results)} sequence(s) could not be scored (above)")
+        return EXIT_FAILED
     return 0

@@ -25,12 +25,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..formats import FormatError, open_sequence, read_gaussian_ply, window_starts
+    from ._errors import CliError
 
+    if args.window < 2 or not 1 <= args.stride < args.window:
+        raise CliError(
+            f"--window must be >= 2 and 1 <= --stride < --window, got {args.window}/{args.stride}"
+        )
+    hint = f" (run `grag-jax validate {args.sequence}` for every problem)"
     try:
         reader = open_sequence(args.sequence)
-    except (FormatError, OSError, KeyError) as err:
-        print(f"error: {err} (run `grag-jax validate {args.sequence}` for every problem)")
-        return 1
+    except (FormatError, OSError) as err:
+        raise CliError(f"{err}{hint}") from None
+    except KeyError as err:
+        raise CliError(f"{args.sequence}: missing array {err}{hint}") from None
     meta = reader.meta
     info = {
         "path": str(reader.root),
@@ -51,7 +58,10 @@ def run(args: argparse.Namespace) -> int:
         "source": meta.source.get("importer") if isinstance(meta.source, dict) else None,
     }
     if reader.gaussians_path.is_file():
-        info["object_gaussians"] = int(read_gaussian_ply(reader.gaussians_path).means.shape[0])
+        try:
+            info["object_gaussians"] = int(read_gaussian_ply(reader.gaussians_path).num_gaussians)
+        except ValueError as err:
+            raise CliError(f"{err}{hint}") from None
     if args.json:
         print(json.dumps(info, indent=2))
     else:

@@ -59,12 +59,54 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+#: Fewest frames the reach-grasp-manipulate-release scenario can be rendered in.
+MIN_FRAMES = 4
+#: Smallest image side the rasteriser and the masks make sense at.
+MIN_SIDE = 16
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from ._errors import CliError
+
+    if args.frames < MIN_FRAMES:
+        raise CliError(f"--frames must be at least {MIN_FRAMES}, got {args.frames}")
+    for name in ("width", "height"):
+        if getattr(args, name) < MIN_SIDE:
+            raise CliError(
+                f"--{name} must be at least {MIN_SIDE} pixels, got {getattr(args, name)}"
+            )
+    if not args.fps > 0:
+        raise CliError(f"--fps must be positive, got {args.fps}")
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise CliError(f"--out {out}: already exists; pass --overwrite to replace it")
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out}: exists and is not a folder")
+
+
 def run(args: argparse.Namespace) -> int:
     import time
 
     from ..formats import validate_sequence
     from ..synth import SynthConfig, generate_sequence, sequence_montage
+    from ._errors import CliError
 
+    _check_args(args)
+
+    from pathlib import Path
+
+    from ..synth import PROCEDURAL_OBJECTS, ycb_object_ids, ycb_root
+
+    spec = args.object
+    if not (
+        spec in PROCEDURAL_OBJECTS
+        or (ycb_root() / spec / "textured.obj").is_file()
+        or Path(spec).is_file()
+    ):
+        known = ", ".join(list(PROCEDURAL_OBJECTS) + ycb_object_ids())
+        raise CliError(f"--object {spec!r}: not a procedural object, YCB id or mesh file ({known})")
     cfg = SynthConfig(
         object=args.object,
         num_frames=args.frames,

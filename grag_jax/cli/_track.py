@@ -74,7 +74,47 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+def _print_report(seq: str, report) -> None:
+    """A sequence's problems and warnings, one line each."""
+    from ._validate import problem_line
+
+    if report.problems:
+        print(f"{seq}: INVALID, {len(report.problems)} problem(s)")
+        for problem in report.problems:
+            print(problem_line(seq, problem))
+    for warning in report.warnings:
+        print(f"warning: {problem_line(seq, warning).strip()}")
+
+
+def check_out_folder(out: Path) -> None:
+    """Refuse an OUT that is a file or cannot be written, before any compute."""
+    import os
+
+    from ._errors import CliError
+
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out}: exists and is not a folder; choose a folder")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise CliError(f"--out {out}: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise CliError(f"--out {out}: {probe} is not writable; choose another --out")
+
+
 def run(args: argparse.Namespace) -> int:
+    from ._errors import CliError
+
+    if args.parallel_chunk < 1:
+        raise CliError(f"--parallel-chunk must be at least 1, got {args.parallel_chunk}")
+    if args.cpu_devices < 1:
+        raise CliError(f"--cpu-devices must be at least 1, got {args.cpu_devices}")
+    names = [Path(s).resolve().name for s in args.sequences]
+    if len(set(names)) != len(names):
+        raise CliError("two SEQ_DIRs have the same folder name; their results would collide")
+    check_out_folder(args.out)
+
     import jax
 
     if args.cpu_devices != 1:
@@ -83,67 +123,75 @@ def run(args: argparse.Namespace) -> int:
         use_cpu_devices(args.cpu_devices)
     if args.float64:
         jax.config.update("jax_enable_x64", True)
+    import numpy as np
     from tqdm import tqdm
 
-    from ..config import ConfigError, load_config
-    from ..formats import validate_sequence
-    from ..tracker import SequenceTracker, track_sequences, write_result
-    from ..tracker._output import write_meshes
+    from ..config import load_config
+    from ..formats import check_sequence
+    from ..tracker import SequenceTracker, publish_outputs, track_sequences
 
-    try:
-        config = load_config(args.config, args.overrides)
-    except ConfigError as err:
-        print(f"error: {err}")
-        return 2
+    config = load_config(args.config, args.overrides)
     bad = False
     for seq in args.sequences:
-        problems = validate_sequence(seq)
-        if problems:
-            bad = True
-            print(f"{seq}: INVALID, {len(problems)} problem(s)")
-            for problem in problems:
-                print(f"  {seq}/{problem}")
+        report = check_sequence(seq)
+        _print_report(seq, report)
+        bad = bad or bool(report.problems)
     if bad:
-        return 1
+        return 2
     several = len(args.sequences) > 1
-    outs = [args.out / Path(s).resolve().name if several else args.out for s in args.sequences]
-    trackers = [
-        SequenceTracker(s, o, config, mode=args.mode, restart=args.restart)
-        for s, o in zip(args.sequences, outs, strict=True)
-    ]
-    total = sum(t.num_windows for t in trackers)
-    bar = tqdm(total=total, unit="window", disable=args.quiet, desc="tracking")
-    already = sum(len(t.resume()) for t in trackers)
-    bar.update(already)
+    outs = [args.out / n if several else args.out for n in names]
+    args.resume_hint = (
+        "finished windows are checkpointed; the same command resumes where it stopped"
+    )
+    trackers = []
+    try:
+        for s, o in zip(args.sequences, outs, strict=True):
+            trackers.append(SequenceTracker(s, o, config, mode=args.mode, restart=args.restart))
+        total = sum(t.num_windows for t in trackers)
+        already = sum(len(t.resume()) for t in trackers)
+        for tracker in trackers:
+            for note in tracker.notes:
+                print(f"note: {note}")
+        bar = tqdm(total=total, unit="window", disable=args.quiet, desc="tracking")
+        bar.update(already)
 
-    def progress(done: int, _total: int, loss: float) -> None:
-        bar.update(done - bar.n)
-        bar.set_postfix(loss=f"{loss:.4g}")
+        def progress(done: int, _total: int, loss: float) -> None:
+            bar.update(done - bar.n)
+            bar.set_postfix(loss=f"{loss:.4g}")
 
-    results = track_sequences(trackers, parallel_chunk=args.parallel_chunk, progress=progress)
-    bar.close()
-    for tracker, result, out in zip(trackers, results, outs, strict=True):
-        path = write_result(
-            out,
-            result,
-            config,
-            extra={
-                "sequence": str(Path(tracker.reader.root).resolve()),
-                "mode": args.mode,
-                "solver": config.optimizer.solver,
-                "resumed_windows": already,
-            },
-        )
-        if args.meshes != "none":
-            write_meshes(
+        try:
+            results = track_sequences(
+                trackers, parallel_chunk=args.parallel_chunk, progress=progress
+            )
+        finally:
+            bar.close()
+        for tracker, result, out in zip(trackers, results, outs, strict=True):
+            meshes = None
+            if args.meshes != "none":
+                meshes = dict(
+                    hand=tracker.models.hand,
+                    object_points=np.asarray(tracker.models.object_sog.means),
+                    fmt=args.meshes,
+                )
+            path = publish_outputs(
                 out,
                 result,
-                tracker.models.hand,
-                __import__("numpy").asarray(tracker.models.object_sog.means),
-                fmt=args.meshes,
+                config,
+                extra={
+                    "sequence": str(Path(tracker.reader.root).resolve()),
+                    "mode": args.mode,
+                    "solver": config.optimizer.solver,
+                    "resumed_windows": already,
+                },
+                meshes=meshes,
+                run_key=tracker.run_key,
             )
-        t = result.timings
-        print(
-            f"{tracker.reader.root}: {t['windows']} windows in {t['total_seconds']:.1f} s -> {path}"
-        )
+            t = result.timings
+            print(
+                f"{tracker.reader.root}: {t['windows']} windows in {t['total_seconds']:.1f} s "
+                f"-> {path}"
+            )
+    finally:
+        for tracker in trackers:
+            tracker.release()
     return 0

@@ -20,13 +20,13 @@ Which point sets enter which metric (the protocol's choices for this project's d
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from . import _metrics as M
+from ._mesh import load_mesh_geometry
 from ._result import TrackResult, hand_model_for
 
 __all__ = ["evaluate_sequence", "summarise", "format_table", "TABLE_COLUMNS", "write_report"]
@@ -77,7 +77,6 @@ def evaluate_sequence(
     """
     from ..formats import open_sequence, read_gaussian_ply
     from ..synth._grasp import posed_hand
-    from ..synth._objects import load_textured_mesh
 
     reader = open_sequence(sequence)
     gt = reader.ground_truth()
@@ -88,8 +87,7 @@ def evaluate_sequence(
         raise ValueError(f"result has {result.num_frames} frames, {reader.root} has {n}")
     if reader.gt_mesh_path is None:
         raise ValueError(f"{reader.root}: meta.json names no gt_object_mesh")
-    gt_mesh = load_textured_mesh(reader.gt_mesh_path, texture_size=None)
-    x_gt = gt_mesh.vertices
+    x_gt, _ = load_mesh_geometry(reader.gt_mesh_path)
     pred_local = result.object_points
     if pred_local is None:
         pred_local = np.asarray(read_gaussian_ply(reader.gaussians_path).means, np.float64)
@@ -210,8 +208,19 @@ def format_table(rows: dict[str, dict], *, columns=TABLE_COLUMNS) -> str:
     return "\n".join(lines)
 
 
-def write_report(path: str | Path, reports: list[dict], names: list[str]) -> str:
-    """Write all reports and their mean as JSON to ``path``; return the readable table."""
+def write_report(
+    path: str | Path | None,
+    reports: list[dict],
+    names: list[str],
+    *,
+    errors: dict[str, str] | None = None,
+) -> str:
+    """Write all reports and their mean as JSON to ``path`` (atomically; metrics that could
+    not be computed are ``null``); return the readable table. ``errors``: sequences that could
+    not be scored, by name, with the reason (listed in the JSON, not in the mean). With
+    ``path`` None nothing is written."""
+    from ..formats import write_json
+
     rows = {name: r["summary"] for name, r in zip(names, reports, strict=True)}
     if len(reports) > 1:
         rows["mean (successful)"] = summarise(reports)
@@ -220,8 +229,10 @@ def write_report(path: str | Path, reports: list[dict], names: list[str]) -> str
         "sequences": dict(zip(names, reports, strict=True)),
         "mean": summarise(reports),
         "table": table,
+        "errors": dict(errors or {}),
     }
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2, default=float, allow_nan=True) + "\n")
+    if path is None:
+        return table
+    # Valid JSON: a metric that could not be computed is null, never NaN.
+    write_json(path, data)
     return table

@@ -77,14 +77,30 @@ class TrackResult:
 
 
 def load_result(path: str | Path) -> TrackResult:
-    """Read ``result.npz`` (or a folder holding one), checking every key and shape."""
+    """Read ``result.npz`` (or a folder holding one), checking every key, shape and value.
+
+    Raises ``FileNotFoundError`` or ``ValueError`` (the message names the file and field),
+    and ``OutputsIncompleteError`` (a ``ValueError``) for a tracker output folder whose
+    publication was interrupted.
+    """
+    from ..formats import FormatError, read_npz
+
     path = Path(path)
     if path.is_dir():
         path = path / RESULT_FILE
     if not path.is_file():
+        if not path.parent.is_dir():
+            raise FileNotFoundError(f"{path.parent}: no such folder")
         raise FileNotFoundError(f"{path}: no tracking result here (expected {RESULT_FILE})")
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files}
+    if path.name == RESULT_FILE:
+        # A tracker's output folder is published as one unit: refuse a half-published one.
+        from ..tracker import verify_outputs
+
+        verify_outputs(path.parent)
+    try:
+        arrays = read_npz(path)
+    except FormatError as err:
+        raise ValueError(str(err)) from None
     missing = [k for k in RESULT_KEYS if k not in arrays]
     if missing:
         raise ValueError(f"{path}: missing keys {missing} (expected {list(RESULT_KEYS)})")
@@ -97,6 +113,8 @@ def load_result(path: str | Path) -> TrackResult:
                 raise ValueError(f"{path}: field '{key}' has shape {got}, expected {want}")
         elif got != (n,) + shape:
             raise ValueError(f"{path}: field '{key}' has shape {got}, expected {(n,) + shape}")
+        if arrays[key].dtype.kind not in "fiu":
+            raise ValueError(f"{path}: field '{key}' has dtype {arrays[key].dtype}, expected float")
         if not np.all(np.isfinite(arrays[key])):
             raise ValueError(f"{path}: field '{key}' has non-finite values")
     betas = arrays["hand_betas"]

@@ -8,9 +8,11 @@ from ._gaussian_ply import GaussianCloud, GaussianPlyError, read_gaussian_ply, w
 from ._io import (
     FormatError,
     atomic_path,
+    json_safe,
     read_image,
     read_json,
     read_npz,
+    require_regular_file,
     write_json,
     write_npz,
     write_png,
@@ -37,7 +39,15 @@ from ._sequence import (
     write_meta,
     write_sequence,
 )
-from ._validate import Problem, SequenceInvalidError, require_valid, validate_sequence
+from ._validate import (
+    MIN_GAUSSIANS,
+    Problem,
+    SequenceInvalidError,
+    SequenceReport,
+    check_sequence,
+    require_valid,
+    validate_sequence,
+)
 
 __all__ = [
     "FORMAT_NAME",
@@ -45,6 +55,7 @@ __all__ = [
     "HOLD_LABELS",
     "NUM_JOINTS",
     "FormatError",
+    "MIN_GAUSSIANS",
     "FrameBatch",
     "GaussianCloud",
     "GaussianPlyError",
@@ -55,16 +66,20 @@ __all__ = [
     "SequenceInvalidError",
     "SequenceMeta",
     "SequenceReader",
+    "SequenceReport",
     "SequenceWriter",
     "atomic_path",
+    "check_sequence",
     "contact_flags",
     "frame_name",
+    "json_safe",
     "open_sequence",
     "read_gaussian_ply",
     "read_image",
     "read_json",
     "read_meta",
     "read_npz",
+    "require_regular_file",
     "require_valid",
     "validate_sequence",
     "window_starts",

@@ -218,6 +218,8 @@ def read_gaussian_ply(path: str | os.PathLike) -> GaussianCloud:
     PLY, is truncated, lacks a Gaussian property, or holds non-finite values or zero quaternions.
     """
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise GaussianPlyError(f"{path}: not a regular file (a folder, named pipe or device?)")
     try:
         data = path.read_bytes()
     except OSError as exc:

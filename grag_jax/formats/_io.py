@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import stat
 import tempfile
+import zipfile
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,6 +18,47 @@ import numpy as np
 
 class FormatError(ValueError):
     """A file that does not hold what the format says; the message names file and field."""
+
+
+def require_regular_file(path: str | Path) -> Path:
+    """``path`` if it is a regular file; else `FormatError` (missing, a folder, a pipe...).
+
+    Opening a named pipe or a device for reading can block for ever or never end, so every
+    reader checks first and refuses anything that is not a plain file.
+    """
+    path = Path(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise FormatError(f"{path}: file not found") from None
+    except OSError as err:
+        raise FormatError(f"{path}: cannot read ({err.strerror})") from None
+    if stat.S_ISDIR(mode):
+        raise FormatError(f"{path}: is a folder, expected a file")
+    if not stat.S_ISREG(mode):
+        raise FormatError(f"{path}: not a regular file (a named pipe, socket or device?)")
+    return path
+
+
+def json_safe(data: Any) -> Any:
+    """``data`` with every non-finite float replaced by None (JSON ``null``).
+
+    JSON has no NaN or infinity; Python's ``json`` writes the non-standard tokens ``NaN`` and
+    ``Infinity`` that most readers reject, so outputs store a missing number as ``null``.
+    """
+    if isinstance(data, float | np.floating):
+        return float(data) if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: json_safe(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [json_safe(v) for v in data]
+    if isinstance(data, np.ndarray):
+        return json_safe(data.tolist())
+    if isinstance(data, np.integer):
+        return int(data)
+    if isinstance(data, np.bool_):
+        return bool(data)
+    return data
 
 
 @contextmanager
@@ -39,19 +83,25 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
 
 def write_json(path: str | Path, data: Any) -> None:
-    """Write JSON atomically, indented for people to read."""
+    """Write valid JSON atomically, indented for people to read (non-finite numbers: null)."""
+    text = json.dumps(json_safe(data), indent=2, sort_keys=False, allow_nan=False)
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+        tmp.write_text(text + "\n")
 
 
 def read_json(path: str | Path) -> Any:
     """Read JSON with an error that names the file."""
+    require_regular_file(path)
     try:
         return json.loads(Path(path).read_text())
     except FileNotFoundError as err:
         raise FormatError(f"{path}: file not found") from err
+    except UnicodeDecodeError as err:
+        raise FormatError(f"{path}: not UTF-8 text ({err.reason})") from err
     except json.JSONDecodeError as err:
         raise FormatError(f"{path}: not valid JSON ({err})") from err
+    except OSError as err:
+        raise FormatError(f"{path}: cannot read ({err.strerror})") from err
 
 
 def write_npz(path: str | Path, arrays: Mapping[str, np.ndarray]) -> None:
@@ -63,12 +113,16 @@ def write_npz(path: str | Path, arrays: Mapping[str, np.ndarray]) -> None:
 
 def read_npz(path: str | Path) -> dict[str, np.ndarray]:
     """Read every array of an NPZ (no pickles) with an error that names the file."""
+    require_regular_file(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError("a single .npy array, not an .npz archive")
+        with data:
             return {key: data[key] for key in data.files}
     except FileNotFoundError as err:
         raise FormatError(f"{path}: file not found") from err
-    except (ValueError, OSError) as err:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
         raise FormatError(f"{path}: not a readable NPZ archive ({err})") from err
 
 
@@ -91,6 +145,7 @@ def read_image(path: str | Path, *, color: bool | None) -> np.ndarray:
     exactly as stored (``None``: channels and bit depth untouched, colour in RGB order)."""
     import cv2
 
+    require_regular_file(path)
     flag = cv2.IMREAD_COLOR if color else cv2.IMREAD_UNCHANGED
     image = cv2.imread(str(path), flag)
     if image is None:

@@ -2,9 +2,14 @@
 
 `validate_sequence` never raises on bad data; it returns one `Problem` per thing that is
 wrong (missing file, wrong shape or dtype, frame counts that disagree, non-finite values,
-masks that are not binary, an invalid intrinsic matrix, a rotation that is not a rotation),
-each naming the file and the field. Images are read one at a time and depth is
-memory-mapped, so validating a long video does not hold it in memory.
+masks that are not binary, an invalid intrinsic matrix, a rotation that is not a rotation,
+a Gaussian asset the tracker cannot use), each naming the file and the field. It refuses
+what the tracker would trip on, so a sequence that validates never crashes ``track``.
+`check_sequence` also returns *warnings*: inputs that are well formed but carry no usable
+signal (no object or hand pixels in any frame, contact intervals outside the video, no
+detected joint, no depth), which ``validate`` and ``track`` print. Images are read one at a
+time and depth is memory-mapped, so validating a long video does not hold it in memory.
+Anything that is not a regular file (a named pipe, a device) is refused without opening it.
 """
 
 from __future__ import annotations
@@ -32,7 +37,15 @@ class Problem:
 
     def __str__(self) -> str:
         where = f"{self.file}: {self.field}" if self.field else self.file
-        return f"{where}: {self.message}"
+        return f"{where}: {self.message}" if where else self.message
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceReport:
+    """What `check_sequence` found: problems (the folder is invalid) and warnings."""
+
+    problems: list[Problem]
+    warnings: list[Problem]
 
 
 class SequenceInvalidError(ValueError):
@@ -46,20 +59,45 @@ class SequenceInvalidError(ValueError):
 
 _ROTATION_TOLERANCE = 1e-4
 
+#: Fewest Gaussians the tracker can use: the object's shape (its signed distance) is built
+#: from the Gaussian centres and needs at least a tetrahedron's worth.
+MIN_GAUSSIANS = 4
+#: Physical range of a Gaussian's linear scale (metres): below it the splat is numerically a
+#: point (1/sigma^2 overflows float32 in the objective), above it larger than any hand-held
+#: object. The file stores log scales, so this is log-scale in [-16.1, 2.3].
+SCALE_RANGE_M = (1e-7, 10.0)
+#: Range of the stored opacity logit: beyond it float32 saturates the sigmoid, and values far
+#: outside usually mean the file stores something else (a byte 0..255, not a logit).
+OPACITY_LOGIT_RANGE = (-30.0, 30.0)
+
 
 class _Collector:
     def __init__(self, root: Path):
         self.root = root
         self.problems: list[Problem] = []
+        self.warnings: list[Problem] = []
 
     def add(self, file: str, field: str, message: str) -> None:
         self.problems.append(Problem(file, field, message))
 
+    def warn(self, file: str, field: str, message: str) -> None:
+        self.warnings.append(Problem(file, field, message))
+
+    def regular(self, name: str, required: bool = True) -> bool:
+        """Whether ``name`` is a regular file; reports it missing (or not a file) otherwise."""
+        path = self.root / name
+        if path.is_file():
+            return True
+        if path.exists() or path.is_symlink():
+            what = "a folder" if path.is_dir() else "not a regular file (a named pipe or device?)"
+            self.add(name, "", f"{what}, expected a file")
+        elif required:
+            self.add(name, "", "missing file")
+        return False
+
     def npz(self, name: str, required: bool = True) -> dict[str, np.ndarray] | None:
         path = self.root / name
-        if not path.is_file():
-            if required:
-                self.add(name, "", "missing file")
+        if not self.regular(name, required):
             return None
         try:
             return read_npz(path)
@@ -77,6 +115,9 @@ class _Collector:
         value = arrays[key]
         if value.dtype.kind not in ("f" if kind == "f" else "iuf" if kind == "n" else kind):
             self.add(name, key, f"expected a floating-point array, got dtype {value.dtype}")
+            return None
+        if value.dtype.kind == "f" and value.dtype.itemsize < 4:
+            self.add(name, key, f"expected float32 or float64, got {value.dtype} (too coarse)")
             return None
         if len(value.shape) != len(shape) or any(
             e is not None and e != a for e, a in zip(shape, value.shape, strict=False)
@@ -155,6 +196,9 @@ def _check_images(c: _Collector, meta: SequenceMeta) -> None:
         folders = [(L.OBJECT_MASK_DIR, "mask"), (L.HAND_MASK_DIR, "mask")]
     allowed_labels = np.array(sorted(L.HOLD_LABELS.values()))
     checks = [(L.RGB_DIR, "rgb")] + folders
+    # Pixels of each mask over all frames (for the "no usable signal" warnings).
+    pixels = {"object": 0, "hand": 0}
+    readable = {"object": 0, "hand": 0}
     for folder, kind in checks:
         if not (c.root / folder).is_dir():
             c.add(folder + "/", "", f"missing folder (expected {meta.num_frames} frames)")
@@ -165,7 +209,10 @@ def _check_images(c: _Collector, meta: SequenceMeta) -> None:
             name = f"{folder}/{L.frame_name(i, suffix)}"
             path = c.root / name
             if not path.is_file():
-                missing.append(i)
+                if path.exists():
+                    c.regular(name)
+                else:
+                    missing.append(i)
                 continue
             try:
                 image = read_image(path, color=None)
@@ -187,6 +234,9 @@ def _check_images(c: _Collector, meta: SequenceMeta) -> None:
                 c.add(name, "", f"expected 8-bit pixels, got {image.dtype}")
                 continue
             if kind == "mask":
+                part = "object" if folder == L.OBJECT_MASK_DIR else "hand"
+                pixels[part] += int(np.count_nonzero(image))
+                readable[part] += 1
                 values = np.unique(image)
                 if not (np.isin(values, [0, 255]).all() or np.isin(values, [0, 1]).all()):
                     c.add(
@@ -195,6 +245,9 @@ def _check_images(c: _Collector, meta: SequenceMeta) -> None:
                         f"mask is not binary: values {values[:8].tolist()} (expected 0 and 255)",
                     )
             elif kind == "labels":
+                for part, label in (("object", "object"), ("hand", meta.hand_side)):
+                    pixels[part] += int(np.count_nonzero(image == L.HOLD_LABELS[label]))
+                    readable[part] += 1
                 values = np.unique(image)
                 extra = values[~np.isin(values, allowed_labels)]
                 if extra.size:
@@ -224,13 +277,21 @@ def _check_images(c: _Collector, meta: SequenceMeta) -> None:
                 "",
                 f"{len(extra)} frame(s) beyond num_frames={meta.num_frames}, first {extra[0]}",
             )
+    where = L.LABEL_DIR + "/" if meta.mask_kind == "labels" else None
+    for part, folder in (("object", L.OBJECT_MASK_DIR), ("hand", L.HAND_MASK_DIR)):
+        if readable[part] == meta.num_frames and pixels[part] == 0:
+            c.warn(
+                where or folder + "/",
+                "",
+                f"no {part} pixels in any frame: the {part} silhouette and colour terms have "
+                "nothing to fit (check the segmentation)",
+            )
 
 
 def _check_depth(c: _Collector, meta: SequenceMeta) -> None:
     name = L.DEPTH_FILE if meta.depth_kind == "depth" else L.POINTMAP_FILE
     path = c.root / name
-    if not path.is_file():
-        c.add(name, "", "missing file")
+    if not c.regular(name):
         return
     try:
         data = np.load(path, mmap_mode="r")
@@ -243,10 +304,10 @@ def _check_depth(c: _Collector, meta: SequenceMeta) -> None:
     if data.shape != expected:
         c.add(name, "", f"expected shape {expected}, got {data.shape}")
         return
-    if data.dtype.kind != "f":
+    if data.dtype.kind != "f" or data.dtype.itemsize < 4:
         c.add(name, "", f"expected float32 metres, got dtype {data.dtype}")
         return
-    nonfinite = negative = 0
+    nonfinite = negative = positive = 0
     first = None
     for start in range(0, meta.num_frames, 16):
         chunk = np.asarray(data[start : start + 16])
@@ -254,6 +315,7 @@ def _check_depth(c: _Collector, meta: SequenceMeta) -> None:
         nonfinite += int(bad.sum())
         z = chunk[..., 2] if meta.depth_kind == "pointmap" else chunk
         negative += int((np.nan_to_num(z) < 0).sum())
+        positive += int((np.nan_to_num(z) > 0).sum())
         if first is None and bad.any():
             first = start + int(np.argwhere(bad)[0][0])
     if nonfinite:
@@ -264,13 +326,14 @@ def _check_depth(c: _Collector, meta: SequenceMeta) -> None:
         )
     if negative:
         c.add(name, "", f"{negative} negative depth value(s) (expected z >= 0 metres)")
+    if not nonfinite and not positive:
+        c.warn(name, "", "no known depth in any frame (all 0): the depth term has nothing to fit")
 
 
 def _check_contact(c: _Collector, meta: SequenceMeta) -> None:
     from ._sequence import contact_flags
 
-    if not (c.root / L.CONTACT_FILE).is_file():
-        c.add(L.CONTACT_FILE, "", "missing file")
+    if not c.regular(L.CONTACT_FILE):
         return
     try:
         data = read_json(c.root / L.CONTACT_FILE)
@@ -280,22 +343,85 @@ def _check_contact(c: _Collector, meta: SequenceMeta) -> None:
         return
     if isinstance(data, dict) and "flags" in data and not np.isin(flags, [0.0, 1.0]).all():
         c.add(L.CONTACT_FILE, "flags", "expected 0 or 1 for every frame")
+    intervals = data.get("contact_intervals") if isinstance(data, dict) else None
+    if intervals and not np.any(flags):
+        c.warn(
+            L.CONTACT_FILE,
+            "contact_intervals",
+            f"{len(intervals)} interval(s), none inside the video "
+            f"(0 to {meta.num_frames / meta.fps:.2f} s at {meta.fps:g} fps): no frame is in "
+            "contact (are the times in seconds of this video?)",
+        )
+
+
+def _check_gaussians(c: _Collector) -> None:
+    """The asset: a readable 3DGS PLY that the tracker can use (count, scales, opacities)."""
+    from ._gaussian_ply import _vertex_table, read_gaussian_ply
+
+    name = L.GAUSSIANS_FILE
+    path = c.root / name
+    if not path.is_file() and not path.exists():
+        c.add(name, "", "missing file (the object's 3DGS PLY asset)")
+        return
+    if not c.regular(name):
+        return
+    try:
+        cloud = read_gaussian_ply(path)
+        table, _ = _vertex_table(path, path.read_bytes())
+    except (ValueError, OSError) as err:
+        c.add(name, "", str(err).split(": ", 1)[-1])
+        return
+    n = int(cloud.means.shape[0])
+    if n < MIN_GAUSSIANS:
+        c.add(name, "", f"{n} Gaussian(s); the tracker needs at least {MIN_GAUSSIANS}")
+        return
+    extent = float(np.ptp(np.asarray(cloud.means, np.float64), axis=0).max())
+    if not extent > 0:
+        c.add(name, "x/y/z", "every Gaussian has the same centre: the asset has no shape")
+    lo, hi = np.log(SCALE_RANGE_M[0]), np.log(SCALE_RANGE_M[1])
+    log_scales = np.stack([np.asarray(table[f"scale_{i}"], np.float64) for i in range(3)], -1)
+    bad = np.flatnonzero(((log_scales < lo) | (log_scales > hi)).any(axis=1))
+    if bad.size:
+        v = log_scales[bad[0]]
+        c.add(
+            name,
+            "scale_0..2",
+            f"{bad.size} Gaussian(s) with log-scales outside [{lo:.1f}, {hi:.1f}] (scales "
+            f"{SCALE_RANGE_M[0]:g} to {SCALE_RANGE_M[1]:g} m), first vertex {int(bad[0])}: "
+            f"{np.round(v, 3).tolist()} (the file must store natural-log scales in metres)",
+        )
+    logits = np.asarray(table["opacity"], np.float64)
+    lo, hi = OPACITY_LOGIT_RANGE
+    bad = np.flatnonzero((logits < lo) | (logits > hi))
+    if bad.size:
+        c.add(
+            name,
+            "opacity",
+            f"{bad.size} Gaussian(s) with an opacity logit outside [{lo:g}, {hi:g}], first "
+            f"vertex {int(bad[0])}: {logits[bad[0]]:g} (the file must store logit(opacity))",
+        )
 
 
 def validate_sequence(root: str | Path) -> list[Problem]:
     """Every problem of a sequence folder (empty list: valid)."""
+    return check_sequence(root).problems
+
+
+def check_sequence(root: str | Path) -> SequenceReport:
+    """Every problem of a sequence folder, and every warning (no usable signal)."""
     root = Path(root)
     c = _Collector(root)
+    report = SequenceReport(c.problems, c.warnings)
     if not root.is_dir():
-        c.add(str(root), "", "not a directory")
-        return c.problems
+        c.add("", "", "no such folder" if not root.exists() else "not a folder")
+        return report
     try:
         from ._sequence import read_meta
 
         meta = read_meta(root)
     except FormatError as err:
         c.add(L.META_FILE, "", str(err).split(": ", 1)[-1])
-        return c.problems
+        return report
     n = meta.num_frames
     _check_images(c, meta)
     _check_depth(c, meta)
@@ -316,6 +442,13 @@ def validate_sequence(root: str | Path) -> list[Problem]:
         conf = c.array(L.JOINTS2D_FILE, joints, "conf", (n, L.NUM_JOINTS))
         if conf is not None and ((conf < 0) | (conf > 1)).any():
             c.add(L.JOINTS2D_FILE, "conf", "confidences must lie in [0, 1]")
+        elif conf is not None and not np.any(conf > 0):
+            c.warn(
+                L.JOINTS2D_FILE,
+                "conf",
+                "no joint detected in any frame (every confidence is 0): the 2D joint term "
+                "has nothing to fit",
+            )
 
     _check_contact(c, meta)
 
@@ -323,28 +456,18 @@ def validate_sequence(root: str | Path) -> list[Problem]:
     if init is not None:
         _check_state(c, L.INIT_FILE, init, n, ground_truth=False)
 
-    gaussians = root / L.GAUSSIANS_FILE
-    if not gaussians.is_file():
-        c.add(L.GAUSSIANS_FILE, "", "missing file (the object's 3DGS PLY asset)")
-    else:
-        from ._gaussian_ply import read_gaussian_ply
-
-        try:
-            cloud = read_gaussian_ply(gaussians)
-            if int(cloud.means.shape[0]) == 0:
-                c.add(L.GAUSSIANS_FILE, "", "the asset has no Gaussians")
-        except ValueError as err:
-            c.add(L.GAUSSIANS_FILE, "", str(err).split(": ", 1)[-1])
+    _check_gaussians(c)
 
     for key in ("object_mesh", "gt_object_mesh"):
         name = getattr(meta, key)
         if name is not None and not (root / name).is_file():
-            c.add(L.META_FILE, key, f"names {name!r}, which is missing")
+            what = "which is not a regular file" if (root / name).exists() else "which is missing"
+            c.add(L.META_FILE, key, f"names {name!r}, {what}")
 
     gt = c.npz(L.GT_FILE, required=False)
     if gt is not None:
         _check_state(c, L.GT_FILE, gt, n, ground_truth=True)
-    return c.problems
+    return report
 
 
 def require_valid(root: str | Path) -> None:

@@ -1,6 +1,13 @@
 """The tracker: windowed Stage 3 optimisation over whole sequences, batches and devices."""
 
-from ._checkpoint import CheckpointStore, fingerprint
+from ._checkpoint import (
+    CheckpointError,
+    CheckpointMismatchError,
+    CheckpointStore,
+    fingerprint,
+    input_digests,
+)
+from ._lock import OutputLock, OutputLockedError
 from ._models import (
     SequenceModels,
     load_hand_model,
@@ -9,19 +16,43 @@ from ._models import (
     objective_config,
 )
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
-from ._output import write_meshes, write_result
+from ._output import (
+    NonFiniteResultError,
+    OutputsIncompleteError,
+    check_finite_result,
+    publish_outputs,
+    verify_outputs,
+    write_meshes,
+    write_result,
+)
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices
-from ._track import MODES, SequenceResult, SequenceTracker, track_sequence, track_sequences
+from ._track import (
+    MODES,
+    SequenceResult,
+    SequenceTracker,
+    WindowDivergedError,
+    track_sequence,
+    track_sequences,
+)
 
 __all__ = [
     "MODES",
+    "CheckpointError",
+    "CheckpointMismatchError",
     "CheckpointStore",
+    "NonFiniteResultError",
+    "OutputLock",
+    "OutputLockedError",
+    "OutputsIncompleteError",
     "ScaleBounds",
     "SequenceModels",
     "SequenceTracker",
     "SequenceResult",
+    "WindowDivergedError",
     "WindowTask",
+    "check_finite_result",
     "fingerprint",
+    "input_digests",
     "learning_rates",
     "load_hand_model",
     "load_sequence_models",
@@ -29,12 +60,14 @@ __all__ = [
     "objective_config",
     "optimise_window",
     "optimise_window_optimistix",
+    "publish_outputs",
     "solve_tasks",
     "stack_tasks",
     "trace_count",
     "track_sequence",
     "track_sequences",
     "use_cpu_devices",
+    "verify_outputs",
     "write_meshes",
     "write_result",
 ]

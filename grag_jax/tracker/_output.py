@@ -3,35 +3,106 @@
 ``OUT/result.npz`` holds the tracked sequence in the sequence format's conventions (the keys
 of ``init.npz`` plus ``joints3d``, ``loss_history`` and ``window_starts``); ``OUT/result.json``
 a summary with timings; ``OUT/config.toml`` the exact config used; ``OUT/meshes/`` optional
-posed meshes. Every file is written atomically. See docs/OUTPUT.md.
+posed meshes. See docs/OUTPUT.md.
+
+The outputs are published as one unit. Everything is first written into a staging folder
+inside OUT; then the previous run's manifest ``OUT/outputs.json`` is removed, the staged files
+are renamed into place (and files of the previous run that the new one does not write are
+deleted), and the new manifest, listing every file with its size and SHA-256, is written
+last. A folder whose manifest is missing or does not match its files is incomplete, and
+`verify_outputs` (used by ``load_result`` and ``eval``) refuses it. Before anything is
+written the arrays are checked: a non-finite value is refused naming the field, the frame
+and the window, so no output ever holds NaN or infinity.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import re
+import shutil
+import uuid
 from pathlib import Path
 
 import numpy as np
 
 from ..config import GragConfig, to_toml
-from ..formats import atomic_path, write_json, write_npz
+from ..formats import read_json, write_json, write_npz
 
-__all__ = ["write_meshes", "write_result"]
+__all__ = [
+    "NonFiniteResultError",
+    "OutputsIncompleteError",
+    "check_finite_result",
+    "publish_outputs",
+    "remove_outputs",
+    "verify_outputs",
+    "write_meshes",
+    "write_result",
+]
 
 RESULT_FILE = "result.npz"
 SUMMARY_FILE = "result.json"
 CONFIG_FILE = "config.toml"
+MESH_DIR = "meshes"
+OUTPUTS_MANIFEST = "outputs.json"
+OUTPUTS_FORMAT = "grag-jax-outputs"
+_STAGING_PREFIX = ".staging-"
+_MESH_FILE = re.compile(r"^(hand|object)_\d{6}\.(ply|obj)$")
+# Temporary names of `formats.atomic_path` for the files written here.
+_TEMP = re.compile(r"^\.(result\.npz|result\.json|config\.toml|outputs\.json)\..+\.tmp\.\w+$")
 
 
-def write_result(out: str | Path, result, config: GragConfig, *, extra: dict | None = None) -> Path:
-    """Write a `TrackResult` to ``out`` (created if needed); returns ``out/result.npz``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+class NonFiniteResultError(ValueError):
+    """A result array holds NaN or infinity; nothing was written."""
+
+
+class OutputsIncompleteError(ValueError):
+    """An output folder whose files do not match its manifest (an interrupted publication)."""
+
+
+def check_finite_result(result, window_starts=None) -> None:
+    """Refuse a result with a non-finite value, naming the field, the frame and the window."""
+    state = result.state
+    arrays = state.to_arrays()
+    arrays["loss_history"] = np.asarray(result.loss_history, np.float64)
+    starts = np.asarray(result.window_starts if window_starts is None else window_starts)
+    for key, value in arrays.items():
+        value = np.asarray(value)
+        if value.dtype.kind not in "fc":
+            continue
+        bad = ~np.isfinite(value)
+        if not bad.any():
+            continue
+        first = np.argwhere(bad)[0]
+        if key == "loss_history":
+            where = f"window {int(first[0])}, step {int(first[1]) if first.size > 1 else 0}"
+        elif value.ndim >= 1 and value.shape[0] == np.asarray(state.object_t).shape[0]:
+            frame = int(first[0])
+            window = int(np.searchsorted(starts, frame, side="right") - 1) if starts.size else 0
+            where = f"frame {frame} (window {window})"
+        else:
+            where = "shared value"
+        raise NonFiniteResultError(
+            f"the result's '{key}' holds {int(bad.sum())} non-finite value(s), first at {where}: "
+            "the optimisation diverged there; nothing was written (lower the learning rates "
+            "or check that window's inputs)"
+        )
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _write_result_files(folder: Path, result, config: GragConfig, extra: dict | None) -> None:
     arrays = result.state.to_arrays()
     arrays["loss_history"] = np.asarray(result.loss_history, np.float64)
     arrays["window_starts"] = np.asarray(result.window_starts, np.int64)
-    write_npz(out / RESULT_FILE, arrays)
-    with atomic_path(out / CONFIG_FILE) as tmp:
-        tmp.write_text(to_toml(config))
+    write_npz(folder / RESULT_FILE, arrays)
+    (folder / CONFIG_FILE).write_text(to_toml(config))
     history = np.asarray(result.loss_history)
     summary = {
         "num_frames": int(np.asarray(result.state.object_t).shape[0]),
@@ -44,8 +115,166 @@ def write_result(out: str | Path, result, config: GragConfig, *, extra: dict | N
         "timings": result.timings,
         **(extra or {}),
     }
-    write_json(out / SUMMARY_FILE, summary)
+    write_json(folder / SUMMARY_FILE, summary)
+
+
+def publish_outputs(
+    out: str | Path,
+    result,
+    config: GragConfig,
+    *,
+    extra: dict | None = None,
+    meshes: dict | None = None,
+    run_key: str | None = None,
+) -> Path:
+    """Write and publish every output of a run as one unit; returns ``out/result.npz``.
+
+    ``meshes``: keyword arguments of `write_meshes` (``hand``, ``object_points``, ``fmt``)
+    to also write posed meshes. ``run_key``: the run's fingerprint, recorded in the manifest.
+    A failure (disk full...) before the final renames leaves the previous outputs as they
+    were; one during them leaves no manifest, so the folder reads as incomplete.
+    """
+    check_finite_result(result)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    stage = out / f"{_STAGING_PREFIX}{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    stage.mkdir()
+    try:
+        _write_result_files(stage, result, config, extra)
+        if meshes is not None:
+            write_meshes(stage, result, **meshes)
+        files = sorted(p.relative_to(stage).as_posix() for p in stage.rglob("*") if p.is_file())
+        listing = {
+            f: {"bytes": (stage / f).stat().st_size, "sha256": _sha256(stage / f)} for f in files
+        }
+        _fsync_tree(stage)
+        remove_outputs(out, keep=set(files))
+        for name in files:
+            target = out / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(stage / name, target)
+        write_json(
+            out / OUTPUTS_MANIFEST,
+            {"format": OUTPUTS_FORMAT, "version": 1, "fingerprint": run_key, "files": listing},
+        )
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     return out / RESULT_FILE
+
+
+def _fsync_tree(folder: Path) -> None:
+    """Flush staged files to disk before they replace the previous outputs."""
+    for path in folder.rglob("*"):
+        if path.is_file():
+            fd = os.open(path, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+
+def remove_outputs(out: str | Path, *, keep: set[str] | None = None) -> None:
+    """Unpublish ``out``: the manifest first, then every output file grag_jax wrote there.
+
+    Only files this module writes are touched (those listed in the manifest, the fixed result
+    names, ``meshes/hand_*`` / ``object_*`` and leftover staging and temporary files); files in
+    ``keep`` are left for the caller to replace.
+    """
+    out = Path(out)
+    keep = keep or set()
+    manifest = out / OUTPUTS_MANIFEST
+    listed: set[str] = set()
+    if manifest.is_file():
+        try:
+            listed = set(read_json(manifest).get("files", {}))
+        except (ValueError, AttributeError):
+            listed = set()
+    manifest.unlink(missing_ok=True)
+    names = listed | {RESULT_FILE, SUMMARY_FILE, CONFIG_FILE}
+    mesh_dir = out / MESH_DIR
+    if mesh_dir.is_dir():
+        names |= {f"{MESH_DIR}/{p.name}" for p in mesh_dir.iterdir() if _MESH_FILE.match(p.name)}
+    for name in sorted(names - keep):
+        path = out / name
+        if path.is_file() and ".." not in Path(name).parts:
+            path.unlink()
+    if mesh_dir.is_dir() and not any(mesh_dir.iterdir()):
+        mesh_dir.rmdir()
+    remove_temporaries(out)
+
+
+def remove_temporaries(out: str | Path) -> None:
+    """Remove staging folders and temporary files left by a killed publication."""
+    out = Path(out)
+    if not out.is_dir():
+        return
+    for path in out.iterdir():
+        if path.is_dir() and path.name.startswith(_STAGING_PREFIX):
+            shutil.rmtree(path, ignore_errors=True)
+        elif path.is_file() and _TEMP.match(path.name):
+            path.unlink()
+    mesh_dir = out / MESH_DIR
+    if mesh_dir.is_dir():
+        for path in mesh_dir.iterdir():
+            if path.is_file() and path.name.startswith(".") and ".tmp" in path.name:
+                path.unlink()
+
+
+def published_fingerprint(out: str | Path) -> str | None:
+    """The fingerprint recorded by the outputs published in ``out`` (None: none)."""
+    manifest = Path(out) / OUTPUTS_MANIFEST
+    if not manifest.is_file():
+        return None
+    try:
+        return read_json(manifest).get("fingerprint")
+    except (ValueError, AttributeError):
+        return None
+
+
+def verify_outputs(out: str | Path, *, hashes: bool = True) -> None:
+    """Raise `OutputsIncompleteError` unless ``out`` holds a complete, published set.
+
+    A folder with a manifest must hold every listed file with its size (and SHA-256 with
+    ``hashes``). A folder a tracker ran in (it has ``checkpoints/`` or the lock file) but no
+    manifest was interrupted while publishing. Any other folder (a ``result.npz`` written by
+    hand or by ``evaluation.save_result``) has nothing to verify.
+    """
+    from ._lock import LOCK_FILE
+
+    out = Path(out)
+    manifest = out / OUTPUTS_MANIFEST
+    rerun = "rerun the same `grag-jax track` command to publish it again"
+    if not manifest.is_file():
+        if (out / "checkpoints").is_dir() or (out / LOCK_FILE).is_file():
+            raise OutputsIncompleteError(
+                f"{out}: no {OUTPUTS_MANIFEST}: the outputs are incomplete (a run was "
+                f"interrupted, or is running); {rerun}"
+            )
+        return
+    try:
+        listing = read_json(manifest)["files"]
+        items = list(listing.items())
+    except (ValueError, KeyError, TypeError, AttributeError):
+        raise OutputsIncompleteError(f"{manifest}: unreadable manifest; {rerun}") from None
+    for name, entry in items:
+        path = out / name
+        if not path.is_file():
+            raise OutputsIncompleteError(
+                f"{path}: listed in {OUTPUTS_MANIFEST} but missing; {rerun}"
+            )
+        if path.stat().st_size != entry.get("bytes") or (
+            hashes
+            and name in (RESULT_FILE, SUMMARY_FILE, CONFIG_FILE)
+            and _sha256(path) != entry.get("sha256")
+        ):
+            raise OutputsIncompleteError(
+                f"{path}: does not match {OUTPUTS_MANIFEST} (changed or from another run); {rerun}"
+            )
+
+
+def write_result(out: str | Path, result, config: GragConfig, *, extra: dict | None = None) -> Path:
+    """Publish a result's files to ``out`` (see `publish_outputs`); returns ``out/result.npz``."""
+    return publish_outputs(out, result, config, extra=extra)
 
 
 def write_meshes(
@@ -60,14 +289,15 @@ def write_meshes(
     """Posed hand meshes (and the posed object point set / mesh) per frame under ``out/meshes``.
 
     ``object_points`` are object-local vertices (a mesh's, or the Gaussian centres); with
-    ``fmt`` "ply" or "obj". Returns the number of frames written.
+    ``fmt`` "ply" or "obj". Returns the number of frames written. Writes plain files: use
+    `publish_outputs` to publish them with the result as one unit.
     """
     import trimesh
 
     from ._models import world_hand
 
     state = result.state
-    folder = Path(out) / "meshes"
+    folder = Path(out) / MESH_DIR
     folder.mkdir(parents=True, exist_ok=True)
     frames = range(0, len(state.object_t), every)
     sel = np.asarray(frames)
@@ -81,13 +311,13 @@ def write_meshes(
             state.hand_scale,
         ).vertices
     )
+    if not np.all(np.isfinite(vertices)):
+        raise NonFiniteResultError("posed hand vertices are non-finite; no mesh was written")
     for verts, i in zip(vertices, frames, strict=True):
         mesh = trimesh.Trimesh(verts, hand.faces, process=False)
-        with atomic_path(folder / f"hand_{i:06d}.{fmt}") as tmp:
-            mesh.export(tmp, file_type=fmt)
+        mesh.export(folder / f"hand_{i:06d}.{fmt}", file_type=fmt)
         if object_points is not None:
             posed = state.object_scale * object_points @ state.object_R[i].T + state.object_t[i]
             cloud = trimesh.PointCloud(posed)
-            with atomic_path(folder / f"object_{i:06d}.ply") as tmp:
-                cloud.export(tmp, file_type="ply")
+            cloud.export(folder / f"object_{i:06d}.ply", file_type="ply")
     return len(frames)

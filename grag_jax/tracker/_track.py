@@ -14,7 +14,10 @@ the windows' scales, and each overlapping frame the average of its two estimates
 (quaternion average for rotations).
 
 Finished windows are checkpointed (see `CheckpointStore`); an interrupted run resumes and
-produces the same result as an uninterrupted one.
+produces the same result as an uninterrupted one. A tracker with an output folder holds that
+folder's lock (`OutputLock`) until `SequenceTracker.release`, refuses a window whose result is
+not finite (`WindowDivergedError`) before it is checkpointed, and removes outputs published
+by an earlier run with other inputs or settings before it starts (so they are never mixed).
 
 The host-side preprocessing of a window (reading its frames, image SoGs, neighbour tables,
 signed distance transforms) depends on the frames only, so it runs ahead in a background
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import weakref
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -47,7 +51,14 @@ from ..formats import (
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
 from ..objective import WindowVariables, preprocess_window
 from ..objective._variables import window_parameters
-from ._checkpoint import CheckpointStore, fingerprint
+from ._checkpoint import (
+    CheckpointError,
+    CheckpointMismatchError,
+    CheckpointStore,
+    digests_key,
+    input_digests,
+)
+from ._lock import OutputLock
 from ._models import (
     SequenceModels,
     load_sequence_models,
@@ -55,9 +66,17 @@ from ._models import (
     objective_config,
     world_hand,
 )
+from ._output import published_fingerprint, remove_outputs, remove_temporaries
 from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks
 
-__all__ = ["MODES", "SequenceTracker", "SequenceResult", "track_sequence", "track_sequences"]
+__all__ = [
+    "MODES",
+    "SequenceTracker",
+    "SequenceResult",
+    "WindowDivergedError",
+    "track_sequence",
+    "track_sequences",
+]
 
 MODES = ("sequential", "parallel")
 _PER_FRAME_KEYS = ("object_R", "object_t", "hand_pose", "hand_global_orient", "hand_transl")
@@ -72,6 +91,10 @@ class SequenceResult:
     """(windows, steps) objective value before each step of each window."""
     window_starts: np.ndarray
     timings: dict
+
+
+class WindowDivergedError(RuntimeError):
+    """A window's optimised values are not finite; the message names the window and loss."""
 
 
 class SequenceTracker:
@@ -108,10 +131,33 @@ class SequenceTracker:
         self._prepared: dict[int, Future] = {}
         self._pool: ThreadPoolExecutor | None = None
         self.store = None
+        self.lock: OutputLock | None = None
+        self.run_key: str | None = None
+        #: Things the run did on its own that a user should hear of (printed by the CLI).
+        self.notes: list[str] = []
         if self.out is not None:
-            meta_text = (self.reader.root / "meta.json").read_text()
-            key = fingerprint(to_toml(config), meta_text, mode, str(n))
-            self.store = CheckpointStore(self.out / "checkpoints", key, restart=restart)
+            self.lock = OutputLock.acquire(self.out)
+            weakref.finalize(self, self.lock.release)
+            if self.lock.stale_holder:
+                pid = self.lock.stale_holder.get("pid", "?")
+                self.notes.append(
+                    f"{self.out}: the previous run (pid {pid}) ended without releasing its "
+                    "lock (killed?); taken over"
+                )
+            digests = input_digests(self.reader, to_toml(config), mode)
+            self.run_key = digests_key(digests)
+            self.store = CheckpointStore(
+                self.out / "checkpoints", self.run_key, restart=restart, inputs=digests
+            )
+            if restart or published_fingerprint(self.out) not in (None, self.run_key):
+                remove_outputs(self.out)  # an earlier run's results: never beside this run's
+            else:
+                remove_temporaries(self.out)
+
+    def release(self) -> None:
+        """Release the output folder's lock (also done when the tracker is garbage)."""
+        if self.lock is not None:
+            self.lock.release()
 
     @property
     def num_windows(self) -> int:
@@ -248,9 +294,11 @@ class SequenceTracker:
         """Take window k's result into the estimates (and checkpoint it)."""
         sl = self.window_slice(k)
         if int(arrays["start"]) != sl.start:
-            raise RuntimeError(
-                f"checkpoint of window {k} starts at {int(arrays['start'])}, expected {sl.start}"
+            raise CheckpointError(
+                f"checkpoint of window {k} starts at {int(arrays['start'])}, expected "
+                f"{sl.start}; rerun with --restart to discard the checkpoints"
             )
+        self._check_finite(k, arrays)
         if self.mode == "sequential":
             for key in _PER_FRAME_KEYS:
                 self.estimate[key][sl] = arrays[key]
@@ -261,6 +309,27 @@ class SequenceTracker:
             self._parallel_results[k] = arrays
         if save and self.store is not None:
             self.store.save(k, arrays)
+
+    def _check_finite(self, k: int, arrays: dict[str, np.ndarray]) -> None:
+        """Refuse window k's result if any value is NaN or infinite (it diverged)."""
+        bad = [key for key, v in arrays.items() if np.asarray(v).dtype.kind == "f"
+               and not np.all(np.isfinite(v))]
+        if not bad:
+            return
+        sl = self.window_slice(k)
+        history = np.asarray(arrays.get("loss_history", []), np.float64).reshape(-1)
+        finite = np.flatnonzero(np.isfinite(history))
+        last = (
+            f"last finite loss {history[finite[-1]]:.6g} at step {int(finite[-1])}"
+            if finite.size
+            else "no finite loss"
+        )
+        raise WindowDivergedError(
+            f"{self.reader.root}: window {k} (frames {sl.start}-{sl.stop - 1}) diverged: "
+            f"non-finite {', '.join(bad)} ({last}); nothing of it was saved. Lower the "
+            "learning rates (--set optimizer.lr_...=...) or check the inputs of those frames; "
+            "earlier windows are checkpointed and the same command resumes after them"
+        )
 
     def resume(self) -> list[int]:
         """Load finished windows from checkpoints (sequential: only a leading run of them).
@@ -278,7 +347,20 @@ class SequenceTracker:
                 if self.mode == "sequential":
                     break
                 continue
-            self.accept(k, self.store.load(k), save=False)
+            try:
+                arrays = self.store.load(k)
+                self.accept(k, arrays, save=False)
+            except CheckpointMismatchError:
+                raise
+            except (CheckpointError, WindowDivergedError) as err:
+                # A damaged checkpoint is this tracker's own file: redo that window.
+                self.store.discard(k)
+                self.histories.pop(k, None)
+                self._parallel_results.pop(k, None)
+                self.notes.append(f"{err}; recomputing window {k}")
+                if self.mode == "sequential":
+                    break
+                continue
             done.append(k)
         self._resumed = done
         return done
@@ -474,5 +556,8 @@ def track_sequence(
     tracker = SequenceTracker(
         sequence, out, config, mode=mode, restart=kwargs.pop("restart", False)
     )
-    results = track_sequences([tracker], **kwargs)
+    try:
+        results = track_sequences([tracker], **kwargs)
+    finally:
+        tracker.release()
     return None if results is None else results[0]

@@ -150,7 +150,7 @@ def test_track_command_writes_documented_outputs(sequences, tmp_path, capsys):
 
     shutil.copytree(sequences[0], broken)
     (broken / "init.npz").unlink()
-    assert main(["track", str(broken), "--out", str(tmp_path / "x"), "--quiet"]) == 1
+    assert main(["track", str(broken), "--out", str(tmp_path / "x"), "--quiet"]) == 2
     assert "init.npz: missing file" in capsys.readouterr().out
 
 
