@@ -64,8 +64,12 @@ def run(args: argparse.Namespace) -> int:
     )
 
     reports, names, errors, scored = [], [], {}, []
-    for res, seq in zip(results, args.gt, strict=True):
+    used: set[str] = set()
+    for i, (res, seq) in enumerate(zip(results, args.gt, strict=True)):
         name = Path(seq).name + (" (init)" if res == "init" else "")
+        if name in used:  # the same sequence twice (e.g. two results): keep both rows
+            name = f"{name} #{i + 1}"
+        used.add(name)
         try:
             result = result_from_initialisation(seq) if res == "init" else load_result(res)
             reports.append(evaluate_sequence(result, seq, icp_random_starts=args.icp_starts))

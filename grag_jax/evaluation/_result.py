@@ -89,8 +89,8 @@ def load_result(path: str | Path) -> TrackResult:
     if path.is_dir():
         path = path / RESULT_FILE
     if not path.is_file():
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"{path.parent}: no such folder")
+        if not path.parent.is_dir() or not (path.exists() or path.suffix == ".npz"):
+            raise FileNotFoundError(f"{path}: no such folder or file")
         raise FileNotFoundError(f"{path}: no tracking result here (expected {RESULT_FILE})")
     if path.name == RESULT_FILE:
         # A tracker's output folder is published as one unit: refuse a half-published one.

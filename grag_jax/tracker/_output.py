@@ -148,7 +148,7 @@ def publish_outputs(
             f: {"bytes": (stage / f).stat().st_size, "sha256": _sha256(stage / f)} for f in files
         }
         _fsync_tree(stage)
-        remove_outputs(out, keep=set(files))
+        remove_outputs(out, keep=set(files), stage=stage)
         for name in files:
             target = out / name
             target.parent.mkdir(parents=True, exist_ok=True)
@@ -173,12 +173,14 @@ def _fsync_tree(folder: Path) -> None:
                 os.close(fd)
 
 
-def remove_outputs(out: str | Path, *, keep: set[str] | None = None) -> None:
+def remove_outputs(
+    out: str | Path, *, keep: set[str] | None = None, stage: Path | None = None
+) -> None:
     """Unpublish ``out``: the manifest first, then every output file grag_jax wrote there.
 
     Only files this module writes are touched (those listed in the manifest, the fixed result
     names, ``meshes/hand_*`` / ``object_*`` and leftover staging and temporary files); files in
-    ``keep`` are left for the caller to replace.
+    ``keep`` are left for the caller to replace, and the staging folder ``stage`` too.
     """
     out = Path(out)
     keep = keep or set()
@@ -200,16 +202,16 @@ def remove_outputs(out: str | Path, *, keep: set[str] | None = None) -> None:
             path.unlink()
     if mesh_dir.is_dir() and not any(mesh_dir.iterdir()):
         mesh_dir.rmdir()
-    remove_temporaries(out)
+    remove_temporaries(out, stage=stage)
 
 
-def remove_temporaries(out: str | Path) -> None:
-    """Remove staging folders and temporary files left by a killed publication."""
+def remove_temporaries(out: str | Path, *, stage: Path | None = None) -> None:
+    """Remove staging folders (but ``stage``) and temporary files of a killed publication."""
     out = Path(out)
     if not out.is_dir():
         return
     for path in out.iterdir():
-        if path.is_dir() and path.name.startswith(_STAGING_PREFIX):
+        if path.is_dir() and path.name.startswith(_STAGING_PREFIX) and path != stage:
             shutil.rmtree(path, ignore_errors=True)
         elif path.is_file() and _TEMP.match(path.name):
             path.unlink()

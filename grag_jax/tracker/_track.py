@@ -117,6 +117,20 @@ class SequenceTracker:
         self.config = config
         self.mode = mode
         self.out = None if out is None else Path(out)
+        self.lock: OutputLock | None = None
+        self._unlock = None
+        if self.out is not None:
+            # First, before any work: a second run on this OUT is refused at once.
+            self.lock = OutputLock.acquire(self.out)
+            # Runs once: on `release` or when the tracker is garbage, whichever comes first.
+            self._unlock = weakref.finalize(self, self.lock.release)
+        try:
+            self._setup(config, mode, restart, models)
+        except BaseException:
+            self.release()
+            raise
+
+    def _setup(self, config, mode, restart, models) -> None:
         self.models = models or load_sequence_models(self.reader, config)
         self.init = self.reader.init()
         n = self.reader.num_frames
@@ -131,13 +145,10 @@ class SequenceTracker:
         self._prepared: dict[int, Future] = {}
         self._pool: ThreadPoolExecutor | None = None
         self.store = None
-        self.lock: OutputLock | None = None
         self.run_key: str | None = None
         #: Things the run did on its own that a user should hear of (printed by the CLI).
         self.notes: list[str] = []
         if self.out is not None:
-            self.lock = OutputLock.acquire(self.out)
-            weakref.finalize(self, self.lock.release)
             if self.lock.stale_holder:
                 pid = self.lock.stale_holder.get("pid", "?")
                 self.notes.append(
@@ -156,8 +167,8 @@ class SequenceTracker:
 
     def release(self) -> None:
         """Release the output folder's lock (also done when the tracker is garbage)."""
-        if self.lock is not None:
-            self.lock.release()
+        if self._unlock is not None:
+            self._unlock()
 
     @property
     def num_windows(self) -> int:

@@ -43,7 +43,7 @@ def test_info_json(tmp_path, capsys):
     assert main(["info", str(root), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["num_frames"] == 9 and info["windows"] == 2 and info["object_gaussians"] == 256
-    assert main(["info", str(tmp_path / "missing")]) == 1
+    assert main(["info", str(tmp_path / "missing")]) == 2
 
 
 @pytest.mark.parametrize("args", [["--help"], ["validate", "--help"]])
