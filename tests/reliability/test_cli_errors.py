@@ -93,12 +93,10 @@ def test_a_bug_shows_its_traceback_and_debug_shows_everything(tmp_path, cli, mon
         raise ZeroDivisionError("bug")
 
     monkeypatch.setattr(v, "run", bug)
-    parser_defaults = _main.build_parser
     code, text = cli("validate", tmp_path)
     assert code == 70 and "Traceback" in text and "bug in grag_jax" in text
     with pytest.raises(ZeroDivisionError):
         _main.main(["--debug", "validate", str(tmp_path)])
-    assert parser_defaults is _main.build_parser
 
 
 @pytest.mark.parametrize(

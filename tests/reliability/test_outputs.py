@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+from reliability_helpers import fake_result
 
 from grag_jax.config import GragConfig
 from grag_jax.evaluation import load_result
@@ -13,12 +14,10 @@ from grag_jax.formats import write_json
 from grag_jax.tracker import (
     NonFiniteResultError,
     OutputsIncompleteError,
+    _output,
     publish_outputs,
     verify_outputs,
 )
-from grag_jax.tracker import _output
-
-from reliability_helpers import fake_result
 
 
 def _strict_json(path):
