@@ -196,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
             )
     except (AdapterError, FormatError, FileExistsError, ValueError) as err:
         print(f"grag-jax import: {err}")
-        return 1
+        return 2  # an input error (docs: README "When something goes wrong")
     problems = validate_sequence(out)
     if problems:
         print(f"{out}: written but INVALID, {len(problems)} problem(s)")

@@ -88,15 +88,15 @@ def load_result(path: str | Path) -> TrackResult:
     path = Path(path)
     if path.is_dir():
         path = path / RESULT_FILE
-    if not path.is_file():
-        if not path.parent.is_dir() or not (path.exists() or path.suffix == ".npz"):
-            raise FileNotFoundError(f"{path}: no such folder or file")
-        raise FileNotFoundError(f"{path}: no tracking result here (expected {RESULT_FILE})")
-    if path.name == RESULT_FILE:
+    if path.name == RESULT_FILE and path.parent.is_dir():
         # A tracker's output folder is published as one unit: refuse a half-published one.
         from ..tracker import verify_outputs
 
         verify_outputs(path.parent)
+    if not path.is_file():
+        if not path.parent.is_dir() or not (path.exists() or path.suffix == ".npz"):
+            raise FileNotFoundError(f"{path}: no such folder or file")
+        raise FileNotFoundError(f"{path}: no tracking result here (expected {RESULT_FILE})")
     try:
         arrays = read_npz(path)
     except FormatError as err:

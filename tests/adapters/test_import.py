@@ -293,5 +293,5 @@ def test_cli_import_then_validate(shared_scene, tmp_path, capsys):
     # A 5x5 dilation flags gaps of up to 3 px: the 6 px gap of frames 2-3 stays no-contact.
     np.testing.assert_array_equal(open_sequence(out).contact, [1, 1, 0, 0])
     # Importing again without --overwrite fails with a message, not a traceback.
-    assert main(argv) == 1
+    assert main(argv) == 2
     assert "already exists" in capsys.readouterr().out
