@@ -47,9 +47,10 @@ class CliError(Exception):
 
 
 def _io_message(err: OSError) -> str:
-    if err.errno is None or not err.filename:
+    if err.errno is None:
         return str(err)
-    where = err.filename
+    # Writes through a file object raise without a file name; say what was being done.
+    where = err.filename or "writing a file"
     if err.filename2:
         where = f"{err.filename} -> {err.filename2}"
     if err.errno == errno.ENOSPC or err.errno == errno.EDQUOT:

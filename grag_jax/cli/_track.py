@@ -191,6 +191,10 @@ def run(args: argparse.Namespace) -> int:
                 f"{tracker.reader.root}: {t['windows']} windows in {t['total_seconds']:.1f} s "
                 f"-> {path}"
             )
+    except OSError as err:
+        if not err.filename:  # a write through a file object: name the output folder
+            err.filename = f"writing into {args.out}"
+        raise
     finally:
         for tracker in trackers:
             tracker.release()
