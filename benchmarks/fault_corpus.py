@@ -1006,17 +1006,19 @@ def _after_kill(work: Path, seq: Path, gt: Path, text: str) -> str | None:
     return None if "sog = 2" in (work / "out/config.toml").read_text() else "mixed config"
 
 
-def _non_finite_outputs(work: Path) -> list[str]:
-    """Output files (of track or eval) that hold NaN/inf or are not strict JSON."""
+def _snapshot(work: Path) -> dict[Path, int]:
+    return {p: p.stat().st_mtime_ns for p in work.rglob("*") if p.is_file()}
+
+
+def _non_finite_outputs(work: Path, before: dict[Path, int]) -> list[str]:
+    """Files the command wrote (new or changed since ``before``) holding NaN/inf or not strict
+    JSON; what the case broke on purpose is not the command's output."""
     bad = []
+    outputs = ("out", "checkpoints", "other", "res", work.name)
     for path in work.rglob("*"):
-        if not path.is_file() or path.parent.name not in (
-            "out",
-            "checkpoints",
-            "other",
-            "res",
-            work.name,
-        ):
+        if not path.is_file() or before.get(path) == path.stat().st_mtime_ns:
+            continue
+        if path.parent.name not in outputs:
             continue
         if path.suffix == ".npz" and path.parent.name != "res":  # res/ holds broken inputs
             try:
@@ -1038,6 +1040,7 @@ def run_case(case: Case, base: Path, gt_base: Path, root: Path) -> tuple[str, st
     gt = Path(shutil.copytree(gt_base, work / "gtseq"))
     try:
         case.setup(work, seq, gt)
+        before = _snapshot(work)
         argv = case.argv(work, seq, gt)
         if case.interrupt is not None:
             sig, delay = case.interrupt
@@ -1064,7 +1067,7 @@ def run_case(case: Case, base: Path, gt_base: Path, root: Path) -> tuple[str, st
         _HOLDER.clear()
     if "Traceback (most recent call last)" in text:
         return "traceback", text.strip().splitlines()[-1][:200]
-    lies = _non_finite_outputs(work)
+    lies = _non_finite_outputs(work, before)
     if lies:
         return "silent", f"non-finite or invalid JSON in {lies}"
     lowered = text.lower()
