@@ -4,9 +4,7 @@ import json
 import subprocess
 import sys
 
-import pytest
-
-from grag_jax.tracker import OutputLock, OutputLockedError
+from grag_jax.tracker import OutputLock
 from grag_jax.tracker._lock import LOCK_FILE
 
 _TRY = """
@@ -54,9 +52,7 @@ def test_the_lock_is_reentrant_within_a_process(tmp_path):
     a = OutputLock.acquire(tmp_path)
     b = OutputLock.acquire(tmp_path)
     assert a is b
-    b.release()
-    with pytest.raises(OutputLockedError):  # still held by `a` for other processes
-        proc = subprocess.run([sys.executable, "-c", _TRY, str(tmp_path)], capture_output=True)
-        if proc.returncode == 3:
-            raise OutputLockedError("held")
+    b.release()  # `a` still holds it: other processes are still refused
+    held = subprocess.run([sys.executable, "-c", _TRY, str(tmp_path)], capture_output=True)
     a.release()
+    assert held.returncode == 3
