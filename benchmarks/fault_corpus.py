@@ -576,6 +576,24 @@ def cases() -> list[Case]:
             says=("--overwrite",),
         )
     )
+
+    # -- import
+    def imp(*a):
+        return lambda w, s, g: ["import", *[str(x(w)) if callable(x) else x for x in a]]
+
+    up = ["--dynhamr", "d.npz", "--sam3d-ply", "x.ply", "--sam3d-poses", "p.json"]
+    o = lambda w: w / "o"  # noqa: E731
+    add(Case("import hold: missing build folder", imp("hold", o, lambda w: w / "nobuild"),
+             says=("data.npy",)))  # fmt: skip
+    add(Case("import hold: build is a file", imp("hold", o, lambda w: w / "seq/meta.json"),
+             says=("data.npy",)))  # fmt: skip
+    video = lambda f: imp("video", o, "--frames", f, *up)  # noqa: E731
+    add(Case("import video: missing video", video(lambda w: w / "v.mp4"),
+             says=("no such video",)))  # fmt: skip
+    add(Case("import video: folder without images", video(lambda w: w / "seq/masks"),
+             says=("no images",)))  # fmt: skip
+    add(Case("import video: required options missing", imp("video", o, "--frames", "x.mp4"),
+             says=("required",)))  # fmt: skip
     # -- track, refused before any compute
     add(
         Case(
@@ -1088,6 +1106,8 @@ def run_case(case: Case, base: Path, gt_base: Path, root: Path) -> tuple[str, st
             else ("correct", text.strip().splitlines()[-1][:120] if text.strip() else "")
         )
     errors = [ln for ln in text.strip().splitlines() if ln.strip()]
+    if errors and errors[0].startswith("usage:") and ": error:" in errors[-1]:
+        errors = errors[-1:]  # argparse: its usage synopsis, then one error line
     if case.check:
         problem = case.check(work, seq, gt, text)
         if problem:

@@ -104,7 +104,8 @@ class SequenceReader:
     def __init__(self, root: str | Path):
         self.root = Path(root)
         if not self.root.is_dir():
-            raise FormatError(f"{self.root}: not a directory")
+            what = "not a folder" if self.root.exists() else "no such folder"
+            raise FormatError(f"{self.root}: {what}")
         self.meta = read_meta(self.root)
         cams = read_npz(self.root / L.CAMERAS_FILE)
         self.K = np.asarray(cams["K"], np.float64)
