@@ -1,6 +1,13 @@
 """The tracker: windowed Stage 3 optimisation over whole sequences, batches and devices."""
 
-from ._checkpoint import CheckpointStore, fingerprint
+from ._checkpoint import (
+    CheckpointError,
+    CheckpointMismatchError,
+    CheckpointStore,
+    fingerprint,
+    input_digests,
+)
+from ._lock import OutputLock, OutputLockedError
 from ._models import (
     SequenceModels,
     load_hand_model,
@@ -17,20 +24,44 @@ from ._optimise import (
     optimise_window_optimistix,
     window_status,
 )
-from ._output import write_meshes, write_result
+from ._output import (
+    NonFiniteResultError,
+    OutputsIncompleteError,
+    check_finite_result,
+    publish_outputs,
+    verify_outputs,
+    write_meshes,
+    write_result,
+)
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices
-from ._track import MODES, SequenceResult, SequenceTracker, track_sequence, track_sequences
+from ._track import (
+    MODES,
+    SequenceResult,
+    SequenceTracker,
+    WindowDivergedError,
+    track_sequence,
+    track_sequences,
+)
 
 __all__ = [
     "MODES",
     "WINDOW_STATUSES",
+    "CheckpointError",
+    "CheckpointMismatchError",
     "CheckpointStore",
+    "NonFiniteResultError",
+    "OutputLock",
+    "OutputLockedError",
+    "OutputsIncompleteError",
     "ScaleBounds",
     "SequenceModels",
     "SequenceTracker",
     "SequenceResult",
+    "WindowDivergedError",
     "WindowTask",
+    "check_finite_result",
     "fingerprint",
+    "input_digests",
     "learning_rates",
     "load_hand_model",
     "load_sequence_models",
@@ -39,6 +70,7 @@ __all__ = [
     "objective_config",
     "optimise_window",
     "optimise_window_optimistix",
+    "publish_outputs",
     "solve_tasks",
     "stack_tasks",
     "trace_count",
@@ -46,6 +78,7 @@ __all__ = [
     "track_sequences",
     "use_cpu_devices",
     "window_status",
+    "verify_outputs",
     "write_meshes",
     "write_result",
 ]
