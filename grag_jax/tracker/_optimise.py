@@ -116,7 +116,9 @@ def optimise_window(
         y = bounds.apply(optax.apply_updates(y, updates))
         return (y, state, best_y, best_loss), loss
 
-    inf = jnp.asarray(jnp.inf, y0.object_translation.dtype)
+    # Derived from y0 (not a constant) so that under shard_map it varies over the batch axis
+    # like the loss it is compared with.
+    inf = 0.0 * jnp.sum(y0.object_translation) + jnp.inf
     carry = (y0, optimiser.init(y0), y0, inf)
     (_, _, best, _), history = jax.lax.scan(step, carry, None, length=steps)
     return best, history

@@ -114,7 +114,8 @@ def _write_result_files(folder: Path, result, config: GragConfig, extra: dict | 
         "loss_first_step_mean": float(history[:, 0].mean()),
         "loss_last_step_mean": float(history[:, -1].mean()),
         # What each window's solve did (never worse than its start; see window_status).
-        "window_status": [window_status(h) for h in history],
+        "window_status": getattr(result, "window_status", None)
+        or [window_status(h) for h in history],
         "timings": result.timings,
         **(extra or {}),
     }

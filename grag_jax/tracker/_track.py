@@ -66,7 +66,7 @@ from ._models import (
     objective_config,
     world_hand,
 )
-from ._optimise import window_status
+from ._optimise import WINDOW_STATUSES, window_status
 from ._output import published_fingerprint, remove_outputs, remove_temporaries
 from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks
 
@@ -92,6 +92,9 @@ class SequenceResult:
     """(windows, steps) objective value before each step of each window."""
     window_starts: np.ndarray
     timings: dict
+    window_status: list[str] | None = None
+    """What each window's solve did (``WINDOW_STATUSES``): improved, kept its initialisation,
+    or diverged and kept its best finite iterate."""
 
 
 class WindowDivergedError(RuntimeError):
@@ -141,6 +144,7 @@ class SequenceTracker:
         self.hand_scale = float(self.init.hand_scale)
         self.bounds = scale_bounds(config, self.init.object_scale, self.init.hand_scale)
         self.histories: dict[int, np.ndarray] = {}
+        self.statuses: dict[int, str] = {}
         self._parallel_results: dict[int, dict[str, np.ndarray]] = {}
         self._resumed: list[int] | None = None
         self._prepared: dict[int, Future] = {}
@@ -298,9 +302,23 @@ class SequenceTracker:
         out = {key: np.asarray(params[key])[:t] for key in _PER_FRAME_KEYS}
         out["object_scale"] = np.asarray(params["object_scale"])
         out["hand_scale"] = np.asarray(params["hand_scale"])
-        out["loss_history"] = np.asarray(history)
+        history = np.asarray(history, np.float64)
+        status = window_status(history)
+        out["status"] = np.asarray(WINDOW_STATUSES.index(status), np.int64)
+        # A diverged window keeps its best finite iterate (optimise_window); the steps after
+        # the divergence record that iterate's loss, so the history stays finite and the
+        # status says what happened.
+        if status == "diverged":
+            finite = np.isfinite(history)
+            best = np.minimum.accumulate(np.where(finite, history, np.inf))
+            history = np.where(finite, history, best) if finite.any() else np.zeros_like(history)
+        out["loss_history"] = history
         out["start"] = np.asarray(sl.start)
         return out
+
+    def status_of(self, k: int) -> str:
+        """What window k's solve did (``WINDOW_STATUSES``)."""
+        return self.statuses.get(k) or window_status(self.histories[k])
 
     def accept(self, k: int, arrays: dict[str, np.ndarray], *, save: bool = True) -> None:
         """Take window k's result into the estimates (and checkpoint it)."""
@@ -317,6 +335,8 @@ class SequenceTracker:
             self.object_scale = float(arrays["object_scale"])
             self.hand_scale = float(arrays["hand_scale"])
         self.histories[k] = arrays["loss_history"]
+        if "status" in arrays:
+            self.statuses[k] = WINDOW_STATUSES[int(arrays["status"])]
         if self.mode == "parallel":
             self._parallel_results[k] = arrays
         if save and self.store is not None:
@@ -382,7 +402,7 @@ class SequenceTracker:
         results = self._parallel_results
         # Windows whose solve did not improve (kept their initialisation, or diverged and kept
         # their best finite iterate) take no part where an improved window has a say.
-        ok = {k: window_status(results[k]["loss_history"]) == "improved" for k in results}
+        ok = {k: self.status_of(k) == "improved" for k in results}
         voters = [k for k in results if ok[k]] or list(results)
         self.object_scale = float(np.median([results[k]["object_scale"] for k in voters]))
         self.hand_scale = float(np.median([results[k]["hand_scale"] for k in voters]))
@@ -455,6 +475,7 @@ class SequenceTracker:
             loss_history=history,
             window_starts=np.asarray(self.starts),
             timings=timings,
+            window_status=[self.status_of(k) for k in range(self.num_windows)],
         )
 
 
