@@ -5,6 +5,7 @@
     python benchmarks/suite.py --out DIR --results RESULTS_DIR     # also score tracker outputs
     python benchmarks/suite.py --out DIR --results RESULTS_DIR --track [--mode parallel]
                                                                     # track first, then score
+    python benchmarks/suite.py --out DIR_EXACT --noise none ...     # the exact-inputs variant
 
 Sequences are written to ``DIR/<name>`` only when missing (the suite is deterministic: a seed per
 sequence), never committed. YCB entries need ``../shared/assets/ycb`` and are skipped, with a
@@ -56,7 +57,9 @@ SUITE: tuple[SuiteEntry, ...] = (
 )
 
 
-def generate(entry: SuiteEntry, out: Path, *, width: int, height: int, frames_div: int) -> Path:
+def generate(
+    entry: SuiteEntry, out: Path, *, width: int, height: int, frames_div: int, noise: str | None
+) -> Path:
     from grag_jax.synth import SynthConfig, generate_sequence
 
     path = out / entry.name
@@ -69,7 +72,7 @@ def generate(entry: SuiteEntry, out: Path, *, width: int, height: int, frames_di
         height=height,
         camera=entry.camera,
         occlusion=entry.occlusion,
-        noise=entry.noise,
+        noise=entry.noise if noise is None else noise,
         seed=entry.seed,
     )
     return generate_sequence(cfg, path)
@@ -104,6 +107,13 @@ def main(argv=None) -> int:
         "--results", default=None, help="folder with <name>/result.npz tracker outputs to score too"
     )
     parser.add_argument("--icp-starts", type=int, default=8)
+    parser.add_argument(
+        "--noise",
+        default=None,
+        help="one noise level for every entry instead of its own; 'none' is the exact-inputs "
+        "variant (init = truth, exact masks, depth and joints: the fixed-point check). Use "
+        "another --out for it",
+    )
     parser.add_argument(
         "--track",
         action="store_true",
@@ -147,7 +157,7 @@ def main(argv=None) -> int:
             print(f"skip {e.name}: YCB scan {e.object} not found (../shared/assets/ycb)")
             continue
         t0 = time.perf_counter()
-        seq = generate(e, out, width=width, height=height, frames_div=div)
+        seq = generate(e, out, width=width, height=height, frames_div=div, noise=args.noise)
         problems = validate_sequence(seq)
         if problems:
             print(f"{e.name}: invalid sequence: {problems[:3]}")

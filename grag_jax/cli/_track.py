@@ -213,6 +213,15 @@ def run(args: argparse.Namespace) -> int:
                 f"{tracker.reader.root}: {t['windows']} windows in {t['total_seconds']:.1f} s "
                 f"-> {path}"
             )
+            for k, status in enumerate(result.window_status or []):
+                if status != "improved":
+                    sl = tracker.window_slice(k)
+                    kept = "its initial values" if status != "diverged" else "its best finite step"
+                    what = status.replace("_", " ")
+                    print(
+                        f"note: window {k} (frames {sl.start}-{sl.stop - 1}) {what}: it keeps "
+                        f"{kept} (result.json window_status)"
+                    )
     except OSError as err:
         if not err.filename:  # a write through a file object: name the output folder
             err.filename = f"writing into {args.out}"

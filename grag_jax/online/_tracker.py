@@ -57,6 +57,7 @@ from ..tracker import (
     loss_weights,
     object_models,
     objective_config,
+    quadtree_options,
     solve_tasks,
 )
 from ._frame import OBSERVATIONS, FrameError, OnlineFrame, complete_frame
@@ -339,7 +340,6 @@ class OnlineTracker:
             # No colours: the image SoG would compare against black. Build it from an empty
             # mask (no SoG term) and keep the mask for the silhouette and the depth median.
             fields = dict(fields, object_mask=np.zeros_like(obj_mask))
-        q = self.config.quadtree
         data = preprocess_window(
             fields,
             upstream["object_R"][None],
@@ -347,13 +347,7 @@ class OnlineTracker:
             max_image_gaussians=self.config.sog.max_image_gaussians,
             num_neighbours=self.config.sog.num_neighbours,
             neighbour_cell=self.config.online.neighbour_cell,
-            quadtree_kwargs=dict(
-                max_depth=q.max_depth,
-                variance_threshold=q.variance_threshold,
-                min_cell=q.min_cell,
-                padding=q.padding,
-                min_valid_ratio=q.min_valid_ratio,
-            ),
+            quadtree_kwargs=quadtree_options(self.config),
             dtype=self._dtype,
         )
         if fields["object_mask"] is not obj_mask:

@@ -15,6 +15,7 @@ from ._models import (
     loss_weights,
     object_models,
     objective_config,
+    quadtree_options,
 )
 from ._optimise import (
     WINDOW_STATUSES,
@@ -68,6 +69,7 @@ __all__ = [
     "loss_weights",
     "object_models",
     "objective_config",
+    "quadtree_options",
     "optimise_window",
     "optimise_window_optimistix",
     "publish_outputs",

@@ -65,6 +65,18 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
     )
 
 
+def quadtree_options(config: GragConfig) -> dict:
+    """The image-SoG quadtree keywords of ``preprocess_window`` from the config's ``[quadtree]``."""
+    q = config.quadtree
+    return dict(
+        max_depth=q.max_depth,
+        variance_threshold=q.variance_threshold,
+        min_cell=q.min_cell,
+        padding=q.padding,
+        min_valid_ratio=q.min_valid_ratio,
+    )
+
+
 def loss_weights(config: GragConfig) -> LossWeights:
     """The objective's dynamic weights from the config's ``[weights]`` and ``[sog]``."""
     w = config.weights

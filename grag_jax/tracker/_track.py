@@ -64,6 +64,7 @@ from ._models import (
     load_sequence_models,
     loss_weights,
     objective_config,
+    quadtree_options,
     world_hand,
 )
 from ._optimise import WINDOW_STATUSES, window_status
@@ -216,7 +217,6 @@ class SequenceTracker:
         t = sl.stop - sl.start
         frozen = None if from_init or k == 0 else np.arange(t) == 0
         frames = self.reader.frames(sl.start, t)
-        q = self.config.quadtree
         return preprocess_window(
             frames,
             np.asarray(self.init.object_R, np.float64)[sl],
@@ -225,13 +225,7 @@ class SequenceTracker:
             frozen=frozen,
             max_image_gaussians=self.config.sog.max_image_gaussians,
             num_neighbours=self.config.sog.num_neighbours,
-            quadtree_kwargs=dict(
-                max_depth=q.max_depth,
-                variance_threshold=q.variance_threshold,
-                min_cell=q.min_cell,
-                padding=q.padding,
-                min_valid_ratio=q.min_valid_ratio,
-            ),
+            quadtree_kwargs=quadtree_options(self.config),
             dtype=np.dtype(jnp.result_type(float)),
         )
 

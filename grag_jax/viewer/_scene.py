@@ -187,7 +187,8 @@ def layer_metrics(layer: Layer, gt: Layer, pred_local: np.ndarray, gt_local: np.
         cdh = hand_relative_chamfer(
             pose(layer, pred_local[sub]),
             layer.joints[:, 0],
-            pose(gt, gt_local),
+            # The true mesh in asset coordinates (x_mesh = gt.object_scale * x_asset).
+            pose(gt, gt_local / gt.object_scale),
             gt.joints[:, 0],
         )
         out["cd_h_sq_cm2"] = np.array([c.cd_sq_cm2 for c in cdh])

@@ -57,7 +57,10 @@ def test_breakdown_sums_to_total_and_terms_respond(window):
         assert np.isfinite(float(terms[name])) and float(terms[name]) >= 0
     yp = _perturbed(y)
     _, terms_p = _terms(yp, args)
-    assert float(terms_p["joints2d"]) > 1.0
+    # More than a pixel^2 of joint error, in the default normalised units (px^2 / W^2).
+    width = args.data.object_sdt.shape[-1]
+    assert args.config.image_units == "normalised"
+    assert float(terms_p["joints2d"]) > 1.0 / width**2
     assert float(terms_p["smoothness"]) > float(terms["smoothness"])
 
 
@@ -276,7 +279,7 @@ def test_knn_modes_and_anisotropic_variant_agree_roughly(window):
 def test_normalised_image_units_divide_by_the_width(window):
     y, args, _ = window
     yp = _perturbed(y)
-    _, pixels = _terms(yp, args)
+    _, pixels = _terms(yp, args.replace(config=args.config.replace(image_units="pixels")))
     normalised = args.replace(config=args.config.replace(image_units="normalised"))
     _, norm = _terms(yp, normalised)
     width = args.data.object_sdt.shape[-1]

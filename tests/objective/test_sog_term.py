@@ -26,6 +26,7 @@ SOG_ONLY = dict(
     use_contact=False,
     use_smoothness=False,
     num_neighbours=32,
+    sog_normalisation="none",  # E_t in pixel^2: the bound below is sum_i E_ii
 )
 
 

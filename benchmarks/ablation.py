@@ -1,0 +1,127 @@
+"""The ablation table: the synthetic suite tracked with each term (or variant) switched off.
+
+    python benchmarks/ablation.py --suite DIR --out RUNS [--mode parallel] [--cpu-devices 2]
+        [--only NAME ...] [--configs full no_sog ...] [--set key=value ...]
+
+``--suite DIR`` holds the suite's sequences (``benchmarks/suite.py --out DIR`` generates them).
+Each configuration of :data:`CONFIGS` tracks every sequence into ``RUNS/<config>/<name>`` and is
+scored with ``grag_jax.evaluation``; finished runs are reused (delete a folder to redo it).
+Prints the table in the shape of the paper's Table 3 (mean over sequences of CD_h, MPJPE,
+MRRPE, object rotation, translation and scale error, and the tracking time per configuration)
+and writes ``RUNS/ablation.json`` with the per-sequence figures. The initialisation is the
+first row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+
+#: name -> (description, config overrides): the paper's ablations and our variants.
+CONFIGS: dict[str, tuple[str, list[str]]] = {
+    "full": ("full objective (defaults)", []),
+    "no_sog": ("w/o SoG", ["terms.sog=false"]),
+    "no_silhouette": ("w/o silhouette", ["terms.silhouette=false"]),
+    "no_depth": ("w/o depth", ["terms.depth=false"]),
+    "no_contact": ("w/o contact", ["terms.contact=false"]),
+    "no_smoothness": ("w/o smoothness", ["terms.smoothness=false"]),
+    "no_visibility_gate": ("w/o visibility gate", ["terms.visibility_gate=false"]),
+    "anisotropic": ("anisotropic SoG", ["terms.anisotropic=true"]),
+    "exact_knn": ("exact kNN instead of the neighbour table", ["terms.knn_mode=exact"]),
+    "paper_depth": ("the paper's literal depth coupling", ["terms.depth_mode=paper"]),
+}
+
+METRICS = (
+    ("cd_h_sq_cm2", "CDh[cm2]", "{:.2f}"),
+    ("mpjpe_mm", "MPJPE[mm]", "{:.2f}"),
+    ("mrrpe_ho_mm", "MRRPE[mm]", "{:.1f}"),
+    ("rot_err_deg", "Rot[deg]", "{:.2f}"),
+    ("trans_err_mm", "Trans[mm]", "{:.1f}"),
+    ("scale_err_pct", "Scale[%]", "{:.1f}"),
+)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--suite", required=True, help="folder with the suite's sequences")
+    parser.add_argument("--out", required=True, help="folder for the runs and ablation.json")
+    parser.add_argument("--mode", default="parallel", choices=("sequential", "parallel"))
+    parser.add_argument("--cpu-devices", type=int, default=1)
+    parser.add_argument("--only", nargs="*", default=None, help="suite entries to use")
+    parser.add_argument("--configs", nargs="*", default=None, help=f"of {sorted(CONFIGS)}")
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--icp-starts", type=int, default=0)
+    args = parser.parse_args(argv)
+
+    if args.cpu_devices != 1:
+        from grag_jax.tracker import use_cpu_devices
+
+        use_cpu_devices(args.cpu_devices)
+    import numpy as np
+    from suite import SUITE, track_into
+
+    from grag_jax.evaluation import evaluate_sequence, load_result, result_from_initialisation
+
+    names = [e.name for e in SUITE if args.only is None or e.name in args.only]
+    seqs = {
+        n: Path(args.suite) / n for n in names if (Path(args.suite) / n / "meta.json").is_file()
+    }
+    missing = sorted(set(names) - set(seqs))
+    if missing:
+        print(f"not in {args.suite} (run benchmarks/suite.py --out {args.suite}): {missing}")
+    configs = args.configs or list(CONFIGS)
+    unknown = sorted(set(configs) - set(CONFIGS))
+    if unknown:
+        print(f"unknown configurations {unknown}; choose from {sorted(CONFIGS)}")
+        return 2
+    out = Path(args.out)
+    score = lambda r, s: evaluate_sequence(r, s, icp_random_starts=args.icp_starts)["summary"]
+    table = {"init": {n: score(result_from_initialisation(s), s) for n, s in seqs.items()}}
+    seconds = {"init": 0.0}
+    for name in configs:
+        rows, spent = {}, 0.0
+        for seq_name, seq in seqs.items():
+            run = out / name / seq_name
+            if not (run / "result.npz").is_file():
+                t0 = time.perf_counter()
+                track_into(seq, run, args.mode, args.overrides + CONFIGS[name][1])
+                spent += time.perf_counter() - t0
+            rows[seq_name] = score(load_result(run), seq)
+        table[name], seconds[name] = rows, spent
+        print(f"{name}: {len(rows)} sequences, {spent:.0f} s of tracking", flush=True)
+
+    head = f"{'configuration':42s}" + "".join(f"{h:>11s}" for _, h, _ in METRICS) + "   time[s]"
+    lines = [head, "-" * len(head)]
+    means = {}
+    for name, rows in table.items():
+        means[name] = {k: float(np.mean([r[k] for r in rows.values()])) for k, _, _ in METRICS}
+        label = "initialisation" if name == "init" else CONFIGS[name][0]
+        cells = "".join(f"{fmt.format(means[name][k]):>11s}" for k, _, fmt in METRICS)
+        lines.append(f"{label:42s}{cells}{seconds[name]:10.0f}")
+    text = "\n".join(lines)
+    print(text)
+    out.mkdir(parents=True, exist_ok=True)
+    report = {
+        "benchmark": "ablation",
+        "units": {k: h for k, h, _ in METRICS} | {"time": "s of tracking, compile included"},
+        "mode": args.mode,
+        "overrides": args.overrides,
+        "sequences": list(seqs),
+        "mean": means,
+        "per_sequence": table,
+        "tracking_seconds": seconds,
+        "table": text,
+    }
+    (out / "ablation.json").write_text(json.dumps(report, indent=2, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
