@@ -123,6 +123,35 @@ def test_every_term_gradient_matches_finite_differences(window):
             checked += 1
 
 
+def test_every_term_gradient_in_float32(window):
+    """Each term's float32 gradient (the dtype the tracker runs in) against the float64 one
+    that the finite-difference test above verifies, at the same point, along random
+    directions. (Finite differences in float32 need steps of ~1e-3, across which the
+    contour and median selections switch, so they would test the selections, not the
+    derivative.)"""
+    y, args, _ = window
+    to32 = lambda t: jax.tree.map(
+        lambda a: a.astype(jnp.float32) if eqx.is_array(a) and a.dtype == jnp.float64 else a, t
+    )
+    yp = _perturbed(y, seed=2)
+    flat64, unravel64 = jax.flatten_util.ravel_pytree(yp)
+    flat32, unravel32 = jax.flatten_util.ravel_pytree(to32(yp))
+    assert flat32.dtype == jnp.float32
+    grad64 = jax.jit(jax.grad(lambda z, a: stage3_objective(unravel64(z), a)))
+    grad32 = jax.jit(jax.grad(lambda z, a: stage3_objective(unravel32(z), a)))
+    rng = np.random.default_rng(1)
+    directions = rng.normal(size=(4, flat64.shape[0]))
+    for name in TERM_NAMES:
+        only = args.replace(weights=_only(args.weights, name))
+        g64 = np.asarray(grad64(flat64, only))
+        g32 = np.asarray(grad32(flat32, to32(only)), np.float64)
+        assert np.all(np.isfinite(g32)), name
+        scale = np.linalg.norm(g64) + 1e-12
+        np.testing.assert_allclose(
+            directions @ g32, directions @ g64, atol=2e-2 * scale, rtol=0, err_msg=name
+        )
+
+
 def test_terms_carry_no_derivative(window):
     """The breakdown is for logging (like has_aux): its tangents are zero, the total's not."""
     y, args, _ = window
