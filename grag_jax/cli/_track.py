@@ -218,9 +218,10 @@ def run(args: argparse.Namespace) -> int:
                     sl = tracker.window_slice(k)
                     kept = "its initial values" if status != "diverged" else "its best finite step"
                     what = status.replace("_", " ")
+                    best = float(np.min(np.asarray(result.loss_history)[k]))
                     print(
                         f"note: window {k} (frames {sl.start}-{sl.stop - 1}) {what}: it keeps "
-                        f"{kept} (result.json window_status)"
+                        f"{kept}, loss {best:.6g} (result.json window_status)"
                     )
     except OSError as err:
         if not err.filename:  # a write through a file object: name the output folder
