@@ -37,13 +37,42 @@ GROUPS = (
 )
 
 
-def _window_shares(task, models, weights, objective_config):
-    """{term: {group: gradient norm}}, {term: weighted value} of one window task."""
+def _term_gradient(y, args, mask):
+    """Gradient of the total with each term's weight multiplied by ``mask`` (one per term)."""
     import equinox as eqx
     import jax
+
+    from grag_jax.objective import TERM_NAMES, stage3_objective
+
+    w = args.weights
+    scaled = eqx.tree_at(
+        lambda w: tuple(getattr(w, t) for t in TERM_NAMES),
+        w,
+        tuple(getattr(w, t) * mask[i] for i, t in enumerate(TERM_NAMES)),
+    )
+    return jax.grad(stage3_objective)(y, args.replace(weights=scaled))
+
+
+_JITTED: dict = {}
+
+
+def _jitted():
+    """One compiled gradient and one compiled breakdown for every window (shapes are shared)."""
+    if not _JITTED:
+        import equinox as eqx
+
+        from grag_jax.objective import stage3_objective_with_terms
+
+        _JITTED["grad"] = eqx.filter_jit(_term_gradient)
+        _JITTED["terms"] = eqx.filter_jit(stage3_objective_with_terms)
+    return _JITTED["grad"], _JITTED["terms"]
+
+
+def _window_shares(task, models, weights, objective_config):
+    """{term: {group: gradient norm}}, {term: weighted value} of one window task."""
     import jax.numpy as jnp
 
-    from grag_jax.objective import TERM_NAMES, ObjectiveArgs, stage3_objective_with_terms
+    from grag_jax.objective import TERM_NAMES, ObjectiveArgs
 
     args = ObjectiveArgs(
         data=task.data,
@@ -54,21 +83,8 @@ def _window_shares(task, models, weights, objective_config):
         weights=weights,
         config=objective_config,
     )
-    fields = {"sog": "sog", "silhouette": "silhouette", "depth": "depth"}
-    fields.update(joints2d="joints2d", contact="contact", smoothness="smoothness")
-
-    @eqx.filter_jit
-    def grad_of(y, a, mask):
-        w = a.weights
-        scaled = eqx.tree_at(
-            lambda w: tuple(getattr(w, fields[t]) for t in TERM_NAMES),
-            w,
-            tuple(getattr(w, fields[t]) * mask[i] for i, t in enumerate(TERM_NAMES)),
-        )
-        a = a.replace(weights=scaled)
-        return jax.grad(lambda yy: stage3_objective_with_terms(yy, a)[0])(y)
-
-    _, terms = eqx.filter_jit(stage3_objective_with_terms)(task.y0, args)
+    grad_of, breakdown = _jitted()
+    _, terms = breakdown(task.y0, args)
     norms = {}
     for i, term in enumerate(TERM_NAMES):
         mask = jnp.zeros(len(TERM_NAMES)).at[i].set(1.0)
