@@ -36,6 +36,12 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "anisotropic": ("anisotropic SoG", ["terms.anisotropic=true"]),
     "exact_knn": ("exact kNN instead of the neighbour table", ["terms.knn_mode=exact"]),
     "paper_depth": ("the paper's literal depth coupling", ["terms.depth_mode=paper"]),
+    "self_sog": (
+        "E_t / sum E_ii, both sides of the object (the previous default)",
+        ["sog.normalisation=self", "sog.facing=false"],
+    ),
+    "no_facing": ("E_t with the object's far side", ["sog.facing=false"]),
+    "no_candidates": ("w/o pose candidates", ["window.pose_candidates=false"]),
 }
 
 METRICS = (

@@ -32,6 +32,12 @@ class WindowConfig:
     """Frames between window starts; size - stride frames overlap (paper: one)."""
     steps: int = 100
     """Optimiser steps per window (paper: 100 AdamW steps)."""
+    pose_candidates: bool = True
+    """Judge flipped and jumped object poses per frame before the solve (ours)."""
+    candidate_margin: float = 0.1
+    """A frame takes another candidate pose when its data loss drops by more than this."""
+    jump_threshold_deg: float = 15.0
+    """A frame this far from both neighbours (which agree) is offered the candidates."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,9 +153,12 @@ class SoGConfig:
     """Padded size of each frame's image SoG; more leaves than this is an error."""
     opacity_threshold: float = 0.0
     """Asset Gaussians with opacity below this are dropped before sampling (0 keeps all)."""
-    normalisation: str = "self"
-    """E_t divided by sum_i E_ii ("self", in [0, 1]; ours) or as the paper writes it ("none",
-    pixel^2); see docs/OBJECTIVE.md."""
+    normalisation: str = "count"
+    """E_t divided by the mean E_ii ("count": image Gaussians matched in full; ours), by
+    sum_i E_ii ("self", in [0, 1]) or as the paper writes it ("none", pixel^2);
+    docs/OBJECTIVE.md."""
+    facing: bool = True
+    """Only object Gaussians whose outward normal faces the camera enter E_t (ours)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -299,8 +308,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
     if isinstance(config, TermsConfig) and config.image_units not in ("pixels", "normalised"):
         problems.append(("image_units", 'one of "pixels", "normalised"'))
     if isinstance(config, SoGConfig):
-        if config.normalisation not in ("none", "self"):
-            problems.append(("normalisation", 'one of "none", "self"'))
+        if config.normalisation not in ("none", "self", "count"):
+            problems.append(("normalisation", 'one of "none", "self", "count"'))
         if config.num_neighbours < 1 or config.num_neighbours > config.max_image_gaussians:
             problems.append(("num_neighbours", "between 1 and max_image_gaussians"))
     if isinstance(config, OnlineConfig):

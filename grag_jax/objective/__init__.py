@@ -34,6 +34,7 @@ from ._object_shape import ObjectShape, build_object_shape, object_sdf
 from ._objective import (
     TERM_NAMES,
     ObjectiveArgs,
+    stage3_frame_losses,
     stage3_objective,
     stage3_objective_with_terms,
 )
@@ -112,6 +113,7 @@ __all__ = [
     "sog_energy",
     "sog_energy_from_planes",
     "image_planes",
+    "stage3_frame_losses",
     "stage3_objective",
     "stage3_objective_with_terms",
     "window_parameters",

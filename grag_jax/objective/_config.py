@@ -32,7 +32,8 @@ __all__ = [
 #: ``"exact"``: true k nearest neighbours by ``lax.top_k`` at every evaluation (slow; reference).
 KNN_MODES = ("table", "exact")
 #: ``"none"``: E_t in pixel^2 as the paper writes it; ``"self"``: E_t / sum_i E_ii, in [0, 1].
-SOG_NORMALISATIONS = ("none", "self")
+#: ``"count"``: E_t / mean_i E_ii, the number of image Gaussians matched in full.
+SOG_NORMALISATIONS = ("none", "self", "count")
 #: ``"pixels"``: silhouette distances in px and joint residuals in px^2, as the paper writes
 #: them; ``"normalised"``: both in units of the image width (px / W and px^2 / W^2).
 IMAGE_UNITS = ("pixels", "normalised")
@@ -57,7 +58,13 @@ class ObjectiveConfig:
         knn_mode: see :data:`KNN_MODES`.
         num_neighbours: image Gaussians per object Gaussian in ``"exact"`` mode (the table
             carries its own count, fixed when the data is preprocessed).
-        sog_normalisation: see :data:`SOG_NORMALISATIONS`.
+        sog_normalisation: see :data:`SOG_NORMALISATIONS`. ``"count"`` (default) keeps E_t
+            unsaturated-sensitive: a misaligned pose loses whole image Gaussians, and E_t
+            counts them, so the SoG gradient is of the silhouette's order (docs/OBJECTIVE.md).
+        sog_facing: only object Gaussians whose outward normal faces the camera enter E_t.
+            The far side of the object projects onto the same pixels as the near side, with
+            other colours; without a depth test its Gaussians saturate the image Gaussians
+            with the wrong texture and blur the rotation signal.
         image_units: see :data:`IMAGE_UNITS`: the unit of the silhouette distance and the 2D
             joint residual, pixels as written, or normalised image coordinates (divided by
             the image width), in which the paper's weights balance the terms (docs/OBJECTIVE.md).
@@ -90,7 +97,8 @@ class ObjectiveConfig:
     anisotropic: bool = False
     knn_mode: str = "table"
     num_neighbours: int = 64
-    sog_normalisation: str = "self"
+    sog_normalisation: str = "count"
+    sog_facing: bool = True
     image_units: str = "normalised"
     contour_grid: int = 48
     hand_contour_grid: int = 24

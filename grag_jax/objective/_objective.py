@@ -49,7 +49,13 @@ from ._variables import (
     object_pose,
 )
 
-__all__ = ["TERM_NAMES", "ObjectiveArgs", "stage3_objective", "stage3_objective_with_terms"]
+__all__ = [
+    "TERM_NAMES",
+    "ObjectiveArgs",
+    "stage3_frame_losses",
+    "stage3_objective",
+    "stage3_objective_with_terms",
+]
 
 #: Keys of the per-term breakdown, in the paper's order.
 TERM_NAMES = ("sog", "silhouette", "depth", "joints2d", "contact", "smoothness")
@@ -101,6 +107,10 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         inside = in_image(uv, height, width)
         hand_occ = inside & (pixel_lookup(d.hand_sdt, uv) < 0)
         gate = in_front & ~hand_occ if cfg.use_visibility_gate else in_front
+        if cfg.use_sog or cfg.use_depth:
+            cam = transform_points(d.rotation_wc, d.translation_wc, pts)
+            normals = jax.lax.stop_gradient(shape.normals @ (d.rotation_wc @ rot).T)
+            facing = jnp.sum(normals * jax.lax.stop_gradient(cam), axis=-1) < 0
     if need_hand_view:
         uvh, zh, fronth = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, verts)
         insideh = in_image(uvh, height, width)
@@ -109,7 +119,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         energy, e_self = sog_energy_from_planes(
             uv,
             footprint,
-            gate,
+            gate & facing if cfg.sog_facing else gate,
             sog.colors,
             planes,
             weights.sigma_color,
@@ -121,6 +131,9 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         )
         if cfg.sog_normalisation == "self":
             energy = jnp.where(e_self > 0, energy / jnp.maximum(e_self, 1e-12), 0.0)
+        elif cfg.sog_normalisation == "count":
+            count = jnp.sum(planes[2] > 0).astype(energy.dtype)
+            energy = jnp.where(e_self > 0, energy * count / jnp.maximum(e_self, 1e-12), 0.0)
         out["sog"] = energy
     if cfg.use_silhouette:
         contour = object_contour(uv, in_front, cfg.contour_grid) & inside
@@ -138,9 +151,6 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             d.mask_pixels[1] > 0, l_hand, 0.0
         )
     if cfg.use_depth:
-        cam = transform_points(d.rotation_wc, d.translation_wc, pts)
-        normals = jax.lax.stop_gradient(shape.normals @ (d.rotation_wc @ rot).T)
-        facing = jnp.sum(normals * jax.lax.stop_gradient(cam), axis=-1) < 0
         obj_in_mask = inside & (pixel_lookup(d.object_sdt, uv) < 0)
         camh = transform_points(d.rotation_wc, d.translation_wc, jax.lax.stop_gradient(verts))
         nh = _vertex_normals(verts, hand.faces) @ d.rotation_wc.T
@@ -227,18 +237,8 @@ def _window_neighbours(cfg: ObjectiveConfig, d: WindowData, planes, pts, object_
     return jax.vmap(one)(xs)
 
 
-def stage3_objective_with_terms(
-    y: WindowVariables, args: ObjectiveArgs
-) -> tuple[Float[Array, ""], dict[str, Float[Array, ""]]]:
-    """Total objective and its weighted terms (``TERM_NAMES``; 0 for switched-off terms).
-
-    ``terms["sog"]`` is ``-lambda_sog sum_t E_t`` (negative: the energy is maximised). The
-    terms are for logging and carry no derivative (like the auxiliary output of
-    ``jax.value_and_grad(..., has_aux=True)``); the derivative of one term is that of the
-    total with the other weights set to 0. The data terms are evaluated frame by frame with
-    their gradient in the same pass (``_frames.map_frames``), the smoothness term over the
-    whole window.
-    """
+def _window_pass(y: WindowVariables, args: ObjectiveArgs):
+    """Per-frame weighted data loss [T], per-frame weighted terms, and the posed window."""
     cfg, d, w = args.config, args.data, args.weights
     y = freeze_frames(y, d.frozen)
     rot, trans, scale = object_pose(y, d.object_rotation_ref)
@@ -261,7 +261,24 @@ def stage3_objective_with_terms(
     per_frame, weighted = map_frames(
         frame_loss, variables, (d, planes, neighbours), shared, loop=cfg.frame_loop
     )
-    zero = jnp.zeros((), pts.dtype)
+    return per_frame, weighted, (y, rot, trans)
+
+
+def stage3_objective_with_terms(
+    y: WindowVariables, args: ObjectiveArgs
+) -> tuple[Float[Array, ""], dict[str, Float[Array, ""]]]:
+    """Total objective and its weighted terms (``TERM_NAMES``; 0 for switched-off terms).
+
+    ``terms["sog"]`` is ``-lambda_sog sum_t E_t`` (negative: the energy is maximised). The
+    terms are for logging and carry no derivative (like the auxiliary output of
+    ``jax.value_and_grad(..., has_aux=True)``); the derivative of one term is that of the
+    total with the other weights set to 0. The data terms are evaluated frame by frame with
+    their gradient in the same pass (``_frames.map_frames``), the smoothness term over the
+    whole window.
+    """
+    cfg, d, w = args.config, args.data, args.weights
+    per_frame, weighted, (y, rot, trans) = _window_pass(y, args)
+    zero = jnp.zeros((), per_frame.dtype)
     terms = {name: jnp.sum(weighted[name]) if name in weighted else zero for name in TERM_NAMES}
     if cfg.use_smoothness:
         smooth = w.smoothness * smoothness_loss(
@@ -271,6 +288,15 @@ def stage3_objective_with_terms(
         smooth = zero
     terms["smoothness"] = jax.lax.stop_gradient(smooth)
     return jnp.sum(per_frame) + smooth, terms
+
+
+def stage3_frame_losses(y: WindowVariables, args: ObjectiveArgs) -> Float[Array, " T"]:
+    """Each frame's weighted data terms (the objective without smoothness, per frame).
+
+    Frames are independent in the data terms, so this is how candidate poses of single frames
+    are judged by the objective itself (``tracker``'s pose candidates). 0 for invalid frames.
+    """
+    return _window_pass(y, args)[0]
 
 
 def stage3_objective(y: WindowVariables, args: ObjectiveArgs) -> Float[Array, ""]:

@@ -34,6 +34,12 @@ from ._output import (
     write_meshes,
     write_result,
 )
+from ._candidates import (
+    NUM_POSE_CANDIDATES,
+    choose_pose_candidates,
+    principal_flips,
+    temporal_outliers,
+)
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices
 from ._track import (
     MODES,
@@ -46,6 +52,7 @@ from ._track import (
 
 __all__ = [
     "MODES",
+    "NUM_POSE_CANDIDATES",
     "WINDOW_STATUSES",
     "CheckpointError",
     "CheckpointMismatchError",
@@ -61,6 +68,7 @@ __all__ = [
     "WindowDivergedError",
     "WindowTask",
     "check_finite_result",
+    "choose_pose_candidates",
     "fingerprint",
     "input_digests",
     "learning_rates",
@@ -72,6 +80,8 @@ __all__ = [
     "quadtree_options",
     "optimise_window",
     "optimise_window_optimistix",
+    "principal_flips",
+    "temporal_outliers",
     "publish_outputs",
     "solve_tasks",
     "stack_tasks",

@@ -55,6 +55,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         knn_mode=terms.knn_mode,
         num_neighbours=config.sog.num_neighbours,
         sog_normalisation=config.sog.normalisation,
+        sog_facing=config.sog.facing,
         image_units=terms.image_units,
         contour_grid=terms.contour_grid,
         hand_contour_grid=terms.hand_contour_grid,

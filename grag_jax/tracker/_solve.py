@@ -24,6 +24,7 @@ from ..hand import HandModel
 from ..objective import LossWeights, ObjectiveArgs, ObjectiveConfig, WindowData, WindowVariables
 from ..objective._object_shape import ObjectShape
 from ..sog import ObjectSoG
+from ._candidates import choose_pose_candidates
 from ._models import pad_object_shape
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
 
@@ -85,9 +86,14 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
         weights=weights,
         config=objective_config,
     )
+    y0 = task.y0
+    if opt["pose_candidates"]:
+        y0 = choose_pose_candidates(
+            y0, args, opt["candidate_margin"], np.radians(opt["jump_threshold_deg"])
+        )[0]
     if opt["solver"] == "adamw":
         return optimise_window(
-            task.y0,
+            y0,
             args,
             rates,
             task.bounds,
@@ -97,7 +103,7 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
             weight_decay=opt["weight_decay"],
         )
     return optimise_window_optimistix(
-        task.y0, args, rates, task.bounds, solver=opt["solver"], max_steps=opt["max_steps"]
+        y0, args, rates, task.bounds, solver=opt["solver"], max_steps=opt["max_steps"]
     )
 
 
@@ -190,6 +196,9 @@ def solve_tasks(
         ("beta2", opt.beta2),
         ("weight_decay", opt.weight_decay),
         ("max_steps", opt.max_steps_optimistix),
+        ("pose_candidates", config.window.pose_candidates),
+        ("candidate_margin", config.window.candidate_margin),
+        ("jump_threshold_deg", config.window.jump_threshold_deg),
     )
     rates = learning_rates(opt, jax.tree.map(lambda a: a[0], tasks.y0))
     batch = int(tasks.hand_betas.shape[0])

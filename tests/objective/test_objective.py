@@ -336,3 +336,46 @@ def test_frame_loops_agree(window):
     np.testing.assert_allclose(float(out["map"][0]), float(out["vmap"][0]), rtol=1e-12)
     for a, b in zip(jax.tree.leaves(out["map"][1]), jax.tree.leaves(out["vmap"][1]), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)
+
+
+def test_sog_normalisations_and_the_facing_gate(window):
+    """"count" is "self" times the number of valid image Gaussians; the facing gate removes
+    the far side's Gaussians, which only ever add (wrong-texture) energy."""
+    y, args, _ = window
+    only_sog = dict(
+        use_silhouette=False,
+        use_depth=False,
+        use_joints2d=False,
+        use_contact=False,
+        use_smoothness=False,
+    )
+    energies = {}
+    for norm in ("none", "self", "count"):
+        for facing in (False, True):
+            cfg = ObjectiveConfig(sog_normalisation=norm, sog_facing=facing, **only_sog)
+            energies[norm, facing] = -float(_terms(y, args.replace(config=cfg))[1]["sog"])
+    valid = np.asarray(args.data.image_sog.valid)
+    sigma2 = np.asarray(args.data.image_sog.sigmas) ** 2
+    for facing in (False, True):
+        assert energies["self", facing] > 0
+        # Per frame, count = self x M_t; summed over frames the two differ by the M_t mix.
+        per_frame_m = valid.sum(axis=-1)
+        assert per_frame_m.min() * energies["self", facing] <= energies["count", facing] * (1 + 1e-9)
+        assert energies["count", facing] <= per_frame_m.max() * energies["self", facing] * (1 + 1e-9)
+        e_self_sum = (np.pi * np.where(valid, sigma2, 0.0)).sum(axis=-1)
+        assert e_self_sum.min() * energies["self", facing] <= energies["none", facing] * (1 + 1e-9)
+    for norm in ("none", "self", "count"):
+        assert energies[norm, True] < energies[norm, False]
+
+
+def test_frame_losses_sum_to_the_objective_without_smoothness(window):
+    from grag_jax.objective import stage3_frame_losses
+
+    y, args, _ = window
+    yp = _perturbed(y, seed=3)
+    per_frame = jax.jit(stage3_frame_losses)(yp, args)
+    total, terms = _terms(yp, args)
+    assert per_frame.shape == (y.object_translation.shape[0],)
+    np.testing.assert_allclose(
+        float(jnp.sum(per_frame)), float(total - terms["smoothness"]), rtol=1e-10
+    )

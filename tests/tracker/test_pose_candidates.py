@@ -1,0 +1,158 @@
+"""Single-frame flips and jumps of the initial object pose are undone before the solve."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from grag_jax.config import load_config
+from grag_jax.geometry import so3_exp, so3_log
+from grag_jax.synth import SynthConfig, generate_sequence
+from grag_jax.tracker import (
+    SequenceTracker,
+    principal_flips,
+    temporal_outliers,
+    track_sequence,
+)
+
+# Frames of the second window (frames 7-14), far from its edges; at 24 frames the true
+# object turns at most ~8 degrees per frame.
+FLIPPED, JUMPED = 10, 13
+WINDOW, START = 1, 7
+
+
+@pytest.fixture(scope="module")
+def exact_sequence(tmp_path_factory):
+    cfg = SynthConfig(
+        object="printed_box", num_frames=24, width=320, height=240, noise="none", seed=0
+    )
+    return generate_sequence(cfg, tmp_path_factory.mktemp("cand") / "box")
+
+
+def _angle_deg(a, b):
+    return float(np.degrees(np.linalg.norm(np.asarray(so3_log(a @ b.T)))))
+
+
+def _corrupted(seq, out, flip_axis):
+    """A copy of ``seq`` whose init has frame FLIPPED turned 180 degrees about a principal
+    axis (about the asset centre) and frame JUMPED rotated 30 degrees."""
+    shutil.copytree(seq, out)
+    tracker = SequenceTracker(seq, None, load_config(), mode="parallel")
+    flips, centre = (np.asarray(a, np.float64) for a in principal_flips(
+        tracker.models.object_sog.means
+    ))
+    init = dict(np.load(seq / "init.npz"))
+    rot, trans, s = init["object_R"].copy(), init["object_t"].copy(), float(init["object_scale"])
+    new = rot[FLIPPED] @ flips[flip_axis]
+    trans[FLIPPED] += s * (rot[FLIPPED] - new) @ centre
+    rot[FLIPPED] = new
+    jump = np.asarray(so3_exp(np.radians(30.0) * np.array([0.0, 0.6, 0.8])), np.float64)
+    new = jump @ rot[JUMPED]
+    trans[JUMPED] += s * (rot[JUMPED] - new) @ centre
+    rot[JUMPED] = new
+    init["object_R"], init["object_t"] = rot, trans
+    np.savez(out / "init.npz", **init)
+    return out
+
+
+@pytest.fixture(scope="module")
+def corrupted(exact_sequence, tmp_path_factory):
+    return _corrupted(exact_sequence, tmp_path_factory.mktemp("cand") / "box", flip_axis=0)
+
+
+def test_candidates_undo_a_flip_and_a_jump_and_leave_other_frames(exact_sequence, corrupted):
+    import equinox as eqx
+
+    from grag_jax.objective import ObjectiveArgs, object_pose
+    from grag_jax.tracker import choose_pose_candidates, loss_weights, objective_config
+
+    gt = np.load(exact_sequence / "gt" / "gt.npz", allow_pickle=True)["object_R"]
+    config = load_config()
+    tracker = SequenceTracker(corrupted, None, config, mode="parallel")
+    task = tracker.task(WINDOW, from_init=True)
+    args = ObjectiveArgs(
+        data=task.data,
+        object_sog=task.object_sog,
+        object_shape=task.object_shape,
+        hand=tracker.models.hand,
+        hand_betas=task.hand_betas,
+        weights=loss_weights(config),
+        config=objective_config(config),
+    )
+    choose = eqx.filter_jit(choose_pose_candidates)
+    y, choice = choose(task.y0, args, 0.1, np.radians(15.0))
+    rot = np.asarray(object_pose(y, args.data.object_rotation_ref)[0], np.float64)
+    before = np.asarray(args.data.object_rotation_ref, np.float64)
+    gt = gt[START : START + 8]
+    flipped, jumped = FLIPPED - START, JUMPED - START
+    assert _angle_deg(before[flipped], gt[flipped]) > 170.0
+    assert _angle_deg(before[jumped], gt[jumped]) > 29.0
+    for t in (flipped, jumped):
+        assert int(choice[t]) != 0
+        assert _angle_deg(rot[t], gt[t]) < 10.0
+    others = [t for t in range(8) if t not in (flipped, jumped)]
+    assert np.all(np.asarray(choice)[others] == 0)
+    np.testing.assert_allclose(rot[others], before[others], atol=1e-5)
+    # The asset centre stays where the frame's own pose put it.
+    flips, centre = (np.asarray(a, np.float64) for a in principal_flips(task.object_sog.means))
+    s = float(task.y0.object_scale)
+    c_before = s * before[flipped] @ centre + np.asarray(task.y0.object_translation)[flipped]
+    c_after = s * rot[flipped] @ centre + np.asarray(y.object_translation)[flipped]
+    np.testing.assert_allclose(c_after, c_before, atol=1e-5)
+    # Nothing is an outlier at the truth: the exact sequence keeps every frame.
+    exact = SequenceTracker(exact_sequence, None, config, mode="parallel").task(
+        WINDOW, from_init=True
+    )
+    _, choice_exact = choose(exact.y0, args.replace(data=exact.data), 0.1, np.radians(15.0))
+    assert np.all(np.asarray(choice_exact) == 0)
+
+
+def test_tracking_ends_near_the_truth_on_flipped_and_jumped_frames(exact_sequence, corrupted):
+    gt = np.load(exact_sequence / "gt" / "gt.npz", allow_pickle=True)["object_R"]
+    config = load_config(overrides=["window.steps=10"])
+    tracked = np.asarray(track_sequence(corrupted, None, config, mode="parallel").state.object_R)
+    assert _angle_deg(tracked[FLIPPED], gt[FLIPPED]) < 10.0
+    assert _angle_deg(tracked[JUMPED], gt[JUMPED]) < 10.0
+    off = load_config(overrides=["window.steps=10", "window.pose_candidates=false"])
+    stays = np.asarray(track_sequence(corrupted, None, off, mode="parallel").state.object_R)
+    assert _angle_deg(stays[FLIPPED], gt[FLIPPED]) > 90.0
+
+
+def test_temporal_outliers_need_agreeing_neighbours():
+    base = np.asarray(so3_exp(np.radians(np.outer(np.arange(8), [0.0, 3.0, 0.0]))))
+    jumped = base.copy()
+    jumped[4] = np.asarray(so3_exp(np.radians([40.0, 0.0, 0.0]))) @ base[4]
+    valid = np.ones(8, bool)
+    flagged = np.asarray(temporal_outliers(jumped, valid, np.radians(15.0)))
+    # The jumped frame, and its neighbours whose midpoint prediction it moves by 20 deg.
+    np.testing.assert_array_equal(flagged, np.isin(np.arange(8), [3, 4, 5]))
+    assert not np.any(np.asarray(temporal_outliers(jumped, valid, np.radians(25.0)))[[3, 5]])
+    # A jump at the window's first frame, judged by the next one.
+    first = base.copy()
+    first[0] = jumped[4] @ base[4].T @ base[0]
+    assert bool(temporal_outliers(first, valid, np.radians(15.0))[0])
+    # Fast but smooth motion (20 deg per frame) is no outlier inside the window (its edges,
+    # predicted by the nearest frame alone, are judged by the objective).
+    fast = np.asarray(so3_exp(np.radians(np.outer(np.arange(8), [0.0, 20.0, 0.0]))))
+    assert not np.any(np.asarray(temporal_outliers(fast, valid, np.radians(15.0)))[1:-1])
+    # Padding frames are neither outliers nor neighbours.
+    pad = jumped.copy()
+    pad[5:] = jumped[4]
+    mask = np.arange(8) < 5
+    flagged = np.asarray(temporal_outliers(pad, mask, np.radians(15.0)))
+    assert not np.any(flagged[5:])
+    assert bool(flagged[4])
+
+
+def test_principal_flips_are_half_turns_about_the_principal_axes():
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(500, 3)) * np.array([0.05, 0.02, 0.01]) + np.array([0.1, 0.0, 0.3])
+    flips, centre = (np.asarray(a) for a in principal_flips(pts))
+    np.testing.assert_allclose(centre, pts.mean(0), atol=1e-6)
+    for f in flips:
+        np.testing.assert_allclose(f @ f.T, np.eye(3), atol=1e-5)
+        assert np.linalg.det(f) == pytest.approx(1.0, abs=1e-5)
+        assert np.trace(f) == pytest.approx(-1.0, abs=1e-5)  # a rotation by pi
+    # The largest-variance axis is x here: its flip leaves x and turns y, z.
+    np.testing.assert_allclose(np.abs(np.diag(flips[2])), [1.0, 1.0, 1.0], atol=1e-3)
+    assert flips[2][0, 0] == pytest.approx(1.0, abs=1e-3)
