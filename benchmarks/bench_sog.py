@@ -20,12 +20,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from grag_jax.formats import read_gaussian_ply
 from grag_jax.sog import (
     build_image_sog,
     gaussian_cloud_from_mesh,
     knn_image_gaussians,
     object_sog_from_gaussians,
-    read_gaussian_ply,
     render_object_sog,
 )
 

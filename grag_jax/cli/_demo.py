@@ -58,8 +58,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from ..formats import open_sequence, read_gaussian_ply, write_json
     from ..synth import SynthConfig, generate_sequence
-    from ..tracker import track_sequence, write_result
-    from ..tracker._overlay import overlay_montage, plot_errors
+    from ..tracker import overlay_montage, plot_errors, track_sequence, write_result
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

@@ -30,8 +30,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..hand import GLTFFormatError, MANOFormatError, default_hand, load_gltf_hand, load_mano_pkl
-    from ..hand._preview import render_preset_poses
+    from ..hand import (
+        GLTFFormatError,
+        MANOFormatError,
+        default_hand,
+        load_gltf_hand,
+        load_mano_pkl,
+        render_preset_poses,
+    )
 
     try:
         if args.model is None:

@@ -55,7 +55,8 @@ def register(subparsers) -> None:
 
 
 def _load_object_sog(path: Path, num_gaussians: int, gamma: float):
-    from ..sog import object_sog_from_gaussians, object_sog_from_mesh, read_gaussian_ply
+    from ..formats import read_gaussian_ply
+    from ..sog import object_sog_from_gaussians, object_sog_from_mesh
 
     if path.suffix.lower() == ".ply":
         with open(path, "rb") as fh:

@@ -78,7 +78,7 @@ def evaluate_sequence(
     Returns a dict with ``summary`` (scalars, units in the names) and ``per_frame`` (lists).
     """
     from ..formats import open_sequence, read_gaussian_ply
-    from ..synth._grasp import posed_hand
+    from ..hand import posed_hand
 
     reader = open_sequence(sequence)
     gt = reader.ground_truth()

@@ -163,7 +163,7 @@ def result_from_initialisation(sequence) -> TrackResult:
     hand model named in meta.json (the built-in procedural hand).
     """
     from ..formats import open_sequence
-    from ..synth._grasp import posed_hand
+    from ..hand import posed_hand
 
     reader = open_sequence(sequence) if isinstance(sequence, str | Path) else sequence
     init = reader.init()

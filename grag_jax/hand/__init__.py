@@ -4,6 +4,8 @@
 shipped); `load_mano_pkl` reads a user's official MANO file without chumpy and
 `load_gltf_hand` a rigged glTF 2.0 hand. All three give a `HandModel` for `hand_forward`,
 `hand_capsules` / `hand_sdf` (signed distance, negative inside) and `silhouette_weights`.
+`posed_hand` poses a whole sequence at once (one compile); `render_preset_poses` draws
+previews; `HAND_BONES` are the 21-joint skeleton's edges.
 """
 
 from ._forward import full_pose, hand_forward, rest_joints
@@ -20,6 +22,7 @@ from ._model import (
     CANONICAL_WRIST_RIGHT,
     FINGER_JOINTS,
     FINGER_NAMES,
+    HAND_BONES,
     JOINT_NAMES_21,
     MANO_FINGERTIP_IDS,
     MANO_JOINT_NAMES,
@@ -29,7 +32,9 @@ from ._model import (
     mirror_hand,
     mirror_pose,
 )
+from ._posed import posed_hand
 from ._poses import PRESET_POSES, flexion_axes, pose_from_flexion, preset_pose
+from ._preview import render_preset_poses
 from ._procedural import default_hand
 from ._rigging import geometric_contact_zones
 from ._sdf import CAPSULE_BONES, Capsules, hand_capsules, hand_sdf, segment_distance
@@ -42,6 +47,7 @@ __all__ = [
     "FINGER_NAMES",
     "GLTFFormatError",
     "GLTFSkin",
+    "HAND_BONES",
     "JOINT_NAMES_21",
     "MANOFormatError",
     "MANO_FINGERTIP_IDS",
@@ -65,9 +71,11 @@ __all__ = [
     "mirror_hand",
     "mirror_pose",
     "pose_from_flexion",
+    "posed_hand",
     "preset_pose",
     "read_gltf_skin",
     "read_mano_pkl",
+    "render_preset_poses",
     "rest_joints",
     "segment_distance",
     "silhouette_weights",

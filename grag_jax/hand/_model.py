@@ -60,6 +60,12 @@ JOINT_NAMES_21: tuple[str, ...] = ("wrist",) + tuple(
     f"{finger}{k}" for finger in FINGER_NAMES for k in (1, 2, 3, 4)
 )
 
+#: Skeleton edges over the 21 joints of `JOINT_NAMES_21` (wrist, then 4 joints per finger,
+#: thumb..pinky): each finger's chain from the wrist to its tip, for drawing skeletons.
+HAND_BONES: tuple[tuple[int, int], ...] = tuple(
+    (0 if k == 0 else 1 + 4 * f + k - 1, 1 + 4 * f + k) for f in range(5) for k in range(4)
+)
+
 #: MANO's fingertip vertices (thumb, index, middle, ring, pinky) on its 778-vertex topology.
 MANO_FINGERTIP_IDS: tuple[int, ...] = (744, 320, 443, 554, 671)
 

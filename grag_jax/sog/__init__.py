@@ -1,11 +1,5 @@
 """Sum-of-Gaussians representations: image SoG (quadtree), object SoG (FPS), association."""
 
-from ..formats._gaussian_ply import (
-    GaussianCloud,
-    GaussianPlyError,
-    read_gaussian_ply,
-    write_gaussian_ply,
-)
 from ._image import (
     ImageSoG,
     QuadtreeLeaves,
@@ -32,8 +26,6 @@ from ._render import (
 )
 
 __all__ = [
-    "GaussianCloud",
-    "GaussianPlyError",
     "ImageSoG",
     "ObjectSoG",
     "QuadtreeLeaves",
@@ -52,7 +44,5 @@ __all__ = [
     "quadtree_leaves",
     "rasterize_gaussians",
     "rasterize_image_sog",
-    "read_gaussian_ply",
     "render_object_sog",
-    "write_gaussian_ply",
 ]

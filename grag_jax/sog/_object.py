@@ -14,7 +14,7 @@ import equinox as eqx
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from ..formats._gaussian_ply import GaussianCloud
+from ..formats import GaussianCloud
 
 __all__ = [
     "ObjectSoG",

@@ -13,9 +13,9 @@ from ._generate import (
     generate_sequence,
     render_frame,
 )
-from ._grasp import Grasp, hand_frame, posed_hand, principal_axes, synthesize_grasp
+from ._grasp import Grasp, hand_frame, principal_axes, synthesize_grasp
 from ._mesh_sdf import MeshSDF
-from ._montage import HAND_BONES, draw_frame, sequence_montage
+from ._montage import draw_frame, sequence_montage
 from ._noise import NOISE_LEVELS, NoiseLevel, noise_level, smooth_noise
 from ._objects import (
     PROCEDURAL_OBJECTS,
@@ -33,7 +33,6 @@ from ._trajectory import camera_path, look_at, phase_schedule
 
 __all__ = [
     "CONTACT_THRESHOLD",
-    "HAND_BONES",
     "NOISE_LEVELS",
     "PROCEDURAL_OBJECTS",
     "Backdrop",
@@ -58,7 +57,6 @@ __all__ = [
     "make_printed_box",
     "noise_level",
     "phase_schedule",
-    "posed_hand",
     "principal_axes",
     "render_frame",
     "render_scene",

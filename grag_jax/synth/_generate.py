@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ._grasp import posed_hand, principal_axes, synthesize_grasp
+from ._grasp import principal_axes, synthesize_grasp
 from ._mesh_sdf import MeshSDF
 from ._noise import (
     NoiseLevel,
@@ -145,7 +145,7 @@ def _hand_params(model, betas, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray
 
 def build_scene(config: SynthConfig) -> SynthScene:
     """Grasp, motion and cameras of a sequence (no rendering, no noise)."""
-    from ..hand import default_hand
+    from ..hand import default_hand, posed_hand
 
     cfg = config
     if cfg.occlusion not in ("light", "heavy"):
@@ -295,8 +295,7 @@ def generate_sequence(
     config: SynthConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False
 ) -> Path:
     """Build, render, corrupt and write a sequence to ``out_dir``; returns its path."""
-    from ..formats import HandObjectState, SequenceMeta, SequenceWriter
-    from ..formats._gaussian_ply import GaussianCloud
+    from ..formats import GaussianCloud, HandObjectState, SequenceMeta, SequenceWriter
     from ..sog import gaussian_cloud_from_mesh
 
     cfg = config

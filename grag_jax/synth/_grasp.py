@@ -32,55 +32,7 @@ __all__ = [
     "synthesize_grasp",
     "hand_frame",
     "principal_axes",
-    "posed_hand",
 ]
-
-_PAD = 32
-
-
-_JIT_CACHE: dict = {}
-
-
-def posed_hand(
-    model,
-    betas: np.ndarray,
-    pose: np.ndarray,
-    orient: np.ndarray | None = None,
-    transl: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Hand vertices [B, V, 3] and joints [B, 21, 3] for a batch of parameters (numpy, float64).
-
-    Batches are padded to a multiple of 32 and run through one jitted forward pass, so a whole
-    sequence costs one compilation instead of an eager op-by-op evaluation.
-    """
-    import equinox as eqx
-    import jax.numpy as jnp
-
-    from ..hand import hand_forward
-
-    pose = np.atleast_2d(np.asarray(pose, np.float64))
-    b = len(pose)
-    orient = np.zeros((b, 3)) if orient is None else np.atleast_2d(orient)
-    transl = np.zeros((b, 3)) if transl is None else np.atleast_2d(transl)
-    padded = -(-b // _PAD) * _PAD
-    pad = lambda x: np.concatenate([x, np.zeros((padded - b,) + x.shape[1:])])  # noqa: E731
-    fn = _JIT_CACHE.get("forward")
-    if fn is None:
-        fn = eqx.filter_jit(
-            lambda m, be, p, o, t: (lambda out: (out.vertices, out.joints))(
-                hand_forward(m, be, p, o, t)
-            )
-        )
-        _JIT_CACHE["forward"] = fn
-    v, j = fn(
-        model,
-        jnp.asarray(np.asarray(betas, np.float64)),
-        jnp.asarray(pad(pose)),
-        jnp.asarray(pad(orient)),
-        jnp.asarray(pad(transl)),
-    )
-    return np.asarray(v, np.float64)[:b], np.asarray(j, np.float64)[:b]
-
 
 def principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(centre, axes [3, 3] rows sorted by decreasing extent, half extents [3]) of a point set."""
@@ -147,7 +99,7 @@ class Grasp:
 
 def _finger_vertex_sets(weights: np.ndarray) -> list[np.ndarray]:
     """Vertices owned (largest skinning weight) by each finger's three joints."""
-    from ..hand._model import FINGER_JOINTS
+    from ..hand import FINGER_JOINTS
 
     owner = np.argmax(np.asarray(weights), axis=1)
     return [np.nonzero(np.isin(owner, joints))[0] for joints in FINGER_JOINTS]
@@ -197,7 +149,7 @@ def synthesize_grasp(
     """
     import jax.numpy as jnp
 
-    from ..hand._model import FINGER_JOINTS
+    from ..hand import FINGER_JOINTS, posed_hand
 
     rng = np.random.default_rng(seed)
     side = model.side

@@ -7,12 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-__all__ = ["draw_frame", "sequence_montage", "HAND_BONES"]
+__all__ = ["draw_frame", "sequence_montage"]
 
-#: Skeleton edges over the 21 joints (wrist, then 4 joints per finger thumb..pinky).
-HAND_BONES: tuple[tuple[int, int], ...] = tuple(
-    (0 if k == 0 else 1 + 4 * f + k - 1, 1 + 4 * f + k) for f in range(5) for k in range(4)
-)
 _FINGER_COLORS = [(255, 80, 80), (255, 200, 0), (80, 220, 80), (0, 180, 255), (200, 80, 255)]
 
 
@@ -38,6 +34,8 @@ def draw_frame(
         )
         cv2.drawContours(img, contours, -1, col, 1, cv2.LINE_AA)
     if joints2d is not None:
+        from ..hand import HAND_BONES
+
         ok = np.ones(len(joints2d), bool) if conf is None else np.asarray(conf) > 0
         pts = np.round(np.asarray(joints2d)).astype(int)
         scale = max(1, img.shape[1] // 320)

@@ -34,6 +34,7 @@ from ._output import (
     write_meshes,
     write_result,
 )
+from ._overlay import draw_tracking, overlay_montage, plot_errors
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices
 from ._track import (
     MODES,
@@ -61,6 +62,7 @@ __all__ = [
     "WindowDivergedError",
     "WindowTask",
     "check_finite_result",
+    "draw_tracking",
     "fingerprint",
     "input_digests",
     "learning_rates",
@@ -72,6 +74,8 @@ __all__ = [
     "quadtree_options",
     "optimise_window",
     "optimise_window_optimistix",
+    "overlay_montage",
+    "plot_errors",
     "publish_outputs",
     "solve_tasks",
     "stack_tasks",

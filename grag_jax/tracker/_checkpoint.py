@@ -91,7 +91,7 @@ def input_digests(reader, config_toml: str, mode: str) -> dict[str, str]:
     ``contact.json``, the Gaussian asset and the object mesh (when one is named); for the
     frames, masks and depth, which can be gigabytes, names, sizes and modification times.
     """
-    from ..formats import _layout as L
+    from .. import formats as L
 
     root = Path(reader.root)
     meta = reader.meta

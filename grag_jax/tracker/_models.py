@@ -15,8 +15,7 @@ import numpy as np
 from ..config import GragConfig
 from ..formats import SequenceReader, read_gaussian_ply
 from ..hand import HandModel, default_hand, hand_forward
-from ..objective import LossWeights, ObjectiveConfig, build_object_shape
-from ..objective._object_shape import ObjectShape
+from ..objective import LossWeights, ObjectiveConfig, ObjectShape, build_object_shape
 from ..sog import ObjectSoG, object_sog_from_gaussians
 
 __all__ = [

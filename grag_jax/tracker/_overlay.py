@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from ..formats import HandObjectState, SequenceReader, atomic_path, write_png
-from ..synth import HAND_BONES
+from ..hand import HAND_BONES
 
 __all__ = ["draw_tracking", "overlay_montage", "plot_errors"]
 

@@ -49,8 +49,7 @@ from ..formats import (
     window_starts,
 )
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
-from ..objective import WindowVariables, preprocess_window
-from ..objective._variables import window_parameters
+from ..objective import WindowVariables, preprocess_window, window_parameters
 from ._checkpoint import (
     CheckpointError,
     CheckpointMismatchError,

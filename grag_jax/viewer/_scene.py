@@ -143,7 +143,7 @@ def _check_result_file(path: Path) -> None:
 
 
 def _posed_hands(model, betas, pose, orient, transl, scale) -> tuple[np.ndarray, np.ndarray]:
-    from ..synth import posed_hand
+    from ..hand import posed_hand
 
     verts, joints = posed_hand(model, betas, pose, orient)
     world = lambda x: float(scale) * x + np.asarray(transl)[:, None]  # noqa: E731

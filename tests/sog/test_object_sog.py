@@ -8,16 +8,14 @@ import numpy as np
 import pytest
 import trimesh
 
+from grag_jax.formats import GaussianCloud, read_gaussian_ply, write_gaussian_ply
 from grag_jax.sog import (
-    GaussianCloud,
     ObjectSoG,
     farthest_point_sampling,
     gaussian_cloud_from_mesh,
     gaussian_cloud_from_object_sog,
     object_sog_from_gaussians,
     object_sog_from_mesh,
-    read_gaussian_ply,
-    write_gaussian_ply,
 )
 
 

@@ -92,8 +92,7 @@ def test_masks_and_depth_agree_with_the_meshes(clean_seq):
 
 
 def test_hand_parameters_reproduce_vertices_and_contact(clean_seq):
-    from grag_jax.hand import default_hand
-    from grag_jax.synth import posed_hand
+    from grag_jax.hand import default_hand, posed_hand
 
     rd = open_sequence(clean_seq)
     gt = rd.ground_truth()
