@@ -19,3 +19,34 @@ def shared_assets() -> Path:
     if not SHARED_ASSETS.is_dir():
         pytest.skip(f"real assets not found at {SHARED_ASSETS} (optional; see README)")
     return SHARED_ASSETS
+
+
+def _write_mano_pkl(path: Path, model) -> Path:
+    """An official-layout MANO file (plain arrays, no chumpy) holding ``model``'s geometry."""
+    import pickle
+
+    import numpy as np
+
+    from grag_jax.hand import MANO_PARENTS
+
+    kintree = np.array([[4294967295] + list(MANO_PARENTS[1:]), list(range(16))], np.int64)
+    data = {
+        "v_template": np.asarray(model.v_template),
+        "shapedirs": np.asarray(model.shapedirs),
+        "posedirs": np.asarray(model.posedirs),
+        "J_regressor": np.asarray(model.j_regressor),
+        "weights": np.asarray(model.weights),
+        "kintree_table": kintree,
+        "hands_components": np.asarray(model.hands_components),
+        "hands_mean": np.asarray(model.hands_mean),
+        "f": np.asarray(model.faces, np.uint32),
+    }
+    with open(path, "wb") as fh:
+        pickle.dump(data, fh, protocol=2)
+    return path
+
+
+@pytest.fixture(scope="session")
+def write_mano_pkl():
+    """``write_mano_pkl(path, model)``: save a `HandModel` as an official-layout MANO .pkl."""
+    return _write_mano_pkl

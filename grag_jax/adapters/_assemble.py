@@ -50,13 +50,22 @@ __all__ = [
 
 
 def _hand_model(model, side: str):
-    from ..hand import default_hand
+    """(HandModel, the name meta.json records) of ``model``: None (the procedural hand), a
+    path to a MANO .pkl or glTF hand (recorded as that absolute path, which
+    `grag_jax.hand.load_hand_model` resolves), or a loaded `HandModel`."""
+    from ..hand import load_hand_model
 
     if model is None:
-        return default_hand(side)
+        model = "procedural"
+    if isinstance(model, str | Path):
+        name = model if model == "procedural" else str(Path(model).expanduser().resolve())
+        try:
+            return load_hand_model(name, side), name
+        except ValueError as err:
+            raise AdapterError(str(err)) from None
     if model.side != side:
         raise AdapterError(f"the hand model is a {model.side} hand, the sequence tracks the {side}")
-    return model
+    return model, model.name
 
 
 def _rest_wrist(model, betas: np.ndarray) -> np.ndarray:
@@ -256,7 +265,9 @@ def import_sequence(
             moved into the chosen cameras' world frame by frame.
         depth_kind: "pointmap" (back-projected camera-frame XYZ) or "depth" (z only).
         joints2d: "project" or "none" (see module docs).
-        hand_model: a `grag_jax.hand.HandModel` (default: the procedural hand of that side).
+        hand_model: a path to a MANO .pkl or glTF hand (recorded in meta.json, so tracking and
+            evaluation load the same model), or a loaded `grag_jax.hand.HandModel` (recorded
+            by its ``name``); default: the procedural hand of that side.
 
     Every per-frame upstream array must cover either the resampled frames or every source
     frame (see `align_to_frames`).
@@ -264,7 +275,7 @@ def import_sequence(
     out = Path(out)
     if depth_kind not in ("pointmap", "depth"):
         raise AdapterError(f"depth_kind must be 'pointmap' or 'depth', got {depth_kind!r}")
-    model = _hand_model(hand_model, hand_side)
+    model, model_name = _hand_model(hand_model, hand_side)
     src = read_frames(frames, fps=fps, source_fps=source_fps)
     n, h, w = src.rgb.shape[:3]
     info: dict[str, Any] = {
@@ -377,7 +388,7 @@ def import_sequence(
         height=h,
         hand_side=hand_side,
         depth_kind=depth_kind,
-        hand_model=model.name,
+        hand_model=model_name,
         source=info,
     )
     return _write(
@@ -420,8 +431,9 @@ def import_hold(
         fps: the frame rate of HOLD's frames (HOLD does not store it).
         gaussians: a 3DGS PLY in HOLD's object-local frame to use as the asset; default: one
             built from HOLD's canonical object points, coloured from the first frame.
-        hand_model: the MANO model HOLD used (its ``hands_mean`` converts HOLD's articulation
-            to the flat-hand convention); default: the procedural hand (hands_mean = 0).
+        hand_model: the MANO model HOLD used, a path or a `HandModel` (its ``hands_mean``
+            converts HOLD's articulation to the flat-hand convention); default: the procedural
+            hand (hands_mean = 0).
     Other arguments as in `import_sequence`.
     """
     import cv2
@@ -429,7 +441,7 @@ def import_hold(
     from ..geometry import project_points
 
     out = Path(out)
-    model = _hand_model(hand_model, hand_side)
+    model, model_name = _hand_model(hand_model, hand_side)
     hold = read_hold_build(build, hand_side=hand_side)
     n = len(hold.image_paths)
     rgb = []
@@ -494,7 +506,7 @@ def import_hold(
         height=h,
         hand_side=hand_side,
         depth_kind="depth",
-        hand_model=model.name,
+        hand_model=model_name,
         source=info,
     )
     depth = np.zeros((n, h, w))

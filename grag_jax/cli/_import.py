@@ -119,8 +119,8 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--hand-model",
         default=None,
-        help="MANO .pkl the upstream hand parameters refer to "
-        "(default: the built-in procedural hand)",
+        help="MANO .pkl (or rigged glTF hand) the upstream hand parameters refer to, recorded "
+        "in meta.json (default: the built-in procedural hand)",
     )
     parser.add_argument(
         "--contact",
@@ -143,29 +143,17 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
 
 
-def _load_hand(path: str | None, side: str):
-    if path is None:
-        return None
-    from .. import hand
-
-    loader = getattr(hand, "load_mano_pkl", None)
-    if loader is None:
-        raise SystemExit("grag-jax import: this build cannot load MANO files (no load_mano_pkl)")
-    return loader(path, side=side)
-
-
 def run(args: argparse.Namespace) -> int:
     from ..adapters import AdapterError, import_hold, import_sequence
     from ..formats import FormatError, validate_sequence
 
     try:
-        model = _load_hand(args.hand_model, args.hand)
         common = dict(
             hand_side=args.hand,
             contact=args.contact,
             contact_kernel=args.contact_dilation,
             joints2d=args.joints2d,
-            hand_model=model,
+            hand_model=args.hand_model,
             overwrite=args.overwrite,
         )
         if args.source == "hold":

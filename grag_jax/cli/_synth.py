@@ -53,6 +53,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="right",
         help="which hand grasps the object (default right)",
     )
+    parser.add_argument(
+        "--hand-model",
+        default="procedural",
+        metavar="MODEL",
+        help="the hand model: procedural (default), a MANO .pkl or a rigged glTF .glb/.gltf",
+    )
     parser.add_argument("--montage", metavar="PNG", help="also write a montage image here")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing folder")
     parser.add_argument("--quiet", action="store_true", help="no per-frame progress")
@@ -107,6 +113,12 @@ def run(args: argparse.Namespace) -> int:
     ):
         known = ", ".join(list(PROCEDURAL_OBJECTS) + ycb_object_ids())
         raise CliError(f"--object {spec!r}: not a procedural object, YCB id or mesh file ({known})")
+    from ..hand import load_hand_model
+
+    try:
+        load_hand_model(args.hand_model, args.hand)
+    except (ValueError, OSError) as err:
+        raise CliError(f"--hand-model {args.hand_model!r}: {err}") from None
     cfg = SynthConfig(
         object=args.object,
         num_frames=args.frames,
@@ -118,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
         occlusion=args.occlusion,
         noise=args.noise,
         hand_side=args.hand,
+        hand_model=args.hand_model,
     )
     t0 = time.perf_counter()
     out = generate_sequence(cfg, args.out, overwrite=args.overwrite, progress=not args.quiet)

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import _metrics as M
 from ._mesh import load_mesh_geometry
-from ._result import TrackResult, hand_model_for
+from ._result import TrackResult
 
 __all__ = ["evaluate_sequence", "summarise", "format_table", "TABLE_COLUMNS", "write_report"]
 
@@ -78,7 +78,7 @@ def evaluate_sequence(
     Returns a dict with ``summary`` (scalars, units in the names) and ``per_frame`` (lists).
     """
     from ..formats import open_sequence, read_gaussian_ply
-    from ..hand import posed_hand
+    from ..hand import load_hand_model, posed_hand
 
     reader = open_sequence(sequence)
     gt = reader.ground_truth()
@@ -146,10 +146,10 @@ def evaluate_sequence(
     gt_hv = reader.gt_hand_vertices()
     pr_hv = result.hand_vertices
     if pr_hv is None:
-        model = hand_model_for(reader.meta)
-        if model is not None:
-            v, _ = posed_hand(model, result.hand_betas, result.hand_pose, result.hand_global_orient)
-            pr_hv = result.hand_scale * v + result.hand_transl[:, None]
+        # Hand vertices from the parameters, with the model the sequence names.
+        model = load_hand_model(reader.meta.hand_model, reader.meta.hand_side, root=reader.root)
+        v, _ = posed_hand(model, result.hand_betas, result.hand_pose, result.hand_global_orient)
+        pr_hv = result.hand_scale * v + result.hand_transl[:, None]
     if gt_hv is not None and pr_hv is not None and pr_hv.shape == gt_hv.shape:
         gt_hv = np.asarray(gt_hv, np.float64)
         gt_rel = _to_camera(R_wc, t_wc, gt_hv) - _to_camera(R_wc, t_wc, gt.joints3d[:, :1])

@@ -147,32 +147,18 @@ def save_result(path: str | Path, result: TrackResult) -> Path:
     return path
 
 
-def hand_model_for(meta):
-    """The hand model a sequence's parameters refer to, when grag_jax can build it."""
-    from ..hand import default_hand
-
-    if meta.hand_model == "procedural":
-        return default_hand(meta.hand_side)
-    return None
-
-
 def result_from_initialisation(sequence) -> TrackResult:
     """The sequence's Stage 1-2 initialisation as a TrackResult ("before" tracking).
 
     ``sequence`` is a folder or an open ``SequenceReader``; joints and vertices come from the
-    hand model named in meta.json (the built-in procedural hand).
+    hand model named in meta.json (`grag_jax.hand.load_hand_model`).
     """
     from ..formats import open_sequence
-    from ..hand import posed_hand
+    from ..hand import load_hand_model, posed_hand
 
     reader = open_sequence(sequence) if isinstance(sequence, str | Path) else sequence
     init = reader.init()
-    model = hand_model_for(reader.meta)
-    if model is None:
-        raise ValueError(
-            f"{reader.root}: hand_model {reader.meta.hand_model!r} cannot be evaluated without "
-            "the model; give a result.npz with joints3d instead"
-        )
+    model = load_hand_model(reader.meta.hand_model, reader.meta.hand_side, root=reader.root)
     verts, joints = posed_hand(model, init.hand_betas, init.hand_pose, init.hand_global_orient)
     s = float(init.hand_scale)
     # hand_forward's convention: world = s * MANO(...) + transl.

@@ -5,7 +5,8 @@ shipped); `load_mano_pkl` reads a user's official MANO file without chumpy and
 `load_gltf_hand` a rigged glTF 2.0 hand. All three give a `HandModel` for `hand_forward`,
 `hand_capsules` / `hand_sdf` (signed distance, negative inside) and `silhouette_weights`.
 `posed_hand` poses a whole sequence at once (one compile); `render_preset_poses` draws
-previews; `HAND_BONES` are the 21-joint skeleton's edges.
+previews; `HAND_BONES` are the 21-joint skeleton's edges. `load_hand_model` resolves a
+sequence's ``meta.json: hand_model`` (procedural, MANO .pkl or glTF) for every consumer.
 """
 
 from ._forward import full_pose, hand_forward, rest_joints
@@ -36,6 +37,7 @@ from ._posed import posed_hand
 from ._poses import PRESET_POSES, flexion_axes, pose_from_flexion, preset_pose
 from ._preview import render_preset_poses
 from ._procedural import default_hand
+from ._resolve import load_hand_model
 from ._rigging import geometric_contact_zones
 from ._sdf import CAPSULE_BONES, Capsules, hand_capsules, hand_sdf, segment_distance
 from ._silhouette import silhouette_weights
@@ -67,6 +69,7 @@ __all__ = [
     "hand_forward",
     "hand_sdf",
     "load_gltf_hand",
+    "load_hand_model",
     "load_mano_pkl",
     "mirror_hand",
     "mirror_pose",

@@ -41,7 +41,7 @@ from scipy.spatial.transform import Rotation
 from ..config import GragConfig
 from ..formats import GaussianCloud, HandObjectState, read_gaussian_ply
 from ..geometry import so3_exp, so3_log
-from ..hand import HandModel, hand_forward
+from ..hand import HandModel, hand_forward, load_hand_model
 from ..objective import (
     WindowData,
     WindowVariables,
@@ -53,7 +53,6 @@ from ..objective import (
 from ..tracker import (
     ScaleBounds,
     WindowTask,
-    load_hand_model,
     loss_weights,
     object_models,
     objective_config,

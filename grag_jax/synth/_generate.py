@@ -68,6 +68,8 @@ class SynthConfig:
             object, its back to the camera).
         noise: a named noise level or a NoiseLevel (see docs/SYNTH.md).
         hand_side: ``right`` or ``left``.
+        hand_model: the hand that grasps, as ``meta.json: hand_model`` names it: ``procedural``
+            or a MANO .pkl / glTF .glb path (`grag_jax.hand.load_hand_model`).
         focal_scale: fx = fy = focal_scale * width.
         camera_distance: metres from the camera to the object at rest.
         rotation_deg: object rotation during manipulation (degrees).
@@ -85,6 +87,7 @@ class SynthConfig:
     occlusion: str = "light"
     noise: str | NoiseLevel = "medium"
     hand_side: str = "right"
+    hand_model: str = "procedural"
     focal_scale: float = 1.1
     camera_distance: float = 0.55
     rotation_deg: float = 70.0
@@ -145,7 +148,7 @@ def _hand_params(model, betas, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray
 
 def build_scene(config: SynthConfig) -> SynthScene:
     """Grasp, motion and cameras of a sequence (no rendering, no noise)."""
-    from ..hand import default_hand, posed_hand
+    from ..hand import load_hand_model, posed_hand
 
     cfg = config
     if cfg.occlusion not in ("light", "heavy"):
@@ -154,7 +157,7 @@ def build_scene(config: SynthConfig) -> SynthScene:
         raise ValueError(f"num_frames must be >= 2, got {cfg.num_frames}")
     rng = np.random.default_rng(cfg.seed)
     obj = load_object(cfg.object, seed=cfg.seed)
-    model = default_hand(cfg.hand_side)
+    model = load_hand_model(cfg.hand_model, cfg.hand_side)
     betas = np.clip(rng.normal(size=10) * 0.5, -1.5, 1.5)
     grasp = synthesize_grasp(model, betas, obj.vertices, obj.faces, seed=cfg.seed)
     n = cfg.num_frames
@@ -378,7 +381,7 @@ def generate_sequence(
         width=cfg.width,
         height=cfg.height,
         hand_side=cfg.hand_side,
-        hand_model="procedural",
+        hand_model=cfg.hand_model,
         gt_object_mesh="gt/object_mesh.obj",
         source={
             "generator": "grag_jax.synth",

@@ -10,7 +10,6 @@ from ._checkpoint import (
 from ._lock import OutputLock, OutputLockedError
 from ._models import (
     SequenceModels,
-    load_hand_model,
     load_sequence_models,
     loss_weights,
     object_models,
@@ -66,7 +65,6 @@ __all__ = [
     "fingerprint",
     "input_digests",
     "learning_rates",
-    "load_hand_model",
     "load_sequence_models",
     "loss_weights",
     "object_models",

@@ -14,13 +14,12 @@ import numpy as np
 
 from ..config import GragConfig
 from ..formats import SequenceReader, read_gaussian_ply
-from ..hand import HandModel, default_hand, hand_forward
+from ..hand import HandModel, hand_forward, load_hand_model
 from ..objective import LossWeights, ObjectiveConfig, ObjectShape, build_object_shape
 from ..sog import ObjectSoG, object_sog_from_gaussians
 
 __all__ = [
     "SequenceModels",
-    "load_hand_model",
     "load_sequence_models",
     "loss_weights",
     "object_models",
@@ -92,26 +91,6 @@ def loss_weights(config: GragConfig) -> LossWeights:
     )
 
 
-def load_hand_model(name: str, side: str) -> HandModel:
-    """The hand model a sequence's parameters refer to (``meta.hand_model``).
-
-    ``"procedural"`` is grag_jax's built-in hand; a path ending in ``.pkl`` is a MANO file,
-    one ending in ``.glb``/``.gltf`` a rigged glTF hand.
-    """
-    if name == "procedural" or name.startswith("procedural-"):
-        return default_hand(side)
-    from .. import hand as hand_module
-
-    if name.endswith(".pkl"):
-        return hand_module.load_mano_pkl(name, side=side)
-    if name.endswith((".glb", ".gltf")):
-        return hand_module.load_gltf_hand(name)
-    raise ValueError(
-        f"meta.json: field 'hand_model' is {name!r}; expected 'procedural' or a path to a "
-        "MANO .pkl or a glTF .glb/.gltf hand"
-    )
-
-
 #: Voxels along the longest side of the object's SDF grid (see `build_object_shape`).
 SDF_GRID_SIZE = 40
 #: Every object's SDF grid is padded to this many voxels per axis, so that objects of any
@@ -159,7 +138,7 @@ def load_sequence_models(
     """Object SoG (FPS of the asset), object shape (SDF grid), hand model and betas."""
     sog, shape = object_models(read_gaussian_ply(reader.gaussians_path), config)
     if hand is None:
-        hand = load_hand_model(reader.meta.hand_model, reader.meta.hand_side)
+        hand = load_hand_model(reader.meta.hand_model, reader.meta.hand_side, root=reader.root)
     dtype = jnp.result_type(float)
     betas = jnp.asarray(reader.init().hand_betas, dtype)
     return SequenceModels(object_sog=sog, object_shape=shape, hand=hand, hand_betas=betas)

@@ -212,7 +212,7 @@ def load_scene(
     """
     from ..evaluation import load_result
     from ..formats import FormatError, open_sequence, read_gaussian_ply
-    from ..tracker import load_hand_model
+    from ..hand import load_hand_model
 
     paths = [Path(r) for r in results]
     for p in paths:
@@ -239,7 +239,7 @@ def load_scene(
         raise ViewerInputError(f"{reader.gaussians_path}: missing (the object's Gaussian asset)")
     cloud = read_gaussian_ply(reader.gaussians_path)
     try:
-        model = load_hand_model(reader.meta.hand_model, reader.meta.hand_side)
+        model = load_hand_model(reader.meta.hand_model, reader.meta.hand_side, root=reader.root)
     except (ValueError, OSError) as err:
         raise ViewerInputError(f"{seq_path / 'meta.json'}: {err}") from None
 

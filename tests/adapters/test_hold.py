@@ -144,6 +144,22 @@ def test_hold_import(tmp_path):
     np.testing.assert_allclose(np.asarray(cloud.means), local, atol=1e-6)
 
 
+def test_hold_import_records_the_mano_file_it_was_given(tmp_path, write_mano_pkl):
+    """A model given by path is written to meta.json as that path, so tracking and evaluation
+    load the model the parameters refer to."""
+    from grag_jax.hand import load_hand_model
+
+    build, *_ = _write_hold(tmp_path)
+    model = _mano_like_model()
+    path = write_mano_pkl(tmp_path / "MANO_RIGHT.pkl", model)
+    reader = open_sequence(import_hold(tmp_path / "seq", build, hand_model=str(path)))
+    assert reader.meta.hand_model == str(path.resolve())
+    back = load_hand_model(reader.meta.hand_model, reader.meta.hand_side, root=reader.root)
+    np.testing.assert_allclose(back.hands_mean, model.hands_mean)
+    with pytest.raises(AdapterError, match="hand_model"):
+        import_hold(tmp_path / "seq2", build, hand_model="mano-right")
+
+
 def test_hold_missing_field(tmp_path):
     build, *_ = _write_hold(tmp_path)
     data = np.load(build / "data.npy", allow_pickle=True).item()
