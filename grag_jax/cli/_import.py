@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -147,6 +148,10 @@ def run(args: argparse.Namespace) -> int:
     from ..adapters import AdapterError, import_hold, import_sequence
     from ..formats import FormatError, validate_sequence
 
+    if Path(args.out).exists() and not args.overwrite:
+        # The library says "overwrite=True"; on the command line it is a flag.
+        print(f"grag-jax import: --out {args.out}: already exists; pass --overwrite to replace it")
+        return 2
     try:
         common = dict(
             hand_side=args.hand,

@@ -294,9 +294,11 @@ def write_meshes(
 ) -> int:
     """Posed hand meshes (and the posed object point set / mesh) per frame under ``out/meshes``.
 
-    ``object_points`` are object-local vertices (a mesh's, or the Gaussian centres); with
-    ``fmt`` "ply" or "obj". Returns the number of frames written. Writes plain files: use
-    `publish_outputs` to publish them with the result as one unit.
+    ``object_points`` are object-local vertices (a mesh's, or the Gaussian centres), written
+    posed as a point set (vertices, no faces); ``fmt`` "ply" or "obj" is the format of both
+    the hand meshes ``hand_XXXXXX.<fmt>`` and the object points ``object_XXXXXX.<fmt>``.
+    Returns the number of frames written. Writes plain files: use `publish_outputs` to
+    publish them with the result as one unit.
     """
     import trimesh
 
@@ -324,6 +326,17 @@ def write_meshes(
         mesh.export(folder / f"hand_{i:06d}.{fmt}", file_type=fmt)
         if object_points is not None:
             posed = state.object_scale * object_points @ state.object_R[i].T + state.object_t[i]
-            cloud = trimesh.PointCloud(posed)
-            cloud.export(folder / f"object_{i:06d}.ply", file_type="ply")
+            _write_points(folder / f"object_{i:06d}.{fmt}", posed)
     return len(frames)
+
+
+def _write_points(path: Path, points: np.ndarray) -> None:
+    """A point set as a vertex-only PLY or Wavefront OBJ (``v x y z`` lines), by suffix."""
+    if path.suffix == ".obj":
+        with open(path, "w") as fh:
+            fh.write(f"# {len(points)} object points, metres, world frame\n")
+            np.savetxt(fh, np.asarray(points, np.float64), fmt="v %.9g %.9g %.9g")
+        return
+    import trimesh
+
+    trimesh.PointCloud(points).export(path, file_type="ply")

@@ -89,7 +89,8 @@ class SequenceResult:
 
     state: HandObjectState
     loss_history: np.ndarray
-    """(windows, steps) objective value before each step of each window."""
+    """(windows, S): per window, the objective before each AdamW step (S = window.steps), or
+    before and after an optimistix solve (S = 2); docs/OUTPUT.md."""
     window_starts: np.ndarray
     timings: dict
     window_status: list[str] | None = None

@@ -294,4 +294,6 @@ def test_cli_import_then_validate(shared_scene, tmp_path, capsys):
     np.testing.assert_array_equal(open_sequence(out).contact, [1, 1, 0, 0])
     # Importing again without --overwrite fails with a message, not a traceback.
     assert main(argv) == 2
-    assert "already exists" in capsys.readouterr().out
+    message = capsys.readouterr().out
+    assert "already exists" in message and "pass --overwrite" in message
+    assert "overwrite=True" not in message

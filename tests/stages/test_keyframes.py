@@ -109,3 +109,19 @@ def test_colour_histogram_fallback_separates_views():
     np.testing.assert_allclose(desc[valid].sum(1), 1.0)
     picks = select_keyframes(desc, k=3, valid=valid)
     assert sorted(np.asarray(views)[picks].tolist()) == [0, 1, 2]
+
+
+def test_the_documented_diversity_weight_is_the_default():
+    """One value of lambda_div: the code's default, and every number the docs give for it."""
+    import inspect
+    import re
+    from pathlib import Path
+
+    default = inspect.signature(select_keyframes).parameters["lambda_div"].default
+    root = Path(__file__).resolve().parents[2]
+    texts = {p.name: p.read_text() for p in [root / "README.md", *(root / "docs").glob("*.md")]}
+    texts["stages._keyframes"] = inspect.getmodule(select_keyframes).__doc__
+    pattern = r"lambda_div`{0,2}\s*(?:=|defaults to)\s*([0-9.]+)"
+    stated = {(name, float(v)) for name, text in texts.items() for v in re.findall(pattern, text)}
+    assert {name for name, _ in stated} >= {"IMPORT.md", "stages._keyframes"}
+    assert all(v == default for _, v in stated), (default, stated)
