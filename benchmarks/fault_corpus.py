@@ -117,6 +117,14 @@ def blank(folder: Path) -> None:
         cv2.imwrite(str(png), np.zeros_like(image))
 
 
+def grey_mask(path: Path, value: int = 7) -> None:
+    """Overwrite a mask PNG with one grey level (neither 0 nor 255: not a binary mask)."""
+    import cv2
+
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(path), np.full(image.shape[:2], value, np.uint8))
+
+
 def touch(path: Path) -> None:
     st = path.stat()
     os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
@@ -288,11 +296,7 @@ def cases() -> list[Case]:
         Case(
             "validate: non-binary mask",
             V,
-            S(
-                lambda s: __import__("cv2").imwrite(
-                    str(s / "masks/object/000002.png"), np.full((48, 64), 7, np.uint8)
-                )
-            ),
+            S(lambda s: grey_mask(s / "masks/object/000002.png")),
             1,
             ("not binary",),
         )

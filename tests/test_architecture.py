@@ -110,3 +110,21 @@ def test_no_package_imports_another_packages_private_modules():
 def test_the_allow_list_holds_only_violations_that_still_exist():
     stale = ALLOWED - set(all_reach_ins())
     assert not stale, f"fixed, remove from ALLOWED: {sorted(stale)}"
+
+
+def dynamic_imports(source: str) -> list[int]:
+    """Lines that call ``__import__`` (an import statement says the same, and tools see it)."""
+    return [
+        node.lineno
+        for node in ast.walk(ast.parse(source))
+        if isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Name)
+        and node.func.id == "__import__"
+    ]
+
+
+def test_imports_are_statements_not_dunder_import_calls():
+    assert dynamic_imports('x = __import__("numpy").zeros(3)\nimport numpy\n') == [1]
+    scripts = [*PACKAGE_ROOT.rglob("*.py"), *(PACKAGE_ROOT.parent / "benchmarks").glob("*.py")]
+    found = [f"{p.name}:{line}" for p in scripts for line in dynamic_imports(p.read_text())]
+    assert not found, f"__import__ calls: {found}"
