@@ -76,3 +76,21 @@ def test_readme_names_the_association_the_tracker_uses():
     others = [m for m in KNN_MODES if m != default]
     assert all(f'`terms.knn_mode = "{m}"`' in readme for m in others)
 
+
+def test_architecture_names_every_package_and_only_files_that_exist():
+    """docs/ARCHITECTURE.md has a row per package, and every file it points to is there."""
+    text = (ROOT / "docs" / "ARCHITECTURE.md").read_text()
+    packages = {p.name for p in (ROOT / "grag_jax").iterdir() if (p / "__init__.py").is_file()}
+    rows = set(re.findall(r"^\| `(\w+)` \|", text, flags=re.M))
+    assert rows == packages, f"table rows {sorted(rows)} vs packages {sorted(packages)}"
+    paths = set(re.findall(r"`((?:grag_jax|tests|benchmarks|configs|docs)/[\w/.]+\.\w+)`", text))
+    bare = re.findall(r"`(\w+)/(_?\w+\.py)`", text)  # `tracker/_models.py`: in the package
+    paths |= {f"grag_jax/{pkg}/{name}" for pkg, name in bare if pkg in packages}
+    assert len(paths) > 10
+    # The example term's files are to be created; every other file must exist.
+    to_create = ("foo", "_source")
+    missing = sorted(
+        p for p in paths if not any(w in p for w in to_create) and not (ROOT / p).is_file()
+    )
+    assert not missing, f"docs/ARCHITECTURE.md names files that do not exist: {missing}"
+    assert "ARCHITECTURE.md" in (ROOT / "README.md").read_text()
