@@ -90,6 +90,8 @@ def run_one(name: str, timeout: float, workdir: Path) -> dict:
     cmd = [sys.executable, str(HERE / script), *extra]
     if name == "track":
         cmd += ["--dir", str(workdir / "track")]
+    if name == "contact":
+        cmd += ["--workdir", str(workdir / "contact")]
     entry: dict = {"what": what, "command": ["python", f"benchmarks/{script}", *cmd[2:]]}
     t0 = time.perf_counter()
     try:
