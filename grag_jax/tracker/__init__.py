@@ -10,7 +10,6 @@ from ._checkpoint import (
 from ._lock import OutputLock, OutputLockedError
 from ._models import (
     SequenceModels,
-    load_hand_model,
     load_sequence_models,
     loss_weights,
     object_models,
@@ -40,6 +39,7 @@ from ._candidates import (
     principal_flips,
     temporal_outliers,
 )
+from ._overlay import draw_tracking, overlay_montage, plot_errors
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices
 from ._track import (
     MODES,
@@ -69,10 +69,10 @@ __all__ = [
     "WindowTask",
     "check_finite_result",
     "choose_pose_candidates",
+    "draw_tracking",
     "fingerprint",
     "input_digests",
     "learning_rates",
-    "load_hand_model",
     "load_sequence_models",
     "loss_weights",
     "object_models",
@@ -82,6 +82,8 @@ __all__ = [
     "optimise_window_optimistix",
     "principal_flips",
     "temporal_outliers",
+    "overlay_montage",
+    "plot_errors",
     "publish_outputs",
     "solve_tasks",
     "stack_tasks",

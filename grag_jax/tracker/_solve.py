@@ -21,8 +21,14 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..config import GragConfig
 from ..hand import HandModel
-from ..objective import LossWeights, ObjectiveArgs, ObjectiveConfig, WindowData, WindowVariables
-from ..objective._object_shape import ObjectShape
+from ..objective import (
+    LossWeights,
+    ObjectiveArgs,
+    ObjectiveConfig,
+    ObjectShape,
+    WindowData,
+    WindowVariables,
+)
 from ..sog import ObjectSoG
 from ._candidates import choose_pose_candidates
 from ._models import pad_object_shape

@@ -49,8 +49,7 @@ from ..formats import (
     window_starts,
 )
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
-from ..objective import WindowVariables, preprocess_window
-from ..objective._variables import window_parameters
+from ..objective import WindowVariables, preprocess_window, window_parameters
 from ._checkpoint import (
     CheckpointError,
     CheckpointMismatchError,
@@ -90,7 +89,8 @@ class SequenceResult:
 
     state: HandObjectState
     loss_history: np.ndarray
-    """(windows, steps) objective value before each step of each window."""
+    """(windows, S): per window, the objective before each AdamW step (S = window.steps), or
+    before and after an optimistix solve (S = 2); docs/OUTPUT.md."""
     window_starts: np.ndarray
     timings: dict
     window_status: list[str] | None = None
