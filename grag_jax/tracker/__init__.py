@@ -1,5 +1,11 @@
 """The tracker: windowed Stage 3 optimisation over whole sequences, batches and devices."""
 
+from ._candidates import (
+    NUM_POSE_CANDIDATES,
+    choose_pose_candidates,
+    principal_flips,
+    temporal_outliers,
+)
 from ._checkpoint import (
     CheckpointError,
     CheckpointMismatchError,
@@ -32,12 +38,6 @@ from ._output import (
     verify_outputs,
     write_meshes,
     write_result,
-)
-from ._candidates import (
-    NUM_POSE_CANDIDATES,
-    choose_pose_candidates,
-    principal_flips,
-    temporal_outliers,
 )
 from ._overlay import draw_tracking, overlay_montage, plot_errors
 from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices

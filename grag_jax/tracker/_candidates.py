@@ -6,23 +6,24 @@ turned 180 degrees about one of its symmetry-like axes (a box seen from a side w
 outline) or jumped 20-40 degrees away from its neighbours. Gradient descent from such a start
 stays in the wrong basin: the rotation moves at most ``steps x lr`` per window, and the image
 terms of a flipped box are locally flat. So, before the solve, a frame whose rotation is far
-from what its neighbours predict (:func:`temporal_outliers`: at video rates an object turns
-smoothly, a few degrees per frame) is offered a few alternatives:
+from both neighbours while they agree (:func:`temporal_outliers`: at video rates an object
+turns smoothly, a few degrees per frame) is offered a few alternatives:
 
 * its own pose (candidate 0, kept on ties),
 * the 180-degree turns about the asset's three principal axes through its centre,
-* the neighbours' prediction (:func:`neighbour_prediction`; a frame that jumped),
+* the rotation of the previous and of the next frame (a frame that jumped),
 
 each with the translation that keeps the asset centre where the frame's own pose puts it (a
 flip or a jump is an orientation error; the centre is what the masks and depth pin down). The
 per-frame data loss of the objective (``stage3_frame_losses``: SoG, silhouette, depth, joints,
 contact; the frames are independent in these) judges every candidate in one batched
 evaluation, and a frame moves to the best alternative only when that lowers its loss by more
-than ``margin`` (objective units). Frames that agree with their neighbours and frozen
-frames (shared with the previous window) keep their pose: there the image terms cannot be
-trusted to tell a symmetric object's flips apart (measured: letting every frame choose flipped
-good frames of a bottle and of an occluded box). Static shapes: ``1 + 3 + 1`` candidates for
-every frame, in the same compiled program as the solve.
+than ``margin`` (objective units), and only to a candidate within ``2 threshold`` of a
+neighbour. Frames that agree with their neighbours and frozen frames (shared with the
+previous window) keep their pose: the image terms alone cannot be trusted to tell a symmetric
+object's flips apart (measured: letting every frame choose flipped good frames of a bottle
+and of an occluded box, and letting a frame next to an outlier choose flipped it too). Static
+shapes: ``1 + 3 + 2`` candidates for every frame, in the same compiled program as the solve.
 """
 
 from __future__ import annotations
@@ -38,13 +39,12 @@ from ..objective import ObjectiveArgs, WindowVariables, stage3_frame_losses
 __all__ = [
     "NUM_POSE_CANDIDATES",
     "choose_pose_candidates",
-    "neighbour_prediction",
     "principal_flips",
     "temporal_outliers",
 ]
 
-#: Own pose, three principal-axis flips, the neighbours' prediction.
-NUM_POSE_CANDIDATES = 5
+#: Own pose, three principal-axis flips, the previous and the next frame's rotation.
+NUM_POSE_CANDIDATES = 6
 
 
 def principal_flips(points_local: Float[Array, "N 3"]) -> tuple[Float[Array, "3 3 3"], Array]:
@@ -66,54 +66,65 @@ def _angle(a: Array, b: Array) -> Array:
     return jnp.linalg.norm(so3_log(jnp.einsum("tij,tkj->tik", a, b)), axis=-1)
 
 
-def _geodesic(a: Array, b: Array, fraction) -> Array:
-    """``exp(fraction log(b a^T)) a``: the rotation a fraction of the way from a to b."""
-    step = so3_log(jnp.einsum("tij,tkj->tik", b, a))
-    return jnp.einsum("tij,tjk->tik", so3_exp(fraction * step), a)
-
-
-def neighbour_prediction(rotations: Float[Array, "T 3 3"], valid) -> tuple[Array, Array]:
-    """Each frame's rotation as its neighbours predict it, and whether they can.
-
-    Inside the window the geodesic midpoint of frames t-1 and t+1 (constant angular
-    velocity); at the first (last) valid frame the next (previous) frame's rotation (an
-    extrapolation from two frames would double the error of the nearer one). Returns
-    ``(predicted [T,3,3], available [T])``; padding frames predict nothing and are no
-    neighbours.
-    """
-    rot = jax.lax.stop_gradient(jnp.asarray(rotations))
-    valid = jnp.asarray(valid, bool)
+def _shifted(rot: Array, valid: Array, k: int) -> tuple[Array, Array]:
+    """Frame t + k of every frame t, and whether it exists and is valid."""
     n = rot.shape[0]
-
-    def shifted(k):
-        pos = jnp.arange(n) + k
-        idx = jnp.clip(pos, 0, n - 1)
-        return rot[idx], (pos >= 0) & (pos < n) & valid[idx]
-
-    (prev, has_prev), (nxt, has_next) = shifted(-1), shifted(1)
-    interior = has_prev & has_next
-    pick = lambda m, x, y: jnp.where(m[:, None, None], x, y)
-    predicted = pick(interior, _geodesic(prev, nxt, 0.5), pick(has_next, nxt, prev))
-    return predicted, valid & (has_prev | has_next)
+    pos = jnp.arange(n) + k
+    idx = jnp.clip(pos, 0, n - 1)
+    return rot[idx], (pos >= 0) & (pos < n) & valid[idx]
 
 
 def temporal_outliers(rotations: Float[Array, "T 3 3"], valid, threshold) -> Array:
-    """Frames more than ``threshold`` (radians) from what their neighbours predict.
+    """Frames whose rotation is far from both neighbours while the neighbours agree.
 
-    The prediction (:func:`neighbour_prediction`) assumes constant angular velocity over
-    three frames, so fast but smooth motion is no outlier, while a lone flipped or jumped
-    Stage 2 frame is. A jump of J also moves its neighbours' predictions by about J / 2 (J
-    at a window edge), so they may be flagged too; the objective then keeps their own pose.
+    Inside the window, frame t is an outlier when t-1 and t+1 are within ``2 threshold`` of
+    each other (two frames of smooth motion) and t is farther than ``threshold`` plus half
+    their difference from each (so fast but smooth motion is no outlier); at the first (last)
+    valid frame the same with the next (previous) two frames. A lone flipped or jumped Stage 2
+    frame is an outlier; a frame next to one is not, since its neighbours disagree.
     """
-    predicted, available = neighbour_prediction(rotations, valid)
     rot = jax.lax.stop_gradient(jnp.asarray(rotations))
-    return available & (_angle(rot, predicted) > threshold)
+    valid = jnp.asarray(valid, bool)
+    (prev, has_prev), (nxt, has_next) = _shifted(rot, valid, -1), _shifted(rot, valid, 1)
+    (prev2, has_prev2), (next2, has_next2) = _shifted(rot, valid, -2), _shifted(rot, valid, 2)
+    to_prev, to_next = _angle(rot, prev), _angle(rot, nxt)
+    span = _angle(prev, nxt)
+    interior = (
+        has_prev
+        & has_next
+        & (span < 2.0 * threshold)
+        & (jnp.minimum(to_prev, to_next) > threshold + 0.5 * span)
+    )
+    step_next, step_prev = _angle(nxt, next2), _angle(prev, prev2)
+    first = (
+        ~has_prev
+        & has_next
+        & has_next2
+        & (step_next < threshold)
+        & (to_next > threshold + step_next)
+    )
+    last = (
+        has_prev
+        & ~has_next
+        & has_prev2
+        & (step_prev < threshold)
+        & (to_prev > threshold + step_prev)
+    )
+    return valid & (interior | first | last)
 
 
-def _candidate_rotations(own: Float[Array, "T 3 3"], flips, predicted) -> Array:
-    """[C, T, 3, 3]: own, own x each flip (local frame), the neighbours' prediction."""
+def _candidate_rotations(own: Float[Array, "T 3 3"], flips, valid) -> tuple[Array, Array]:
+    """[C, T, 3, 3] candidates (own, own x each flip, previous and next frame's rotation)
+    and [C, T] each candidate's angle to the nearer valid neighbour."""
+    valid = jnp.asarray(valid, bool)
     flipped = jnp.einsum("tij,kjl->ktil", own, flips)
-    return jnp.concatenate([own[None], flipped, predicted[None]], axis=0)
+    (prev, has_prev), (nxt, has_next) = _shifted(own, valid, -1), _shifted(own, valid, 1)
+    rots = jnp.concatenate([own[None], flipped, prev[None], nxt[None]], axis=0)
+    to_neighbour = jnp.minimum(
+        jnp.where(has_prev, jax.vmap(lambda r: _angle(r, prev))(rots), jnp.inf),
+        jnp.where(has_next, jax.vmap(lambda r: _angle(r, nxt))(rots), jnp.inf),
+    )
+    return rots, to_neighbour
 
 
 def choose_pose_candidates(
@@ -134,8 +145,7 @@ def choose_pose_candidates(
     base = jax.lax.stop_gradient(jnp.asarray(data.object_rotation_ref))
     own = jnp.einsum("tij,tjk->tik", so3_exp(y0.object_rotation), base)
     flips, centre = principal_flips(args.object_sog.means)
-    predicted = neighbour_prediction(own, data.valid)[0]
-    rots = _candidate_rotations(own, flips, predicted)
+    rots, to_neighbour = _candidate_rotations(own, flips, data.valid)
     deltas = so3_log(jnp.einsum("ctij,tkj->ctik", rots, base))
     # Keep the asset centre in place: s R c + t = s R' c + t'.
     shift = y0.object_scale * jnp.einsum("ctij,j->cti", own[None] - rots, centre)
@@ -147,7 +157,10 @@ def choose_pose_candidates(
         )
 
     losses = jax.lax.map(lambda c: stage3_frame_losses(with_pose(*c), args), (deltas, trans))
-    losses = jnp.where(jnp.isnan(losses), jnp.inf, losses)
+    # Only candidates that agree with a neighbour may replace an outlier's own pose: the
+    # image terms alone cannot be trusted to tell a symmetric object's flips apart.
+    eligible = (to_neighbour < 2.0 * threshold).at[0].set(True)
+    losses = jnp.where(jnp.isnan(losses) | ~eligible, jnp.inf, losses)
     own_loss = losses[0]
     best = jnp.argmin(losses, axis=0)
     gain = own_loss - jnp.min(losses, axis=0)

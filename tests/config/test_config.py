@@ -58,6 +58,7 @@ def test_objective_config_defaults_equal_the_default_file():
         "terms.anisotropic": ("anisotropic", "true"),
         "terms.image_units": ("image_units", "pixels"),
         "sog.normalisation": ("sog_normalisation", "none"),
+        "sog.facing": ("sog_facing", "false"),
         "sog.num_neighbours": ("num_neighbours", "32"),
         "terms.sog": ("use_sog", "false"),
     }

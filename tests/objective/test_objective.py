@@ -360,8 +360,9 @@ def test_sog_normalisations_and_the_facing_gate(window):
         assert energies["self", facing] > 0
         # Per frame, count = self x M_t; summed over frames the two differ by the M_t mix.
         per_frame_m = valid.sum(axis=-1)
-        assert per_frame_m.min() * energies["self", facing] <= energies["count", facing] * (1 + 1e-9)
-        assert energies["count", facing] <= per_frame_m.max() * energies["self", facing] * (1 + 1e-9)
+        lo, hi = per_frame_m.min(), per_frame_m.max()
+        assert lo * energies["self", facing] <= energies["count", facing] * (1 + 1e-9)
+        assert energies["count", facing] <= hi * energies["self", facing] * (1 + 1e-9)
         e_self_sum = (np.pi * np.where(valid, sigma2, 0.0)).sum(axis=-1)
         assert e_self_sum.min() * energies["self", facing] <= energies["none", facing] * (1 + 1e-9)
     for norm in ("none", "self", "count"):

@@ -124,17 +124,19 @@ def test_temporal_outliers_need_agreeing_neighbours():
     jumped[4] = np.asarray(so3_exp(np.radians([40.0, 0.0, 0.0]))) @ base[4]
     valid = np.ones(8, bool)
     flagged = np.asarray(temporal_outliers(jumped, valid, np.radians(15.0)))
-    # The jumped frame, and its neighbours whose midpoint prediction it moves by 20 deg.
-    np.testing.assert_array_equal(flagged, np.isin(np.arange(8), [3, 4, 5]))
-    assert not np.any(np.asarray(temporal_outliers(jumped, valid, np.radians(25.0)))[[3, 5]])
-    # A jump at the window's first frame, judged by the next one.
+    # Only the jumped frame: its neighbours' own neighbours disagree.
+    np.testing.assert_array_equal(flagged, np.arange(8) == 4)
+    # A jump at the window's first frame, judged by the next two.
     first = base.copy()
     first[0] = jumped[4] @ base[4].T @ base[0]
     assert bool(temporal_outliers(first, valid, np.radians(15.0))[0])
-    # Fast but smooth motion (20 deg per frame) is no outlier inside the window (its edges,
-    # predicted by the nearest frame alone, are judged by the objective).
-    fast = np.asarray(so3_exp(np.radians(np.outer(np.arange(8), [0.0, 20.0, 0.0]))))
-    assert not np.any(np.asarray(temporal_outliers(fast, valid, np.radians(15.0)))[1:-1])
+    # Fast but smooth motion (12 deg per frame) is no outlier anywhere.
+    fast = np.asarray(so3_exp(np.radians(np.outer(np.arange(8), [0.0, 12.0, 0.0]))))
+    assert not np.any(np.asarray(temporal_outliers(fast, valid, np.radians(15.0))))
+    # Two consecutive flips: neither frame's neighbours agree, so neither is judged.
+    double = base.copy()
+    double[3:5] = np.asarray(so3_exp(np.radians([180.0, 0.0, 0.0]))) @ base[3:5]
+    assert not np.any(np.asarray(temporal_outliers(double, valid, np.radians(15.0)))[2:6])
     # Padding frames are neither outliers nor neighbours.
     pad = jumped.copy()
     pad[5:] = jumped[4]

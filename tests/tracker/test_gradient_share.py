@@ -1,0 +1,101 @@
+"""Under the defaults every term has a say in the variables it is there to drive.
+
+The paper calls the SoG energy the main signal for the object; with E_t normalised by its
+own area it had 0.1 % of the object-rotation gradient. Each term's gradient is that of the
+objective with every other weight set to 0 (the terms are additive), reduced to the norm
+over one variable group; its share is that norm over the sum of all terms' norms. (The 2D
+joint term, in normalised image units, has about 0.1 % of the hand's gradients: open,
+docs/OBJECTIVE.md.)
+"""
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import numpy as np
+import pytest
+
+from grag_jax.config import load_config
+from grag_jax.geometry import so3_exp
+from grag_jax.objective import TERM_NAMES, ObjectiveArgs, stage3_objective
+from grag_jax.synth import SynthConfig, generate_sequence
+from grag_jax.tracker import SequenceTracker, loss_weights, objective_config
+
+GROUPS = ("object_rotation", "object_translation", "object_scale", "hand_pose", "hand_translation")
+
+
+@pytest.fixture(scope="module")
+def shares(tmp_path_factory):
+    seq = generate_sequence(
+        SynthConfig(
+            object="printed_box", num_frames=9, width=320, height=240, noise="medium", seed=0
+        ),
+        tmp_path_factory.mktemp("share") / "box",
+    )
+    config = load_config()
+    tracker = SequenceTracker(seq, None, config, mode="parallel")
+    # Near convergence: the true pose with the object turned 5 degrees (the inputs keep
+    # their medium noise). At the initialisation the translation errors (about 9 cm) make
+    # the depth term the largest share of every object gradient (gradient_share.py).
+    gt = np.load(seq / "gt" / "gt.npz", allow_pickle=True)
+    turn = np.asarray(so3_exp(np.radians(5.0) * np.array([0.6, 0.0, 0.8])), np.float64)
+    tracker.init = dataclasses.replace(
+        tracker.init,
+        object_R=turn @ gt["object_R"],
+        object_t=gt["object_t"],
+        object_scale=float(gt["object_scale"]),
+        hand_pose=gt["hand_pose"],
+        hand_global_orient=gt["hand_global_orient"],
+        hand_transl=gt["hand_transl"],
+    )
+    weights = loss_weights(config)
+
+    def grad_of(y, args, mask):
+        only = eqx.tree_at(
+            lambda w: tuple(getattr(w, t) for t in TERM_NAMES),
+            args.weights,
+            tuple(getattr(args.weights, t) * mask[i] for i, t in enumerate(TERM_NAMES)),
+        )
+        return jax.grad(stage3_objective)(y, args.replace(weights=only))
+
+    grad_of = eqx.filter_jit(grad_of)
+    norms = {t: {g: 0.0 for g in GROUPS} for t in TERM_NAMES}
+    for k in range(tracker.num_windows):
+        task = tracker.task(k, from_init=True)
+        args = ObjectiveArgs(
+            data=task.data,
+            object_sog=task.object_sog,
+            object_shape=task.object_shape,
+            hand=tracker.models.hand,
+            hand_betas=task.hand_betas,
+            weights=weights,
+            config=objective_config(config),
+        )
+        for i, t in enumerate(TERM_NAMES):
+            g = grad_of(task.y0, args, np.eye(len(TERM_NAMES))[i])
+            for group in GROUPS:
+                norms[t][group] += float(np.linalg.norm(np.asarray(getattr(g, group))))
+    out = {}
+    for group in GROUPS:
+        total = sum(norms[t][group] for t in TERM_NAMES)
+        out[group] = {t: norms[t][group] / total for t in TERM_NAMES}
+    print(out)
+    return out
+
+
+def test_sog_has_a_say_in_the_object(shares):
+    # Measured here: 4.3 % of the object rotation, 5.2 % of the translation, 13.8 % of the
+    # scale; with the previous "self" normalisation 0.1 % (docs/OBJECTIVE.md).
+    assert shares["object_rotation"]["sog"] > 0.02
+    assert shares["object_translation"]["sog"] > 0.02
+    assert shares["object_scale"]["sog"] > 0.05
+
+
+def test_every_term_has_a_say_where_it_should(shares):
+    # Measured: silhouette 48 % / depth 43 % of the object rotation, depth 58 % of its
+    # translation, contact 7 % and smoothness 8 % of the hand translation.
+    assert shares["object_rotation"]["silhouette"] > 0.1
+    assert shares["object_translation"]["depth"] > 0.1
+    assert shares["hand_translation"]["depth"] > 0.1
+    assert shares["hand_translation"]["contact"] > 0.02
+    assert shares["hand_translation"]["smoothness"] > 0.02
