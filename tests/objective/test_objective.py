@@ -27,6 +27,16 @@ _grad = jax.jit(jax.grad(stage3_objective))
 _grad_and_value = jax.jit(lambda y, a: (stage3_objective(y, a), jax.grad(stage3_objective)(y, a)))
 
 
+#: Switches that leave the SoG term alone.
+ONLY_SOG = dict(
+    use_silhouette=False,
+    use_depth=False,
+    use_joints2d=False,
+    use_contact=False,
+    use_smoothness=False,
+)
+
+
 @pytest.fixture(scope="module")
 def window():
     return make_window(num_frames=3)
@@ -281,14 +291,7 @@ def test_exported_parameters_reproduce_the_posed_hand(window):
 
 def test_knn_modes_and_anisotropic_variant_agree_roughly(window):
     y, args, _ = window
-    only_sog = dict(
-        use_silhouette=False,
-        use_depth=False,
-        use_joints2d=False,
-        use_contact=False,
-        use_smoothness=False,
-        num_neighbours=32,
-    )
+    only_sog = dict(ONLY_SOG, num_neighbours=32)
     e_table = float(stage3_objective(y, args.replace(config=ObjectiveConfig(**only_sog))))
     e_exact = float(
         stage3_objective(y, args.replace(config=ObjectiveConfig(knn_mode="exact", **only_sog)))
@@ -342,13 +345,7 @@ def test_sog_normalisations_and_the_facing_gate(window):
     """"count" is "self" times the number of valid image Gaussians; the facing gate removes
     the far side's Gaussians, which only ever add (wrong-texture) energy."""
     y, args, _ = window
-    only_sog = dict(
-        use_silhouette=False,
-        use_depth=False,
-        use_joints2d=False,
-        use_contact=False,
-        use_smoothness=False,
-    )
+    only_sog = ONLY_SOG
     energies = {}
     for norm in ("none", "self", "count"):
         for facing in (False, True):

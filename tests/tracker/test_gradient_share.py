@@ -14,12 +14,13 @@ import equinox as eqx
 import jax
 import numpy as np
 import pytest
+from tracker_helpers import task_args
 
 from grag_jax.config import load_config
 from grag_jax.geometry import so3_exp
-from grag_jax.objective import TERM_NAMES, ObjectiveArgs, stage3_objective
+from grag_jax.objective import TERM_NAMES, stage3_objective
 from grag_jax.synth import SynthConfig, generate_sequence
-from grag_jax.tracker import SequenceTracker, loss_weights, objective_config
+from grag_jax.tracker import SequenceTracker
 
 GROUPS = ("object_rotation", "object_translation", "object_scale", "hand_pose", "hand_translation")
 
@@ -48,7 +49,6 @@ def shares(tmp_path_factory):
         hand_global_orient=gt["hand_global_orient"],
         hand_transl=gt["hand_transl"],
     )
-    weights = loss_weights(config)
 
     def grad_of(y, args, mask):
         only = eqx.tree_at(
@@ -62,15 +62,7 @@ def shares(tmp_path_factory):
     norms = {t: {g: 0.0 for g in GROUPS} for t in TERM_NAMES}
     for k in range(tracker.num_windows):
         task = tracker.task(k, from_init=True)
-        args = ObjectiveArgs(
-            data=task.data,
-            object_sog=task.object_sog,
-            object_shape=task.object_shape,
-            hand=tracker.models.hand,
-            hand_betas=task.hand_betas,
-            weights=weights,
-            config=objective_config(config),
-        )
+        args = task_args(tracker, task, config)
         for i, t in enumerate(TERM_NAMES):
             g = grad_of(task.y0, args, np.eye(len(TERM_NAMES))[i])
             for group in GROUPS:

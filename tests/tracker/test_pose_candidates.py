@@ -62,23 +62,16 @@ def corrupted(exact_sequence, tmp_path_factory):
 
 def test_candidates_undo_a_flip_and_a_jump_and_leave_other_frames(exact_sequence, corrupted):
     import equinox as eqx
+    from tracker_helpers import task_args
 
-    from grag_jax.objective import ObjectiveArgs, object_pose
-    from grag_jax.tracker import choose_pose_candidates, loss_weights, objective_config
+    from grag_jax.objective import object_pose
+    from grag_jax.tracker import choose_pose_candidates
 
     gt = np.load(exact_sequence / "gt" / "gt.npz", allow_pickle=True)["object_R"]
     config = load_config()
     tracker = SequenceTracker(corrupted, None, config, mode="parallel")
     task = tracker.task(WINDOW, from_init=True)
-    args = ObjectiveArgs(
-        data=task.data,
-        object_sog=task.object_sog,
-        object_shape=task.object_shape,
-        hand=tracker.models.hand,
-        hand_betas=task.hand_betas,
-        weights=loss_weights(config),
-        config=objective_config(config),
-    )
+    args = task_args(tracker, task, config)
     choose = eqx.filter_jit(choose_pose_candidates)
     y, choice = choose(task.y0, args, 0.1, np.radians(15.0))
     rot = np.asarray(object_pose(y, args.data.object_rotation_ref)[0], np.float64)
