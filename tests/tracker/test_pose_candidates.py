@@ -100,6 +100,7 @@ def test_candidates_undo_a_flip_and_a_jump_and_leave_other_frames(exact_sequence
     assert np.all(np.asarray(choice_exact) == 0)
 
 
+@pytest.mark.slow  # two tracking runs (about 2 minutes); the choice itself is tested above
 def test_tracking_ends_near_the_truth_on_flipped_and_jumped_frames(exact_sequence, corrupted):
     gt = np.load(exact_sequence / "gt" / "gt.npz", allow_pickle=True)["object_R"]
     config = load_config(overrides=["window.steps=10"])
