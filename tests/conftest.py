@@ -1,11 +1,26 @@
-"""Test-wide settings: float64 everywhere, and the optional shared real assets."""
+"""Test-wide settings: float64 everywhere, one compilation cache, the optional real assets."""
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
-import jax
-import pytest
+# The suite's time is mostly XLA compilation, and many tests compile the same programs: in
+# this process through different Python closures (the cache key is the program, not the
+# function), and again in the `grag-jax` subprocesses that the command-line tests start
+# (they inherit the environment). One persistent cache for the whole run, in a fresh folder
+# so that nothing carries over from another run or from the user's own cache.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _CACHE = tempfile.mkdtemp(prefix="grag-jax-test-compile-cache-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE
+    atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

@@ -2,10 +2,12 @@
 
 A *task* is one window of one sequence: its initial variables, preprocessed data, the
 sequence's object SoG and shape, the hand betas and the scale clamp bounds. Tasks are stacked
-along a leading axis and solved with ``vmap``: the windows of a sequence in parallel mode, the
-sequences of a batch, or both. The stacked axis is sharded over ``jax.devices()`` when there
+along a leading axis (the windows of a sequence in parallel mode, the sequences of a batch,
+or both) and the batch size is kept constant (padded), so the program compiles once. On
+accelerators the batch is solved with ``vmap`` and sharded over ``jax.devices()`` when there
 are several, so a dataset spreads over all GPUs of a machine (or all hosts under
-``jax.distributed``). The batch size is kept constant (padded), so the program compiles once.
+``jax.distributed``). On the CPU a host loop solves the real tasks one per host device per
+call (see :func:`batch_strategy`).
 """
 
 from __future__ import annotations
@@ -114,55 +116,63 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
 
 
 @functools.partial(eqx.filter_jit, donate="none")
-def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items, strategy, devices):
+def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items):
+    """Every task of the batch side by side (``vmap``): accelerators."""
     _TRACES["count"] += 1
     opt = dict(opt_items)
-    if strategy == "map":
-        solve = lambda t: _solve_one(t, hand, weights, rates, objective_config, opt)
-        return jax.lax.map(solve, tasks)
-    if strategy == "shard_map":
-        # Each device loops over its own share of the windows (host devices of a CPU).
-        mesh = Mesh(np.asarray(jax.devices()[:devices]), ("batch",))
-        arrays, static = eqx.partition((tasks, hand, weights, rates), eqx.is_array)
-        batch_spec = jax.tree.map(lambda _: PartitionSpec("batch"), arrays[0])
-        rest_spec = jax.tree.map(lambda _: PartitionSpec(), arrays[1:])
-
-        def local(arrs):
-            t, h, w, r = eqx.combine(arrs, static)
-            return jax.lax.map(lambda ti: _solve_one(ti, h, w, r, objective_config, opt), t)
-
-        return jax.shard_map(
-            local,
-            mesh=mesh,
-            in_specs=((batch_spec, *rest_spec),),
-            out_specs=PartitionSpec("batch"),
-        )(arrays)
     solve = lambda t: _solve_one(t, hand, weights, rates, objective_config, opt)
     return jax.vmap(solve)(tasks)
 
 
-def batch_strategy(num_devices: int) -> str:
-    """How a batch of windows is laid out: ``vmap`` (one wide program) or ``map`` (a loop).
+@functools.partial(eqx.filter_jit, donate="none")
+def _solve_single(task, hand, weights, rates, objective_config, opt_items):
+    """One task (no batch axis): the CPU program, called once per window."""
+    _TRACES["count"] += 1
+    return _solve_one(task, hand, weights, rates, objective_config, dict(opt_items))
 
-    On accelerators ``vmap`` runs the windows side by side. On a single CPU device the
-    batched gathers and scatters of the SoG term are several times slower than the unbatched
-    ones (measured: 3x), and the cores are already busy within one window, so the windows run
-    one after another in ``lax.map``. Over several CPU (host) devices each device loops over
-    its share of the batch (``shard_map`` of ``lax.map``).
+
+@functools.partial(eqx.filter_jit, donate="none")
+def _solve_per_device(tasks, hand, weights, rates, objective_config, opt_items, devices):
+    """One task per host device (a batch of ``devices`` tasks), side by side (``shard_map``)."""
+    _TRACES["count"] += 1
+    opt = dict(opt_items)
+    mesh = Mesh(np.asarray(jax.devices()[:devices]), ("batch",))
+    arrays, static = eqx.partition((tasks, hand, weights, rates), eqx.is_array)
+    batch_spec = jax.tree.map(lambda _: PartitionSpec("batch"), arrays[0])
+    rest_spec = jax.tree.map(lambda _: PartitionSpec(), arrays[1:])
+
+    def local(arrs):
+        t, h, w, r = eqx.combine(arrs, static)
+        one = jax.tree.map(lambda a: a[0], t)
+        out = _solve_one(one, h, w, r, objective_config, opt)
+        return jax.tree.map(lambda a: a[None], out)
+
+    return jax.shard_map(
+        local, mesh=mesh, in_specs=((batch_spec, *rest_spec),), out_specs=PartitionSpec("batch")
+    )(arrays)
+
+
+def batch_strategy(num_devices: int) -> str:
+    """How a batch of windows is laid out: ``vmap`` (one wide program) or ``loop``.
+
+    On accelerators ``vmap`` runs the windows side by side (padding included: one static
+    shape). On the CPU the windows are solved in a host loop, one window per host device per
+    call (``shard_map`` over the devices when there are several): the padding that keeps a
+    batched program's shape static is then never solved (a parallel-mode chunk of 8 windows
+    for a 9-frame clip holds 2 real ones), and one window's working set stays in cache (on a
+    single CPU device the batched gathers and scatters of the SoG term were measured 3x slower
+    than the unbatched ones).
     """
-    if jax.default_backend() != "cpu":
-        return "vmap"
-    return "shard_map" if num_devices > 1 else "map"
+    del num_devices
+    return "vmap" if jax.default_backend() != "cpu" else "loop"
 
 
 def use_cpu_devices(count: int) -> None:
     """Split the host CPU into ``count`` JAX devices (call before any JAX computation).
 
-    A batch of windows (parallel mode, or several sequences) is then sharded over them and
-    each device loops over its share (``shard_map`` + ``lax.map``), so independent windows
-    run side by side, one per core, instead of sharing every small operation between the
-    cores. On the 2-core CPU of our benchmarks this takes Stage 3 on 100 frames from 45 s
-    (sequential) to 26 s (parallel, 2 devices); see README.
+    A batch of windows (parallel mode, or several sequences) is then dealt out over them
+    window by window, so independent windows run side by side, one per core, instead of
+    sharing every small operation between the cores (README, "CPU cores").
     """
     if count < 1:
         raise ValueError(f"cpu devices must be >= 1, got {count}")
@@ -188,11 +198,14 @@ def solve_tasks(
     weights: LossWeights,
     config: GragConfig,
     objective_config: ObjectiveConfig,
+    *,
+    count: int | None = None,
 ) -> tuple[WindowVariables, jax.Array]:
     """Solve a stacked batch of tasks; returns stacked variables and loss histories.
 
-    With several devices the batch (whose size must then be a multiple of the device count;
-    `stack_tasks` pads) is sharded along its leading axis.
+    ``count``: how many leading tasks are real (the rest pad the batch to a static size, as
+    `stack_tasks` does); on the CPU only those are solved. On accelerators the batch is
+    sharded along its leading axis when its size is a multiple of the device count.
     """
     opt = config.optimizer
     opt_items = (
@@ -208,15 +221,39 @@ def solve_tasks(
     )
     rates = learning_rates(opt, jax.tree.map(lambda a: a[0], tasks.y0))
     batch = int(tasks.hand_betas.shape[0])
-    devices = len(jax.devices())
-    sharded = devices > 1 and batch % devices == 0
-    if sharded:
-        tasks = _shard(tasks, devices)
-    strategy = batch_strategy(devices if sharded else 1)
-    _LAYOUT.update(devices=devices if sharded else 1, strategy=strategy)
-    y, history = _solve_batch(
-        tasks, hand, weights, rates, objective_config, opt_items, strategy, devices
-    )
+    devices = jax.devices()
+    strategy = batch_strategy(len(devices))
+    if strategy == "vmap":
+        sharded = len(devices) > 1 and batch % len(devices) == 0
+        if sharded:
+            tasks = _shard(tasks, len(devices))
+        _LAYOUT.update(devices=len(devices) if sharded else 1, strategy=strategy)
+        y, history = _solve_batch(tasks, hand, weights, rates, objective_config, opt_items)
+        return jax.block_until_ready((y, history))
+    # Padding tasks (``stack_tasks`` repeats the last one) are not solved on the CPU: their
+    # results are copies of the last real task's.
+    count = batch if count is None else min(max(int(count), 1), batch)
+    # One program per batch size: the device count per call follows the padded size.
+    per_call = min(len(devices), batch)
+    _LAYOUT.update(devices=per_call, strategy=strategy)
+    outputs = []
+    for c in range(0, count, per_call):
+        idx = np.minimum(np.arange(c, c + per_call), count - 1)
+        if per_call == 1:
+            one = jax.tree.map(lambda a, c=c: a[c], tasks)
+            out = _solve_single(one, hand, weights, rates, objective_config, opt_items)
+            outputs.append(jax.tree.map(lambda a: a[None], out))
+        else:
+            chunk = _shard(jax.tree.map(lambda a, idx=idx: a[idx], tasks), per_call)
+            outputs.append(
+                _solve_per_device(
+                    chunk, hand, weights, rates, objective_config, opt_items, per_call
+                )
+            )
+    outputs = [jax.device_put(o, devices[0]) for o in outputs]
+    y, history = jax.tree.map(lambda *leaves: jnp.concatenate(leaves)[:count], *outputs)
+    pad = np.minimum(np.arange(batch), count - 1)
+    y, history = jax.tree.map(lambda a: a[pad], (y, history))
     return jax.block_until_ready((y, history))
 
 

@@ -508,7 +508,7 @@ def track_sequences(
     def run(batch_tasks: list[WindowTask], size: int):
         t0 = time.perf_counter()
         stacked = stack_tasks(batch_tasks, size)
-        y, hist = solve_tasks(stacked, hand, weights, config, ocfg)
+        y, hist = solve_tasks(stacked, hand, weights, config, ocfg, count=len(batch_tasks))
         timings["solve_seconds"].append(time.perf_counter() - t0)
         return stacked, y, hist
 

@@ -110,16 +110,24 @@ class HeadlessChromium:
         data = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
         return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
 
-    def settle(self, *, unlike: np.ndarray | None = None, timeout: float = 40.0) -> np.ndarray:
-        """A screenshot once two in a row agree (and, given ``unlike``, differ from it)."""
+    def settle(
+        self, *, unlike: np.ndarray | None = None, timeout: float = 40.0, steady_shots: int = 3
+    ) -> np.ndarray:
+        """A screenshot once ``steady_shots`` in a row agree (and, given ``unlike``, differ).
+
+        Several agreeing shots, not two: on a loaded machine the software renderer can hold a
+        half-loaded scene still for one interval while the rest of it is still arriving.
+        """
         deadline = time.monotonic() + timeout
         last = self.screenshot()
+        agreeing = 1
         while time.monotonic() < deadline:
             time.sleep(0.4)
             shot = self.screenshot()
             steady = np.abs(shot.astype(int) - last).max(axis=-1).mean() < 0.5
+            agreeing = agreeing + 1 if steady else 1
             changed = unlike is None or changed_pixels(shot, unlike).sum() > 50
-            if steady and changed:
+            if agreeing >= steady_shots and changed:
                 return shot
             last = shot
         raise TimeoutError("the page did not settle")

@@ -162,6 +162,7 @@ def test_every_term_gradient_in_float32(window):
         )
 
 
+@pytest.mark.slow  # one more full compile (a jvp) for a logging property
 def test_terms_carry_no_derivative(window):
     """The breakdown is for logging (like has_aux): its tangents are zero, the total's not."""
     y, args, _ = window
@@ -327,6 +328,7 @@ def test_normalised_image_units_divide_by_the_width(window):
         args.config.replace(image_units="inches")
 
 
+@pytest.mark.slow  # two compiles; map vs vmap is also checked in test_frames.py
 def test_frame_loops_agree(window):
     """Frames one after another (CPU default) or batched (accelerators): same value, same
     gradient."""

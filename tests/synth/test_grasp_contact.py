@@ -94,6 +94,7 @@ def test_procedural_grasps_touch_as_documented(name, seed):
     _check_object(name, seed)
 
 
+@pytest.mark.slow  # every YCB scan (about 2 minutes); the procedural grasps run always
 @pytest.mark.assets
 @pytest.mark.parametrize("name", YCB)
 def test_ycb_grasps_touch_as_documented(name):

@@ -2,6 +2,7 @@
 an optimistix solver (before and after)."""
 
 import numpy as np
+import pytest
 
 from grag_jax.config import load_config
 from grag_jax.formats import write_example_sequence
@@ -15,6 +16,7 @@ SMALL = [
 ]
 
 
+@pytest.mark.slow  # the BFGS program compiles for a minute on 2 cores
 def test_an_optimistix_solver_records_the_loss_before_and_after(tmp_path):
     seq = write_example_sequence(tmp_path / "s", num_frames=9, width=64, height=48, seed=0)
     config = load_config(overrides=SMALL + ["optimizer.solver=bfgs", "window.steps=5"])

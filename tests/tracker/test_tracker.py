@@ -230,9 +230,11 @@ print(json.dumps({"devices": len(jax.devices()), **last_layout()}))
 """
 
 
+@pytest.mark.slow  # a subprocess compiles for 2 host devices (bench_track.py: same path)
 def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
     """Two sequences on two CPU (host) devices, sharded along the batch axis: each device
-    solves its own sequence (shard_map), with the results of single-sequence runs."""
+    solves its own sequence (one window per device per call), with the results of
+    single-sequence runs."""
     import json
     import os
     import subprocess
@@ -256,7 +258,7 @@ def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
         check=True,
     )
     layout = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert layout == {"devices": 2, "strategy": "shard_map"}
+    assert layout == {"devices": 2, "strategy": "loop"}
     sharded = np.load(out)
     for i, seq in enumerate(sequences):
         single = track_sequence(seq, None, config).state.object_t

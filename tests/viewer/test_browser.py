@@ -45,10 +45,13 @@ def test_viewer_draws_hand_and_object_in_chromium(small_result):
             while not server.get_clients():
                 assert time.monotonic() < deadline, "the page never connected to the viewer"
                 time.sleep(0.2)
-            full = browser.settle()
+            # The reference picture is taken after a hide/show cycle of the hand, so that it
+            # is the whole scene even when the first picture caught the scene still loading.
+            first = browser.settle()
             app.part_toggles["hand"].value = False
-            no_hand = browser.settle(unlike=full)
+            no_hand = browser.settle(unlike=first)
             app.part_toggles["hand"].value = True
+            full = browser.settle(unlike=no_hand)
             app.part_toggles["object"].value = False
             no_object = browser.settle(unlike=full)
             app.part_toggles["object"].value = True
