@@ -36,6 +36,10 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "anisotropic": ("anisotropic SoG", ["terms.anisotropic=true"]),
     "exact_knn": ("exact kNN instead of the neighbour table", ["terms.knn_mode=exact"]),
     "paper_depth": ("the paper's literal depth coupling", ["terms.depth_mode=paper"]),
+    "depth_holds_rotation": (
+        "depth term without rotation gradient",
+        ["terms.depth_rotation=false"],
+    ),
     "self_sog": (
         "E_t / sum E_ii, both sides of the object (the previous default)",
         ["sog.normalisation=self", "sog.facing=false"],
@@ -67,7 +71,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     if args.cpu_devices != 1:
-        from grag_jax.tracker import use_cpu_devices
+        from grag_jax.runtime import use_cpu_devices
 
         use_cpu_devices(args.cpu_devices)
     import numpy as np

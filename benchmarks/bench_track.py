@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     import jax
 
     if args.cpu_devices != 1:
-        from grag_jax.tracker import use_cpu_devices
+        from grag_jax.runtime import use_cpu_devices
 
         use_cpu_devices(args.cpu_devices)
 

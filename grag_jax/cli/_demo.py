@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._cache import add_compile_cache_option, apply_compile_cache
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -40,6 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="KEY=VALUE",
         help="override a config field (repeatable)",
     )
+    add_compile_cache_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -62,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    apply_compile_cache(args)
     config = load_config(overrides=args.overrides)
     seq = out / "sequence"
     print(f"[1/4] synthesising {args.frames} frames ({args.object}) -> {seq}")

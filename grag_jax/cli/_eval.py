@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._cache import add_compile_cache_option, apply_compile_cache
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -36,6 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=8,
         help="random ICP restarts besides the 24 cube rotations (default 8)",
     )
+    add_compile_cache_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -55,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"eval: {len(results)} result(s) for {len(args.gt)} sequence(s)")
     if args.out is not None and Path(args.out).is_dir():
         raise CliError(f"--out {args.out}: is a folder; give the JSON file's path")
+    apply_compile_cache(args)
 
     from ..evaluation import (
         evaluate_sequence,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._cache import add_compile_cache_option, apply_compile_cache
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -91,6 +93,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help="with --follow: give up after waiting S seconds for a frame (default 30)",
     )
+    add_compile_cache_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -134,11 +137,12 @@ def run(args: argparse.Namespace) -> int:
     if len(set(names)) != len(names):
         raise CliError("two SEQ_DIRs have the same folder name; their results would collide")
     check_out_folder(args.out)
+    apply_compile_cache(args)
 
     import jax
 
     if args.cpu_devices != 1:
-        from ..tracker import use_cpu_devices
+        from ..runtime import use_cpu_devices
 
         use_cpu_devices(args.cpu_devices)
     if args.float64:

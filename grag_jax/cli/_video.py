@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._cache import add_compile_cache_option, apply_compile_cache
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -32,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-init", action="store_true", help="no initialisation panel")
     parser.add_argument("--fps", type=float, default=None, help="frame rate (default: sequence's)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_compile_cache_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -48,10 +51,10 @@ def run(args: argparse.Namespace) -> int:
     if args.fps is not None and not args.fps > 0:
         print(f"video: --fps must be positive, got {args.fps}")
         return 2
-    from ..viewer import ViewerInputError, load_scene, use_compile_cache, write_overlay_video
+    from ..viewer import ViewerInputError, load_scene, write_overlay_video
 
     t0 = time.perf_counter()
-    use_compile_cache()
+    apply_compile_cache(args)
     try:
         scene = load_scene(
             args.results, args.seq, with_init=not args.no_init, with_gt=False, with_metrics=False

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._cache import add_compile_cache_option, apply_compile_cache
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -47,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="SECONDS",
         help="stop serving after this many seconds (default: until Ctrl-C)",
     )
+    add_compile_cache_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -76,14 +79,13 @@ def run(args: argparse.Namespace) -> int:
         add_metrics,
         load_scene,
         start_server,
-        use_compile_cache,
         write_recording,
     )
 
     t0 = time.perf_counter()
     load = dict(with_init=not args.no_init, with_gt=not args.no_gt)
     if args.rrd is not None:
-        use_compile_cache()
+        apply_compile_cache(args)
         try:
             scene = load_scene(args.results, args.seq, **load)
         except ViewerInputError as err:
@@ -104,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "") else args.host
     print(f"viewer: http://{shown}:{server.get_port()}  (Ctrl-C to stop)", flush=True)
     loading = server.gui.add_markdown("**loading the result…**")
-    use_compile_cache()
+    apply_compile_cache(args)
     try:
         # The ground-truth errors come a moment later, so the scene appears first.
         scene = load_scene(args.results, args.seq, with_metrics=False, **load)

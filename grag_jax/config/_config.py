@@ -123,6 +123,9 @@ class TermsConfig:
     depth_mode: str = "unbiased"
     """"unbiased" (rendered depth read at the points' pixels, coupling of depth errors; ours)
     or "paper" (medians, c_t (z_o - z_h)^2 as written); docs/OBJECTIVE.md."""
+    depth_rotation: bool = True
+    """Whether the depth term's gradient reaches the object rotation (the paper's: it does;
+    false holds the rotation in that term only, docs/OBJECTIVE.md)."""
     exact_contact_distance: bool = False
     """L_near as the exact nearest-Gaussian distance instead of the SDF grid (ours: the grid)."""
     contour_grid: int = 48

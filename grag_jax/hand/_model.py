@@ -24,6 +24,7 @@ import hashlib
 from typing import Literal
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -193,7 +194,9 @@ class HandModel(eqx.Module):
             raise ValueError(f"hand model '{name}': 'fingertip_ids' needs 5 vertex ids")
         if side not in ("right", "left"):
             raise ValueError(f"hand model '{name}': 'side' must be 'right' or 'left', got {side!r}")
-        as_float = lambda x: jnp.asarray(x, dtype=_float_dtype())
+        # device_put of a converted NumPy array: jnp.asarray would compile one small
+        # conversion program per array shape.
+        as_float = lambda x: jax.device_put(np.asarray(x, dtype=_float_dtype()))
         self.v_template = as_float(v_template)
         self.shapedirs = as_float(shapedirs)
         self.posedirs = as_float(posedirs)

@@ -81,6 +81,11 @@ class ObjectiveConfig:
             where it keeps each frame's working set in cache, batched elsewhere). Changes
             speed only.
         depth_mode: see :data:`DEPTH_MODES`.
+        depth_rotation: whether the depth term's gradient reaches the object rotation. Its
+            residual is a median over points: the gradient flows through one point, whose
+            lever arm about the centre turns the object by the depth error, a signal about
+            translation, not orientation (docs/OBJECTIVE.md). ``False`` holds the rotation in
+            the depth term only; translation and scale keep its full gradient.
         exact_contact_distance: L_near as the exact nearest-centre distance over all object
             Gaussians (the paper's min over the object surface) instead of phi_O^2 read from
             the object SDF grid (the default: the same distance up to trilinear interpolation,
@@ -106,6 +111,7 @@ class ObjectiveConfig:
     exact_contact_distance: bool = False
     frame_loop: str = "auto"
     depth_mode: str = "unbiased"
+    depth_rotation: bool = True
 
     def __post_init__(self):
         if self.knn_mode not in KNN_MODES:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import cv2
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
@@ -180,7 +181,8 @@ def preprocess_window(
         return np.concatenate([a, np.repeat(a[-1:], length - t, axis=0)], axis=0)
 
     valid = np.concatenate([np.ones(t, bool), np.zeros(length - t, bool)])
-    f = lambda a: jnp.asarray(pad(a).astype(dtype))
+    # device_put, not jnp.asarray: the latter compiles a small program per new shape.
+    f = lambda a: jax.device_put(pad(a).astype(dtype))
     return WindowData(
         intrinsics=f(fields["intrinsics"][0]),
         rotation_wc=f(fields["rotation_wc"][0]),

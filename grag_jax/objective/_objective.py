@@ -156,15 +156,21 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         nh = _vertex_normals(verts, hand.faces) @ d.rotation_wc.T
         facingh = jnp.sum(nh * camh, axis=-1) < 0
         hand_in_mask = insideh & (pixel_lookup(d.hand_sdt, uvh) < 0)
+        z_depth = z
+        if not cfg.depth_rotation:
+            # The same depths with the rotation held: the term moves the object along the
+            # ray and scales it, but the lever arm of its median point does not turn it.
+            held = transform_points(jax.lax.stop_gradient(rot), trans, scale * sog.means)
+            z_depth = transform_points(d.rotation_wc, d.translation_wc, held)[..., 2]
         if cfg.depth_mode == "paper":
-            z_o, has_o = rendered_median_depth(z, gate & facing, obj_in_mask)
+            z_o, has_o = rendered_median_depth(z_depth, gate & facing, obj_in_mask)
             z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
             out["depth"] = depth_frame_loss(
                 z_o, has_o, z_h, has_h, d.depth_median, d.depth_valid, d.contact
             )
         else:
             out["depth"] = depth_residual_frame_loss(
-                z,
+                z_depth,
                 pixel_lookup(d.depth_map, uv),
                 gate & facing & obj_in_mask,
                 zh,

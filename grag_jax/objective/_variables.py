@@ -134,14 +134,21 @@ def window_parameters(y: WindowVariables, rotation_ref, orient_ref) -> dict[str,
     ``object_R`` [T,3,3], ``object_t`` [T,3], ``object_scale``, ``hand_pose`` [T,45],
     ``hand_global_orient`` [T,3] (axis-angle), ``hand_transl`` [T,3], ``hand_scale``.
     """
-    rot, trans, scale = object_pose(y, rotation_ref)
-    hand_rot = so3_exp(y.hand_orient) @ so3_exp(jnp.asarray(orient_ref))
+    rot, orient = _absolute_rotations(y, rotation_ref, orient_ref)
     return {
         "object_R": np.asarray(rot),
-        "object_t": np.asarray(trans),
-        "object_scale": float(scale),
+        "object_t": np.asarray(y.object_translation),
+        "object_scale": float(y.object_scale),
         "hand_pose": np.asarray(y.hand_pose),
-        "hand_global_orient": np.asarray(so3_log(hand_rot)),
+        "hand_global_orient": np.asarray(orient),
         "hand_transl": np.asarray(y.hand_translation),
         "hand_scale": float(y.hand_scale),
     }
+
+
+@eqx.filter_jit
+def _absolute_rotations(y: WindowVariables, rotation_ref, orient_ref):
+    """Object rotations [T,3,3] and hand orientations [T,3] (one program, not one per op)."""
+    rot, _, _ = object_pose(y, rotation_ref)
+    hand_rot = so3_exp(y.hand_orient) @ so3_exp(jnp.asarray(orient_ref))
+    return rot, so3_log(hand_rot)

@@ -40,7 +40,7 @@ from ._output import (
     write_result,
 )
 from ._overlay import draw_tracking, overlay_montage, plot_errors
-from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count, use_cpu_devices
+from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count
 from ._track import (
     MODES,
     SequenceResult,
@@ -90,7 +90,6 @@ __all__ = [
     "trace_count",
     "track_sequence",
     "track_sequences",
-    "use_cpu_devices",
     "window_status",
     "verify_outputs",
     "write_meshes",

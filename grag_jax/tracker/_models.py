@@ -61,6 +61,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         exact_contact_distance=terms.exact_contact_distance,
         frame_loop=terms.frame_loop,
         depth_mode=terms.depth_mode,
+        depth_rotation=terms.depth_rotation,
     )
 
 

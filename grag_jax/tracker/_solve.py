@@ -36,7 +36,7 @@ from ._candidates import choose_pose_candidates
 from ._models import pad_object_shape
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
 
-__all__ = ["WindowTask", "solve_tasks", "stack_tasks", "trace_count", "use_cpu_devices"]
+__all__ = ["WindowTask", "solve_tasks", "stack_tasks", "take_rows", "trace_count"]
 
 _TRACES = {"count": 0}
 _LAYOUT = {"devices": 0, "strategy": None}
@@ -50,6 +50,31 @@ def last_layout() -> dict:
 def trace_count() -> int:
     """How many times the window solver has been traced (compiled) in this process."""
     return _TRACES["count"]
+
+
+@eqx.filter_jit
+def take_rows(tree, index):
+    """Rows ``index`` of every array leaf of ``tree``, as one small program.
+
+    Host code that indexes a stacked batch leaf by leaf dispatches one operation per leaf,
+    and compiles one per leaf shape the first time: on two cores those compiles added up to
+    seconds per run. ``index`` must be an array (a Python int would be a static argument: one
+    program per value).
+    """
+    return jax.tree.map(lambda a: a[index] if eqx.is_array(a) else a, tree)
+
+
+@eqx.filter_jit
+def _stack(trees):
+    """Stack a list of trees along a new leading axis (one program per list length)."""
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *trees)
+
+
+@eqx.filter_jit
+def _gather_calls(outputs, rows, batched: bool):
+    """The per-call outputs of the CPU loop as one batch, its rows picked by ``rows``."""
+    join = jnp.concatenate if batched else jnp.stack
+    return jax.tree.map(lambda *leaves: join(leaves)[rows], *outputs)
 
 
 class WindowTask(eqx.Module):
@@ -81,7 +106,7 @@ def stack_tasks(tasks: Sequence[WindowTask], size: int | None = None) -> WindowT
         for t in tasks
     ]
     tasks = tasks + [tasks[-1]] * (size - len(tasks))
-    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *tasks)
+    return _stack(tasks)
 
 
 def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
@@ -167,24 +192,6 @@ def batch_strategy(num_devices: int) -> str:
     return "vmap" if jax.default_backend() != "cpu" else "loop"
 
 
-def use_cpu_devices(count: int) -> None:
-    """Split the host CPU into ``count`` JAX devices (call before any JAX computation).
-
-    A batch of windows (parallel mode, or several sequences) is then dealt out over them
-    window by window, so independent windows run side by side, one per core, instead of
-    sharing every small operation between the cores (README, "CPU cores").
-    """
-    if count < 1:
-        raise ValueError(f"cpu devices must be >= 1, got {count}")
-    try:
-        jax.config.update("jax_num_cpu_devices", int(count))
-    except RuntimeError as err:
-        raise RuntimeError(
-            f"cannot split the CPU into {count} devices: JAX has already run a computation "
-            "in this process; choose the device count first"
-        ) from err
-
-
 def _shard(tree, num_devices: int):
     """Place the leading axis of every array leaf across all devices."""
     mesh = Mesh(np.asarray(jax.devices()[:num_devices]), ("batch",))
@@ -219,7 +226,7 @@ def solve_tasks(
         ("candidate_margin", config.window.candidate_margin),
         ("jump_threshold_deg", config.window.jump_threshold_deg),
     )
-    rates = learning_rates(opt, jax.tree.map(lambda a: a[0], tasks.y0))
+    rates = learning_rates(opt, take_rows(tasks.y0, np.asarray(0)))
     batch = int(tasks.hand_betas.shape[0])
     devices = jax.devices()
     strategy = batch_strategy(len(devices))
@@ -238,22 +245,21 @@ def solve_tasks(
     _LAYOUT.update(devices=per_call, strategy=strategy)
     outputs = []
     for c in range(0, count, per_call):
-        idx = np.minimum(np.arange(c, c + per_call), count - 1)
         if per_call == 1:
-            one = jax.tree.map(lambda a, c=c: a[c], tasks)
-            out = _solve_single(one, hand, weights, rates, objective_config, opt_items)
-            outputs.append(jax.tree.map(lambda a: a[None], out))
+            one = take_rows(tasks, np.asarray(c))
+            outputs.append(_solve_single(one, hand, weights, rates, objective_config, opt_items))
         else:
-            chunk = _shard(jax.tree.map(lambda a, idx=idx: a[idx], tasks), per_call)
+            idx = np.minimum(np.arange(c, c + per_call), count - 1)
+            chunk = _shard(take_rows(tasks, idx), per_call)
             outputs.append(
                 _solve_per_device(
                     chunk, hand, weights, rates, objective_config, opt_items, per_call
                 )
             )
     outputs = [jax.device_put(o, devices[0]) for o in outputs]
-    y, history = jax.tree.map(lambda *leaves: jnp.concatenate(leaves)[:count], *outputs)
-    pad = np.minimum(np.arange(batch), count - 1)
-    y, history = jax.tree.map(lambda a: a[pad], (y, history))
+    # Row i of the batch is task i's solution; padding rows copy the last real task's.
+    rows = np.minimum(np.arange(batch), count - 1)
+    y, history = _gather_calls(outputs, rows, per_call > 1)
     return jax.block_until_ready((y, history))
 
 

@@ -68,7 +68,7 @@ from ._models import (
 )
 from ._optimise import WINDOW_STATUSES, window_status
 from ._output import published_fingerprint, remove_outputs, remove_temporaries
-from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks
+from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks, take_rows
 
 __all__ = [
     "MODES",
@@ -100,6 +100,27 @@ class SequenceResult:
 
 class WindowDivergedError(RuntimeError):
     """A window's optimised values are not finite; the message names the window and loss."""
+
+
+# Host-side rotation bookkeeping, each one compiled program: dispatched op by op, these
+# compiled a few dozen tiny programs per run (seconds on two cores).
+@jax.jit
+def _carry_orientation(anchor_estimate, anchor_init, new_init):
+    """New frames' hand orientations moved by the anchor frame's correction (axis-angle)."""
+    correction = so3_exp(anchor_estimate) @ so3_exp(anchor_init).T
+    return so3_log(correction @ so3_exp(new_init))
+
+
+@jax.jit
+def _quaternions(object_rotation, hand_orientation):
+    """Quaternions of object rotation matrices and of hand axis-angle orientations."""
+    return matrix_to_quat(object_rotation), matrix_to_quat(so3_exp(hand_orientation))
+
+
+@jax.jit
+def _from_quaternions(object_quat, hand_quat):
+    """The inverse of `_quaternions`: rotation matrices and axis-angle orientations."""
+    return quat_to_matrix(object_quat), so3_log(quat_to_matrix(hand_quat))
 
 
 class SequenceTracker:
@@ -204,11 +225,12 @@ class SequenceTracker:
         est["hand_pose"][new] = init.hand_pose[new] + (
             est["hand_pose"][anchor] - init.hand_pose[anchor]
         )
-        r_anchor = np.asarray(so3_exp(est["hand_global_orient"][anchor]))
-        r_init = np.asarray(so3_exp(init.hand_global_orient[anchor]))
-        d_hand = r_anchor @ r_init.T
         est["hand_global_orient"][new] = np.asarray(
-            so3_log(d_hand @ np.asarray(so3_exp(init.hand_global_orient[new])))
+            _carry_orientation(
+                est["hand_global_orient"][anchor],
+                init.hand_global_orient[anchor],
+                init.hand_global_orient[new],
+            )
         )
 
     def _preprocess(self, k: int, from_init: bool):
@@ -416,8 +438,7 @@ class SequenceTracker:
             w = np.where(covered[sl] & (not ok[k]), 0.0, 1.0)[:, None]
             for key in ("object_t", "hand_pose", "hand_transl"):
                 sums[key][sl] += w * arr[key]
-            q = np.asarray(matrix_to_quat(arr["object_R"]))
-            qh = np.asarray(matrix_to_quat(so3_exp(arr["hand_global_orient"])))
+            q, qh = map(np.asarray, _quaternions(arr["object_R"], arr["hand_global_orient"]))
             # Align signs with what is accumulated so far (q and -q are one rotation).
             for acc, qq in ((quats, q), (hand_quats, qh)):
                 sign = np.where(np.sum(acc[sl] * qq, axis=1, keepdims=True) < 0, -1.0, 1.0)
@@ -426,11 +447,12 @@ class SequenceTracker:
         c = counts[:, None]
         for key in ("object_t", "hand_pose", "hand_transl"):
             self.estimate[key] = sums[key] / c
-        self.estimate["object_R"] = np.asarray(
-            quat_to_matrix(quats / np.linalg.norm(quats, axis=1, keepdims=True))
+        rot, orient = _from_quaternions(
+            quats / np.linalg.norm(quats, axis=1, keepdims=True),
+            hand_quats / np.linalg.norm(hand_quats, axis=1, keepdims=True),
         )
-        hq = hand_quats / np.linalg.norm(hand_quats, axis=1, keepdims=True)
-        self.estimate["hand_global_orient"] = np.asarray(so3_log(quat_to_matrix(hq)))
+        self.estimate["object_R"] = np.asarray(rot)
+        self.estimate["hand_global_orient"] = np.asarray(orient)
 
     def result(self, timings: dict) -> SequenceResult:
         """The whole sequence's result, with 3D joints from the hand model."""
@@ -543,7 +565,7 @@ def track_sequences(
             timings["prepare_seconds"] += time.perf_counter() - t0
             stacked, y, hist = run(tasks, size)
             for i, (t, k) in enumerate(part):
-                yi, di = jax.tree.map(lambda a, i=i: a[i], (y, stacked.data))
+                yi, di = take_rows((y, stacked.data), np.asarray(i))
                 t.accept(k, t.window_arrays(k, yi, di, hist[i]))
             done += len(part)
             solves += 1

@@ -8,7 +8,6 @@ The browser viewer needs the ``viewer`` extra (``pip install 'grag_jax[viewer]'`
 
 from ._app import ViewerApp, layer_key, start_server
 from ._browser import HeadlessChromium, changed_pixels, chromium_path
-from ._cache import use_compile_cache
 from ._rerun import write_recording
 from ._scene import (
     GT_COLOR,
@@ -56,7 +55,6 @@ __all__ = [
     "resolve_sequence",
     "splat_asset",
     "start_server",
-    "use_compile_cache",
     "write_overlay_video",
     "write_recording",
 ]

@@ -55,6 +55,7 @@ def test_objective_config_defaults_equal_the_default_file():
         "terms.exact_contact_distance": ("exact_contact_distance", "true"),
         "terms.frame_loop": ("frame_loop", "vmap"),
         "terms.depth_mode": ("depth_mode", "paper"),
+        "terms.depth_rotation": ("depth_rotation", "false"),
         "terms.anisotropic": ("anisotropic", "true"),
         "terms.image_units": ("image_units", "pixels"),
         "sog.normalisation": ("sog_normalisation", "none"),

@@ -114,3 +114,38 @@ def test_window_status_reads_the_history():
     assert window_status(np.array([3.0, 2.0, 2.5])) == "improved"
     assert window_status(np.array([3.0, 3.5, 4.0])) == "kept_initialisation"
     assert window_status(np.array([3.0, 2.0, np.nan])) == "diverged"
+
+
+def test_depth_can_hold_the_rotation(window):
+    """``depth_rotation=False``: the depth term's value and its translation and scale
+    gradients are unchanged; its object-rotation gradient is zero (and not zero by default)."""
+    from grag_jax.objective import stage3_objective
+
+    import dataclasses
+
+    y, args, _ = window
+    y = dataclasses.replace(
+        y,
+        object_translation=y.object_translation + jnp.asarray([0.0, 0.0, 0.02]),
+        object_rotation=y.object_rotation + jnp.asarray([0.05, -0.03, 0.02]),
+    )
+    only_depth = args.config.replace(
+        use_sog=False,
+        use_silhouette=False,
+        use_joints2d=False,
+        use_contact=False,
+        use_smoothness=False,
+    )
+    grads = {}
+    for held in (False, True):
+        a = args.replace(config=only_depth.replace(depth_rotation=not held))
+        value, grads[held] = jax.value_and_grad(stage3_objective)(y, a)
+        grads[held] = (float(value), grads[held])
+    (v_free, g_free), (v_held, g_held) = grads[False], grads[True]
+    assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
+    assert float(jnp.max(jnp.abs(g_free.object_rotation))) > 1e-6
+    np.testing.assert_array_equal(np.asarray(g_held.object_rotation), 0.0)
+    for name in ("object_translation", "object_scale"):
+        np.testing.assert_allclose(
+            np.asarray(getattr(g_held, name)), np.asarray(getattr(g_free, name)), rtol=1e-9
+        )

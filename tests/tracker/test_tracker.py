@@ -217,7 +217,8 @@ def test_padded_object_sdf_grid_gives_the_same_field():
 
 _SHARDED = r"""
 import sys, json, numpy as np, jax
-from grag_jax.tracker import SequenceTracker, track_sequences, use_cpu_devices
+from grag_jax.runtime import use_cpu_devices
+from grag_jax.tracker import SequenceTracker, track_sequences
 use_cpu_devices(2)
 jax.config.update("jax_enable_x64", True)
 from grag_jax.config import load_config
@@ -267,7 +268,7 @@ def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
 
 
 def test_cpu_devices_must_be_chosen_before_jax_runs():
-    from grag_jax.tracker import use_cpu_devices
+    from grag_jax.runtime import use_cpu_devices
 
     jax.numpy.zeros(1).block_until_ready()  # the backend of this process is initialised
     with pytest.raises(RuntimeError, match="already run a computation"):
