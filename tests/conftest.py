@@ -17,8 +17,8 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     _CACHE = tempfile.mkdtemp(prefix="grag-jax-test-compile-cache-")
     os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE
     atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
-# The commands' own cache setting (grag_jax.runtime) points at the same folder.
-os.environ["GRAG_JAX_COMPILE_CACHE"] = os.environ["JAX_COMPILATION_CACHE_DIR"]
+# The commands then use JAX's folder (grag_jax.runtime's rule 3), not a user's own setting.
+os.environ.pop("GRAG_JAX_COMPILE_CACHE", None)
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 
 import jax  # noqa: E402

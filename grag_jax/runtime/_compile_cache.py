@@ -12,12 +12,12 @@ Where the cache lives, first match wins:
 3. a folder JAX was already given (``JAX_COMPILATION_CACHE_DIR``);
 4. ``$XDG_CACHE_HOME/grag_jax/jax`` (``~/.cache/grag_jax/jax`` by default).
 
-``off`` (or ``none``, ``0``, ``false``) turns it off. The cache is bounded
-(``$GRAG_JAX_COMPILE_CACHE_MAX_MB``, default 2048 MiB, least recently used entries evicted) and
-every read and write holds a file lock in the folder, so two processes sharing it (two
-``track`` runs, a viewer beside a run) neither read half-written entries nor evict under each
-other. An entry that cannot be read is compiled again (JAX warns); results never depend on
-the cache.
+``off`` (or ``none``, ``0``, ``false``) turns it off. Under rules 1, 2 and 4 the cache is
+bounded (``$GRAG_JAX_COMPILE_CACHE_MAX_MB``, default 2048 MiB, least recently used entries
+evicted) and every read and write holds a file lock in the folder, so two processes sharing it
+(two ``track`` runs, a viewer beside a run) neither read half-written entries nor evict under
+each other; JAX's own folder (rule 3) is used as JAX was told to use it. An entry that cannot
+be read is compiled again (JAX warns); results never depend on the cache.
 """
 
 from __future__ import annotations
@@ -47,18 +47,23 @@ class CompileCacheError(ValueError):
 
 def compile_cache_folder(folder: str | os.PathLike | None = None) -> Path | None:
     """The folder the cache would use under the rules above; ``None`` when it is off."""
+    return _resolve(folder)[0]
+
+
+def _resolve(folder) -> tuple[Path | None, bool]:
+    """(folder, whether it is JAX's own setting) under the rules of the module docstring."""
     import jax
 
     if folder is None:
         folder = os.environ.get(COMPILE_CACHE_ENV) or None
     if folder is not None:
         text = str(folder).strip()
-        return None if text.lower() in _OFF else Path(text).expanduser()
+        return (None if text.lower() in _OFF else Path(text).expanduser()), False
     current = jax.config.jax_compilation_cache_dir
     if current:
-        return Path(current)
+        return Path(current), True
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "grag_jax" / "jax"
+    return Path(base) / "grag_jax" / "jax", False
 
 
 def _max_bytes() -> int:
@@ -86,7 +91,7 @@ def use_compile_cache(folder: str | os.PathLike | None = None) -> Path | None:
     """
     import jax
 
-    target = compile_cache_folder(folder)
+    target, jax_own = _resolve(folder)
     max_bytes = _max_bytes()
     if target is None:
         jax.config.update("jax_enable_compilation_cache", False)
@@ -100,8 +105,11 @@ def use_compile_cache(folder: str | os.PathLike | None = None) -> Path | None:
         return None
     jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_compilation_cache_dir", str(target))
-    # A bounded cache is also a locked one (JAX takes a file lock around every access).
-    jax.config.update("jax_compilation_cache_max_size", max_bytes)
+    if not jax_own:
+        # A bounded cache is also a locked one (JAX takes a file lock around every access).
+        # A folder that JAX was given is left unbounded as it was set: other programs
+        # write there without the access times that eviction reads.
+        jax.config.update("jax_compilation_cache_max_size", max_bytes)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return target

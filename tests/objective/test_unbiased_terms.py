@@ -119,9 +119,9 @@ def test_window_status_reads_the_history():
 def test_depth_can_hold_the_rotation(window):
     """``depth_rotation=False``: the depth term's value and its translation and scale
     gradients are unchanged; its object-rotation gradient is zero (and not zero by default)."""
-    from grag_jax.objective import stage3_objective
-
     import dataclasses
+
+    from grag_jax.objective import stage3_objective
 
     y, args, _ = window
     y = dataclasses.replace(

@@ -140,3 +140,30 @@ def test_two_processes_share_one_folder(tmp_path):
     assert len(values) == 1
     assert _entries(cache)
     assert _run(cache, constant=3.0)[1] >= 1
+
+
+def test_jax_own_folder_is_used_as_jax_was_told(tmp_path):
+    """A folder given to JAX itself is used unbounded (other programs write there without the
+    access times eviction reads); the project's own folders are bounded."""
+    script = (
+        "import jax\n"
+        "from grag_jax.runtime import use_compile_cache\n"
+        "import sys\n"
+        "folder = use_compile_cache(sys.argv[1] if len(sys.argv) > 1 else None)\n"
+        "print(folder, jax.config.jax_compilation_cache_max_size)\n"
+    )
+    jax_dir = tmp_path / "jax_dir"
+    env = _env(JAX_COMPILATION_CACHE_DIR=str(jax_dir))
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
+    )
+    assert done.stdout.split() == [str(jax_dir), "-1"]
+    own = tmp_path / "own"
+    done = subprocess.run(
+        [sys.executable, "-c", script, str(own)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert done.stdout.split() == [str(own), str(2048 * 2**20)]
