@@ -53,6 +53,7 @@ from ..objective import (
 from ..tracker import (
     ScaleBounds,
     WindowTask,
+    consensus_frame,
     loss_weights,
     object_models,
     objective_config,
@@ -386,12 +387,22 @@ class OnlineTracker:
             return {k: np.array(up[k]) for k in _PER_FRAME}
         prev = self._slots[-1]
         est, pup = prev.estimate, prev.prepared.upstream
-        d_rot = est["object_R"] @ pup["object_R"].T
+        # The object's correction: of the latest frame that agrees with most of the window
+        # (not of a frame whose flipped upstream pose the candidates replaced).
+        ref = self._slots[
+            consensus_frame(
+                [s.estimate["object_R"] for s in self._slots],
+                [s.prepared.upstream["object_R"] for s in self._slots],
+                self.config.window.jump_threshold_deg,
+            )
+        ]
+        ref_est, ref_up = ref.estimate, ref.prepared.upstream
+        d_rot = ref_est["object_R"] @ ref_up["object_R"].T
         exp = lambda v: Rotation.from_rotvec(v).as_matrix()
         d_hand = exp(est["hand_global_orient"]) @ exp(pup["hand_global_orient"]).T
         return {
             "object_R": d_rot @ up["object_R"],
-            "object_t": up["object_t"] + (est["object_t"] - pup["object_t"]),
+            "object_t": up["object_t"] + (ref_est["object_t"] - ref_up["object_t"]),
             "hand_pose": up["hand_pose"] + (est["hand_pose"] - pup["hand_pose"]),
             "hand_global_orient": Rotation.from_matrix(
                 d_hand @ exp(up["hand_global_orient"])

@@ -3,6 +3,7 @@
 from ._candidates import (
     NUM_POSE_CANDIDATES,
     choose_pose_candidates,
+    consensus_frame,
     principal_flips,
     temporal_outliers,
 )
@@ -69,6 +70,7 @@ __all__ = [
     "WindowTask",
     "check_finite_result",
     "choose_pose_candidates",
+    "consensus_frame",
     "draw_tracking",
     "fingerprint",
     "input_digests",

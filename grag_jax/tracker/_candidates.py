@@ -31,6 +31,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ..geometry import so3_exp, so3_log
@@ -38,6 +39,7 @@ from ..objective import ObjectiveArgs, WindowVariables, stage3_frame_losses
 
 __all__ = [
     "NUM_POSE_CANDIDATES",
+    "consensus_frame",
     "choose_pose_candidates",
     "principal_flips",
     "temporal_outliers",
@@ -171,3 +173,25 @@ def choose_pose_candidates(
     frames = jnp.arange(own.shape[0])
     chosen = with_pose(deltas[choice, frames], trans[choice, frames])
     return chosen, choice
+
+
+def consensus_frame(refined, initial, threshold_deg: float) -> int:
+    """Index of the latest frame whose object correction agrees with most frames' (host).
+
+    A frame's correction is its refined rotation times the inverse of its initial one;
+    two agree when they are within ``threshold_deg`` of each other. A warm start (the
+    sequential mode's next window, the online tracker's next frame) moves new frames by a
+    solved frame's correction; taken from a frame whose initial pose was a flip or a jump that
+    the candidates replaced, that correction is up to 180 degrees and would turn every later
+    frame. The frames that agree with most others carry the correction that the rest of the
+    sequence needs; among them the latest is the nearest to the new frames.
+    """
+    refined = np.asarray(refined, np.float64)
+    initial = np.asarray(initial, np.float64)
+    corrections = refined @ np.swapaxes(initial, -1, -2)
+    relative = corrections[:, None] @ np.swapaxes(corrections[None], -1, -2)
+    cos = (np.trace(relative, axis1=-2, axis2=-1) - 1.0) / 2.0
+    support = np.sum(cos >= np.cos(np.radians(threshold_deg)), axis=1)
+    # argmax takes the first maximum: search from the latest frame backwards.
+    return len(support) - 1 - int(np.argmax(support[::-1]))
+

@@ -50,6 +50,7 @@ from ..formats import (
 )
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
 from ..objective import WindowVariables, preprocess_window, window_parameters
+from ._candidates import consensus_frame
 from ._checkpoint import (
     CheckpointError,
     CheckpointMismatchError,
@@ -207,18 +208,24 @@ class SequenceTracker:
 
     # -- inputs -----------------------------------------------------------------------------
     def _warm_start(self, k: int) -> None:
-        """Sequential mode: move the new frames of window k by window k-1's correction."""
+        """Sequential mode: move the new frames of window k by window k-1's correction.
+
+        The hand's correction is the shared frame's. The object's is that of the latest frame
+        of window k-1 whose correction agrees with most of that window's: a shared frame whose
+        initial pose was a flip or a jump (which the pose candidates replaced) has a
+        correction of up to 180 degrees that says nothing about the frames after it, and
+        carrying it over would turn every later frame of the sequence.
+        """
         sl = self.window_slice(k)
         anchor = sl.start
         new = np.arange(anchor + 1, sl.stop)
         if new.size == 0:
             return
         est, init = self.estimate, self.init
-        d_rot = est["object_R"][anchor] @ init.object_R[anchor].T
+        ref = self._object_reference(k)
+        d_rot = est["object_R"][ref] @ init.object_R[ref].T
         est["object_R"][new] = d_rot @ init.object_R[new]
-        est["object_t"][new] = init.object_t[new] + (
-            est["object_t"][anchor] - init.object_t[anchor]
-        )
+        est["object_t"][new] = init.object_t[new] + (est["object_t"][ref] - init.object_t[ref])
         est["hand_transl"][new] = init.hand_transl[new] + (
             est["hand_transl"][anchor] - init.hand_transl[anchor]
         )
@@ -231,6 +238,15 @@ class SequenceTracker:
                 init.hand_global_orient[anchor],
                 init.hand_global_orient[new],
             )
+        )
+
+    def _object_reference(self, k: int) -> int:
+        """The frame of window k-1 whose object correction window k's new frames take."""
+        prev = self.window_slice(k - 1)
+        return prev.start + consensus_frame(
+            self.estimate["object_R"][prev],
+            self.init.object_R[prev],
+            self.config.window.jump_threshold_deg,
         )
 
     def _preprocess(self, k: int, from_init: bool):

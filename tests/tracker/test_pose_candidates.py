@@ -10,6 +10,7 @@ from grag_jax.geometry import so3_exp, so3_log
 from grag_jax.synth import SynthConfig, generate_sequence
 from grag_jax.tracker import (
     SequenceTracker,
+    consensus_frame,
     principal_flips,
     temporal_outliers,
     track_sequence,
@@ -152,3 +153,42 @@ def test_principal_flips_are_half_turns_about_the_principal_axes():
     # The largest-variance axis is x here: its flip leaves x and turns y, z.
     np.testing.assert_allclose(np.abs(np.diag(flips[2])), [1.0, 1.0, 1.0], atol=1e-3)
     assert flips[2][0, 0] == pytest.approx(1.0, abs=1e-3)
+
+
+def _turn(axis_angle):
+    return np.asarray(so3_exp(np.asarray(axis_angle, np.float64)))
+
+
+def test_consensus_frame_skips_a_replaced_flip():
+    rng = np.random.default_rng(3)
+    initial = np.stack([_turn(rng.normal(size=3)) for _ in range(8)])
+    bias = _turn([0.0, 0.0, 0.1])  # every frame corrected by about 6 degrees
+    refined = bias @ initial
+    assert consensus_frame(refined, initial, 15.0) == 7  # all agree: the latest
+    # The last frame's initial pose was flipped and the candidates put it right: its
+    # correction is a half turn, and the frame before it carries the window's correction.
+    refined[7] = _turn([np.pi, 0.0, 0.0]) @ refined[7]
+    assert consensus_frame(refined, initial, 15.0) == 6
+    refined[6] = _turn([0.0, 0.5, 0.0]) @ refined[6]  # a 29-degree jump too
+    assert consensus_frame(refined, initial, 15.0) == 5
+    assert consensus_frame(refined[:1], initial[:1], 15.0) == 0
+
+
+def test_sequential_warm_start_does_not_carry_a_flip(exact_sequence):
+    """Window 1's new frames take the correction of the frames that agree, not the shared
+    frame's half turn (a flipped initial frame that the candidates replaced)."""
+    config = load_config()
+    tracker = SequenceTracker(exact_sequence, None, config, mode="sequential")
+    init_r, init_t = tracker.init.object_R, tracker.init.object_t
+    prev, new = tracker.window_slice(0), tracker.window_slice(1)
+    bias, offset = _turn([0.0, 0.1, 0.0]), np.array([0.0, 0.0, 0.01])
+    tracker.estimate["object_R"][prev] = bias @ init_r[prev]
+    tracker.estimate["object_t"][prev] = init_t[prev] + offset
+    anchor = new.start
+    tracker.estimate["object_R"][anchor] = _turn([0.0, 0.0, np.pi]) @ bias @ init_r[anchor]
+    tracker.estimate["object_t"][anchor] = init_t[anchor] + 5 * offset
+    tracker._warm_start(1)
+    later = slice(anchor + 1, new.stop)
+    np.testing.assert_allclose(tracker.estimate["object_R"][later], bias @ init_r[later], atol=1e-9)
+    np.testing.assert_allclose(tracker.estimate["object_t"][later], init_t[later] + offset)
+
