@@ -43,20 +43,9 @@ def main(argv=None) -> int:
     parser.add_argument("--dir", type=Path, default=ROOT / "bench_output" / "compile")
     args = parser.parse_args(argv)
 
-    from grag_jax.synth import SynthConfig, generate_sequence
+    from bench_track import bench_sequence
 
-    seq = args.dir / f"{args.object}_{args.frames}_{args.width}x{args.height}"
-    if not (seq / "meta.json").is_file():
-        generate_sequence(
-            SynthConfig(
-                object=args.object,
-                num_frames=args.frames,
-                width=args.width,
-                height=args.height,
-                seed=7,
-            ),
-            seq,
-        )
+    seq = bench_sequence(args.dir, args.object, args.frames, args.width, args.height)
     work = Path(tempfile.mkdtemp(prefix="bench-compile-"))
     cache = work / "cache"
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}

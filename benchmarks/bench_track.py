@@ -24,6 +24,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+def bench_sequence(folder: Path, obj: str, frames: int, width: int, height: int) -> Path:
+    """The benchmark's synthetic sequence (seed 7) in ``folder``, generated when missing."""
+    from grag_jax.synth import SynthConfig, generate_sequence
+
+    seq = folder / f"{obj}_{frames}_{width}x{height}"
+    if not (seq / "meta.json").is_file():
+        config = SynthConfig(object=obj, num_frames=frames, width=width, height=height, seed=7)
+        generate_sequence(config, seq)
+    return seq
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=100)
@@ -49,21 +60,9 @@ def main(argv=None) -> int:
         use_cpu_devices(args.cpu_devices)
 
     from grag_jax.config import load_config
-    from grag_jax.synth import SynthConfig, generate_sequence
     from grag_jax.tracker import track_sequence
 
-    seq = args.dir / f"{args.object}_{args.frames}_{args.width}x{args.height}"
-    if not (seq / "meta.json").is_file():
-        generate_sequence(
-            SynthConfig(
-                object=args.object,
-                num_frames=args.frames,
-                width=args.width,
-                height=args.height,
-                seed=7,
-            ),
-            seq,
-        )
+    seq = bench_sequence(args.dir, args.object, args.frames, args.width, args.height)
     config = load_config(overrides=[f"optimizer.solver={args.solver}", *args.overrides])
     start = time.perf_counter()
     result = track_sequence(seq, None, config, mode=args.mode, parallel_chunk=args.parallel_chunk)
