@@ -83,7 +83,10 @@ def temporal_outliers(rotations: Float[Array, "T 3 3"], valid, threshold) -> Arr
     each other (two frames of smooth motion) and t is farther than ``threshold`` plus half
     their difference from each (so fast but smooth motion is no outlier); at the first (last)
     valid frame the same with the next (previous) two frames. A lone flipped or jumped Stage 2
-    frame is an outlier; a frame next to one is not, since its neighbours disagree.
+    frame is an outlier; a frame next to one is not, since its neighbours disagree. Two
+    consecutive frames t, t+1 are outliers together when t-1 and t+2 are within ``3
+    threshold`` of each other and both frames are farther than ``threshold`` plus half that
+    difference from each of them (Stage 2 repeating a flip for a frame).
     """
     rot = jax.lax.stop_gradient(jnp.asarray(rotations))
     valid = jnp.asarray(valid, bool)
@@ -112,7 +115,19 @@ def temporal_outliers(rotations: Float[Array, "T 3 3"], valid, threshold) -> Arr
         & (step_prev < threshold)
         & (to_prev > threshold + step_prev)
     )
-    return valid & (interior | first | last)
+    # Pairs: frame t with t+1, judged by t-1 and t+2 (three steps of motion apart).
+    span3 = _angle(prev, next2)
+    far = threshold + 0.5 * span3
+    pair_first = (
+        has_prev
+        & has_next
+        & has_next2
+        & (span3 < 3.0 * threshold)
+        & (jnp.minimum(to_prev, _angle(rot, next2)) > far)
+        & (jnp.minimum(_angle(nxt, prev), _angle(nxt, next2)) > far)
+    )
+    pair = pair_first | jnp.concatenate([jnp.zeros(1, bool), pair_first[:-1]])
+    return valid & (interior | first | last | pair)
 
 
 def _candidate_rotations(own: Float[Array, "T 3 3"], flips, valid) -> tuple[Array, Array]:

@@ -128,10 +128,15 @@ def test_temporal_outliers_need_agreeing_neighbours():
     # Fast but smooth motion (12 deg per frame) is no outlier anywhere.
     fast = np.asarray(so3_exp(np.radians(np.outer(np.arange(8), [0.0, 12.0, 0.0]))))
     assert not np.any(np.asarray(temporal_outliers(fast, valid, np.radians(15.0))))
-    # Two consecutive flips: neither frame's neighbours agree, so neither is judged.
+    # Two consecutive flips: judged together by the frames before and after them.
     double = base.copy()
     double[3:5] = np.asarray(so3_exp(np.radians([180.0, 0.0, 0.0]))) @ base[3:5]
-    assert not np.any(np.asarray(temporal_outliers(double, valid, np.radians(15.0)))[2:6])
+    flagged = np.asarray(temporal_outliers(double, valid, np.radians(15.0)))
+    np.testing.assert_array_equal(flagged, (np.arange(8) == 3) | (np.arange(8) == 4))
+    # ... but not when those frames disagree too (three frames off in a row).
+    triple = base.copy()
+    triple[3:6] = double[3] @ base[3].T @ base[3:6]
+    assert not np.any(np.asarray(temporal_outliers(triple, valid, np.radians(15.0)))[2:7])
     # Padding frames are neither outliers nor neighbours.
     pad = jumped.copy()
     pad[5:] = jumped[4]
