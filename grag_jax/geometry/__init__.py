@@ -1,4 +1,4 @@
-"""Geometry in JAX: SO(3), rigid transforms and pinhole cameras (OpenCV convention)."""
+"""Geometry in JAX: SO(3), rigid transforms, pinhole cameras (OpenCV convention), mesh normals."""
 
 from ._camera import (
     MIN_DEPTH,
@@ -8,6 +8,7 @@ from ._camera import (
     project_camera_points,
     project_points,
 )
+from ._mesh import vertex_normals
 from ._rigid import compose_rigid, invert_rigid, to_homogeneous, transform_points
 from ._so3 import (
     axis_angle_to_quat,
@@ -47,4 +48,5 @@ __all__ = [
     "so3_log",
     "to_homogeneous",
     "transform_points",
+    "vertex_normals",
 ]

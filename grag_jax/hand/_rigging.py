@@ -15,18 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import vertex_normals
 from ._model import FINGER_JOINTS, FINGER_NAMES
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals (outward for outward-wound faces)."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
 
 def regressor_row(vertices: np.ndarray, candidates: np.ndarray, target: np.ndarray) -> np.ndarray:

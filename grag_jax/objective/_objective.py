@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..geometry import project_points, transform_points
+from ..geometry import project_points, transform_points, vertex_normals
 from ..hand import HandModel, HandOutput, hand_capsules, hand_sdf, silhouette_weights
 from ..sog import ObjectSoG
 from ._config import LossWeights, ObjectiveConfig
@@ -75,15 +75,6 @@ class ObjectiveArgs(eqx.Module):
     def replace(self, **changes) -> ObjectiveArgs:
         """A copy with some fields replaced (also the static ``config``)."""
         return dataclasses.replace(self, **changes)
-
-
-def _vertex_normals(vertices: Array, faces) -> Array:
-    """Area-weighted vertex normals (no gradient: used for front-facing tests only)."""
-    v = jax.lax.stop_gradient(vertices)
-    f = jnp.asarray(faces)
-    fn = jnp.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = jnp.zeros_like(v).at[f.reshape(-1)].add(jnp.repeat(fn, 3, axis=0))
-    return n
 
 
 def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[str, Array]:
@@ -153,7 +144,8 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
     if cfg.use_depth:
         obj_in_mask = inside & (pixel_lookup(d.object_sdt, uv) < 0)
         camh = transform_points(d.rotation_wc, d.translation_wc, jax.lax.stop_gradient(verts))
-        nh = _vertex_normals(verts, hand.faces) @ d.rotation_wc.T
+        # Normals for the front-facing test only: no gradient.
+        nh = vertex_normals(jax.lax.stop_gradient(verts), hand.faces) @ d.rotation_wc.T
         facingh = jnp.sum(nh * camh, axis=-1) < 0
         hand_in_mask = insideh & (pixel_lookup(d.hand_sdt, uvh) < 0)
         z_depth = z

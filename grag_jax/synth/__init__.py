@@ -28,7 +28,7 @@ from ._objects import (
     ycb_object_ids,
     ycb_root,
 )
-from ._raster import Backdrop, RenderMesh, RenderResult, render_scene, vertex_normals
+from ._raster import Backdrop, RenderMesh, RenderResult, render_scene
 from ._trajectory import camera_path, look_at, phase_schedule
 
 __all__ = [
@@ -63,7 +63,6 @@ __all__ = [
     "sequence_montage",
     "smooth_noise",
     "synthesize_grasp",
-    "vertex_normals",
     "ycb_object_ids",
     "ycb_root",
 ]

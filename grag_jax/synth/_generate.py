@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..geometry import vertex_normals
 from ._grasp import principal_axes, synthesize_grasp
 from ._mesh_sdf import MeshSDF
 from ._noise import (
@@ -35,7 +36,7 @@ from ._noise import (
     perturb_object_poses,
 )
 from ._objects import TexturedMesh, load_object
-from ._raster import Backdrop, RenderMesh, render_scene, vertex_normals
+from ._raster import Backdrop, RenderMesh, render_scene
 from ._trajectory import camera_path, phase_schedule
 
 __all__ = [

@@ -15,7 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["RenderMesh", "Backdrop", "RenderResult", "render_scene", "vertex_normals"]
+from ..geometry import vertex_normals
+
+__all__ = ["RenderMesh", "Backdrop", "RenderResult", "render_scene"]
 
 # Candidates processed per chunk: bounds the memory of the pixel enumeration (~100 bytes each).
 _CHUNK_CANDIDATES = 2_000_000
@@ -70,18 +72,6 @@ class RenderResult:
 
     def mask(self, label: int) -> np.ndarray:
         return self.label == label
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (unit length; zero for unreferenced vertices)."""
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.where(norm > 0, n / np.maximum(norm, 1e-30), 0.0)
 
 
 def _sample_texture(tex: np.ndarray, uv: np.ndarray) -> np.ndarray:

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
+from grag_jax.geometry import vertex_normals
 from grag_jax.hand import Capsules, default_hand, hand_capsules, hand_forward, hand_sdf
-from grag_jax.hand._rigging import vertex_normals
 
 
 @pytest.fixture(scope="module")

@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from grag_jax.geometry import vertex_normals
 from grag_jax.hand import default_hand, silhouette_weights
 from grag_jax.hand._preview import look_at
-from grag_jax.hand._rigging import vertex_normals
 
 
 def test_contour_vertices_are_perpendicular_to_the_view_and_view_sign_symmetric():
