@@ -54,8 +54,8 @@ def _resolve(folder) -> tuple[Path | None, bool]:
     """(folder, whether it is JAX's own setting) under the rules of the module docstring."""
     import jax
 
-    if folder is None:
-        folder = os.environ.get(COMPILE_CACHE_ENV) or None
+    if folder is None or not str(folder).strip():  # an empty setting means "not set"
+        folder = os.environ.get(COMPILE_CACHE_ENV, "").strip() or None
     if folder is not None:
         text = str(folder).strip()
         return (None if text.lower() in _OFF else Path(text).expanduser()), False

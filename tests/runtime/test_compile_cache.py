@@ -73,6 +73,8 @@ def test_folder_rules(tmp_path, monkeypatch):
     assert compile_cache_folder() == tmp_path / "env"
     # The argument wins over the environment.
     assert compile_cache_folder(tmp_path / "given") == tmp_path / "given"
+    # An empty argument is no argument: the environment decides.
+    assert compile_cache_folder("") == tmp_path / "env"
     monkeypatch.setenv(COMPILE_CACHE_ENV, "off")
     assert compile_cache_folder() is None
 
