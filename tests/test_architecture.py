@@ -99,9 +99,7 @@ def test_the_checker_sees_relative_absolute_and_module_imports():
 def test_no_package_imports_another_packages_private_modules():
     found = all_reach_ins()
     new = {k: v for k, v in found.items() if k not in ALLOWED}
-    assert not new, "imports of another package's private module (use its public face): " + str(
-        new
-    )
+    assert not new, "imports of another package's private module (use its public face): " + str(new)
 
 
 def test_the_allow_list_holds_only_violations_that_still_exist():

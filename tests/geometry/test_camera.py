@@ -50,7 +50,12 @@ def test_projection_gradients_match_finite_differences():
         return geo.project_points(K, geo.so3_exp(omega) @ rot, t, x)[0]
 
     check_grads(
-        fn, (jnp.zeros(3) + 0.1, trans, pts), order=1, modes=("fwd", "rev"), atol=1e-5, rtol=1e-5
+        jax.jit(fn),
+        (jnp.zeros(3) + 0.1, trans, pts),
+        order=1,
+        modes=("fwd", "rev"),
+        atol=1e-5,
+        rtol=1e-5,
     )
     direction = rng.normal(size=3)
     eps = 1e-6

@@ -52,7 +52,7 @@ def test_gradients_match_finite_differences_and_stay_finite(box):
     v = jnp.asarray(vertices + 0.05 * rng.normal(size=vertices.shape))
     weights = jnp.asarray(rng.normal(size=vertices.shape))
     f = lambda x: jnp.sum(vertex_normals(x, faces) * weights)
-    check_grads(f, (v,), order=1, modes=("rev", "fwd"), eps=1e-6, atol=1e-6, rtol=1e-6)
+    check_grads(jax.jit(f), (v,), order=1, modes=("rev", "fwd"), eps=1e-6, atol=1e-6, rtol=1e-6)
     g = jax.grad(f)(v)
     assert np.all(np.isfinite(np.asarray(g)))
     np.testing.assert_array_equal(np.asarray(g[-1]), 0.0)  # the unused vertex

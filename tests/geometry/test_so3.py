@@ -104,7 +104,7 @@ def test_gradients_match_finite_differences(fn):
     rng = np.random.default_rng(4)
     for _ in range(3):
         w = rng.normal(size=3) * 0.7
-        check_grads(fn, (w,), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-6)
+        check_grads(jax.jit(fn), (w,), order=1, modes=("fwd", "rev"), atol=1e-6, rtol=1e-6)
         direction = rng.normal(size=3)
         _, jvp = jax.jvp(fn, (w,), (direction,))
         np.testing.assert_allclose(jvp, _central_difference(fn, w, direction), atol=1e-6)

@@ -145,7 +145,7 @@ def test_forward_kinematics_gradients_match_finite_differences(hand):
 
 
 def test_gradient_finite_at_zero_pose(hand):
-    g = jax.grad(lambda p: jnp.sum(hand_forward(hand, jnp.zeros(10), p, p[:3], p[3:6]).joints))(
-        jnp.zeros(45)
-    )
+    g = jax.jit(
+        jax.grad(lambda p: jnp.sum(hand_forward(hand, jnp.zeros(10), p, p[:3], p[3:6]).joints))
+    )(jnp.zeros(45))
     assert np.all(np.isfinite(g))

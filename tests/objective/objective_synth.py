@@ -7,6 +7,16 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from grag_jax.objective import stage3_objective, stage3_objective_with_terms
+
+# The compiled programs the objective tests share. Compilation is most of the suite's time;
+# one jitted function per job means one compile per shape and switch set, within a test
+# process and, through the persistent cache, across the test workers (eager calls of the
+# whole objective take seconds each).
+objective_value = jax.jit(stage3_objective)
+objective_terms = jax.jit(stage3_objective_with_terms)
+objective_grad = jax.jit(jax.grad(stage3_objective))
+
 
 def _smooth_along(f, flat, v, eps, tol):
     """Whether f is smooth (crosses no discrete selection) on [-4 eps, 4 eps] along v.
@@ -35,7 +45,7 @@ def fd_check(fn, x, *, num_dirs=3, eps=1e-6, rtol=1e-5, atol=1e-7, seed=0, max_t
     """
     flat, unravel = ravel_pytree(x)
     f = jax.jit(lambda z: fn(unravel(z)))
-    g = jax.grad(lambda z: fn(unravel(z)))(flat)
+    g = jax.jit(jax.grad(lambda z: fn(unravel(z))))(flat)
     assert np.all(np.isfinite(np.asarray(g))), "non-finite gradient"
     rng = np.random.default_rng(seed)
     pairs, skipped = [], 0

@@ -149,7 +149,7 @@ def test_masked_median_matches_numpy_and_is_safe_when_empty():
     g = jax.grad(lambda v: masked_median(v, jnp.zeros(6, bool))[0])(x)
     assert np.all(np.asarray(g) == 0)
     m = jnp.asarray([1, 0, 1, 1, 0, 1], bool)
-    check_grads(lambda v: masked_median(v, m)[0], (x,), order=1)
+    check_grads(jax.jit(lambda v: masked_median(v, m)[0]), (x,), order=1)
     # falls back to all visible points when none is in the mask
     med, has = rendered_median_depth(x, jnp.ones(6, bool), jnp.zeros(6, bool))
     assert bool(has) and float(med) == np.median(np.asarray(x))

@@ -5,9 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from objective_synth import make_window
-
-from grag_jax.objective import stage3_objective, stage3_objective_with_terms
+from objective_synth import make_window, objective_grad, objective_terms
 
 
 @pytest.fixture(scope="module")
@@ -15,15 +13,11 @@ def window():
     return make_window(num_frames=3)
 
 
-@eqx.filter_jit
-def _value_terms_grads(y, args):
-    value, terms = stage3_objective_with_terms(y, args)
-    return value, terms, eqx.filter_grad(stage3_objective)(y, args)
-
-
 def _assert_finite(y, args):
-    # one compiled program for every case of this module: only data values change
-    value, terms, grads = _value_terms_grads(y, args)
+    # the same compiled programs for every case (only data values change), shared with the
+    # other objective tests
+    value, terms = objective_terms(y, args)
+    grads = objective_grad(y, args)
     assert np.isfinite(float(value)), terms
     for leaf in jax.tree.leaves(grads):
         assert np.all(np.isfinite(np.asarray(leaf)))
@@ -114,6 +108,7 @@ def test_zero_rotation_everywhere(window):
 def test_padded_window_ignores_invalid_frames(window):
     y, args, _ = window
     padded = _set(args, valid=args.data.valid.at[2].set(False))
-    _, v_full, g = _value_terms_grads(y, padded)
+    _, v_full = objective_terms(y, padded)
+    g = objective_grad(y, padded)
     assert np.all(np.asarray(g.hand_pose[2]) == 0) and np.all(np.asarray(g.object_rotation[2]) == 0)
     assert all(np.isfinite(float(v)) for v in v_full.values())

@@ -41,7 +41,7 @@ def test_values_and_derivatives_equal_plain_autodiff(loop):
     for a, b in zip(jax.tree.leaves(g_fused), jax.tree.leaves(g_plain), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12)
     # forward and reverse mode, first and second order, against finite differences
-    check_grads(fused, (variables,), order=2, modes=("fwd", "rev"))
+    check_grads(jax.jit(fused), (variables,), order=2, modes=("fwd", "rev"))
     values, aux = jax.jit(lambda v: map_frames(_loss, v, frame_data, shared, loop=loop))(variables)
     np.testing.assert_allclose(aux["value"], values)
 

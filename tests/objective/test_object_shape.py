@@ -76,7 +76,7 @@ def test_sdf_outside_grid_and_gradients():
     far = jnp.array([1.0, 0.0, 0.0])
     assert float(object_sdf(shape, far)) == pytest.approx(0.95, abs=0.01)
     pts = jnp.array([[0.01, 0.02, 0.03], [0.3, -0.2, 0.1], [0.0, 0.0, 0.0]])
-    check_grads(lambda p: object_sdf(shape, p), (pts + 1e-3,), order=1, eps=1e-6)
+    check_grads(jax.jit(lambda p: object_sdf(shape, p)), (pts + 1e-3,), order=1, eps=1e-6)
     g = jax.grad(lambda p: object_sdf(shape, p).sum())(pts)
     assert np.all(np.isfinite(np.asarray(g)))
 

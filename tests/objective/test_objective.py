@@ -7,7 +7,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.test_util import check_grads
-from objective_synth import make_window, smooth_direction
+from objective_synth import (
+    make_window,
+    objective_grad,
+    objective_terms,
+    objective_value,
+    smooth_direction,
+)
 
 from grag_jax.hand import hand_forward
 from grag_jax.objective import (
@@ -21,9 +27,9 @@ from grag_jax.objective import (
     window_parameters,
 )
 
-_terms = jax.jit(stage3_objective_with_terms)
-_value = jax.jit(stage3_objective)
-_grad = jax.jit(jax.grad(stage3_objective))
+_terms = objective_terms
+_value = objective_value
+_grad = objective_grad
 _grad_and_value = jax.jit(lambda y, a: (stage3_objective(y, a), jax.grad(stage3_objective)(y, a)))
 
 
@@ -99,21 +105,19 @@ def _only(weights: LossWeights, name: str) -> LossWeights:
 
 def test_every_term_gradient_matches_finite_differences(window):
     """Directional derivatives of every weighted term (the total with the other weights at
-    0: one compiled program, new weight values) in forward and reverse mode against central
-    differences along random directions (float64)."""
+    0: the module's compiled programs, new weight values) in reverse mode against central
+    differences along random directions (float64). Forward mode of the SoG term's custom
+    derivative is checked in test_sog_term.py."""
     y, args, _ = window
     yp = _perturbed(y, seed=2)
     flat, unravel = jax.flatten_util.ravel_pytree(yp)
-    value = jax.jit(lambda z, a: stage3_objective(unravel(z), a))
-    jvp = jax.jit(lambda z, v, a: jax.jvp(lambda q: stage3_objective(unravel(q), a), (z,), (v,))[1])
-    grad = jax.jit(jax.grad(lambda z, a: stage3_objective(unravel(z), a)))
     rng = np.random.default_rng(0)
     for name in TERM_NAMES:
         only = args.replace(weights=_only(args.weights, name))
+        value = lambda z, only=only: float(_terms(unravel(z), only)[0])
         # the term alone is the total with the other weights at 0
-        total, terms = _terms(yp, only)
-        np.testing.assert_allclose(float(total), float(_terms(yp, args)[1][name]), rtol=1e-12)
-        g = np.asarray(grad(flat, only))
+        np.testing.assert_allclose(value(flat), float(_terms(yp, args)[1][name]), rtol=1e-12)
+        g = np.asarray(jax.flatten_util.ravel_pytree(_grad(yp, only))[0])
         assert np.all(np.isfinite(g))
         checked, skipped = 0, 0
         while checked < 2:
@@ -121,15 +125,14 @@ def test_every_term_gradient_matches_finite_differences(window):
             v = rng.normal(size=flat.shape)
             v = jnp.asarray(v / np.linalg.norm(v))
             fds = [
-                (float(value(flat + h * v, only)) - float(value(flat - h * v, only))) / (2 * h)
-                for h in (1e-7, 2e-7, 4e-7)
+                (value(flat + h * v) - value(flat - h * v)) / (2 * h) for h in (1e-7, 2e-7, 4e-7)
             ]
             if abs(fds[0] - fds[2]) / (1.0 + abs(fds[0])) > 1e-4:
                 skipped += 1  # a selection (gate, contour, median element) switched: skip
                 continue
-            directional = float(jvp(flat, v, only))
-            np.testing.assert_allclose(directional, fds[0], rtol=2e-4, atol=1e-5, err_msg=name)
-            np.testing.assert_allclose(g @ np.asarray(v), directional, rtol=1e-8, atol=1e-8)
+            np.testing.assert_allclose(
+                g @ np.asarray(v), fds[0], rtol=2e-4, atol=1e-5, err_msg=name
+            )
             checked += 1
 
 
@@ -147,7 +150,7 @@ def test_every_term_gradient_in_float32(window):
     flat64, unravel64 = jax.flatten_util.ravel_pytree(yp)
     flat32, unravel32 = jax.flatten_util.ravel_pytree(to32(yp))
     assert flat32.dtype == jnp.float32
-    grad64 = jax.jit(jax.grad(lambda z, a: stage3_objective(unravel64(z), a)))
+    grad64 = lambda z, a: jax.flatten_util.ravel_pytree(_grad(unravel64(z), a))[0]
     grad32 = jax.jit(jax.grad(lambda z, a: stage3_objective(unravel32(z), a)))
     rng = np.random.default_rng(1)
     directions = rng.normal(size=(4, flat64.shape[0]))
@@ -246,8 +249,10 @@ def test_no_retrace_when_weights_or_data_values_change(window):
     moved = eqx.tree_at(lambda a: a.data.contact, moved, 1.0 - moved.data.contact)
     step(y, moved)
     assert len(traces) == 1
-    step(y, args.replace(config=args.config.replace(use_depth=False)))
-    assert len(traces) == 2  # a static switch is a new program
+    # A static switch is a new program (smoothness alone: a small one to compile).
+    smoothness_only = args.config.replace(use_sog=False, **ONLY_SOG | {"use_smoothness": True})
+    step(y, args.replace(config=smoothness_only))
+    assert len(traces) == 2
 
 
 def test_frozen_frame_gets_zero_gradient_but_counts(window):
@@ -264,9 +269,7 @@ def test_frozen_frame_gets_zero_gradient_but_counts(window):
     ):
         assert np.all(np.asarray(leaf[0]) == 0) and np.any(np.asarray(leaf[1:]) != 0)
     assert float(g.object_scale) != 0.0
-    np.testing.assert_allclose(
-        float(stage3_objective(yp, frozen)), float(stage3_objective(yp, args)), rtol=1e-12
-    )
+    np.testing.assert_allclose(float(_terms(yp, frozen)[0]), float(_terms(yp, args)[0]), rtol=1e-12)
 
 
 def test_exported_parameters_reproduce_the_posed_hand(window):
@@ -344,7 +347,7 @@ def test_frame_loops_agree(window):
 
 
 def test_sog_normalisations_and_the_facing_gate(window):
-    """"count" is "self" times the number of valid image Gaussians; the facing gate removes
+    """ "count" is "self" times the number of valid image Gaussians; the facing gate removes
     the far side's Gaussians, which only ever add (wrong-texture) energy."""
     y, args, _ = window
     only_sog = ONLY_SOG

@@ -53,14 +53,14 @@ def test_anisotropic_overlap_equals_numerical_integration_and_reduces_to_isotrop
 
 def test_overlap_gradients():
     args = (jnp.array([1.0, 2.0]), jnp.array(3.0), jnp.array([2.0, 0.5]), jnp.array(5.0))
-    check_grads(isotropic_overlap, args, order=2, modes=["rev", "fwd"])
+    check_grads(jax.jit(isotropic_overlap), args, order=2, modes=["rev", "fwd"])
     args = (
         jnp.array([1.0, 2.0]),
         jnp.array(3.0),
         jnp.array([2.0, 0.5]),
         jnp.array([5.0, 1.0, 4.0]),
     )
-    check_grads(anisotropic_overlap, args, order=2, modes=["rev", "fwd"])
+    check_grads(jax.jit(anisotropic_overlap), args, order=2, modes=["rev", "fwd"])
     check_grads(
         lambda a, b: colour_kernel(a, b, 0.15),
         (jnp.array([0.2, 0.4, 0.5]), jnp.array([0.25, 0.3, 0.55])),
@@ -85,7 +85,9 @@ def test_ewa_footprint_on_axis_matches_isotropic_and_grows_off_axis():
     off = np.asarray(ewa_footprint(jnp.array([0.2, 0.1, z]), f, f, std, z))
     assert off[0] > on_axis[0] and off[1] > 0
     assert off[0] * off[2] - off[1] ** 2 > 0  # positive definite
-    check_grads(lambda p: ewa_footprint(p, f, f, std, p[2]), (jnp.array([0.2, 0.1, z]),), order=1)
+    check_grads(
+        jax.jit(lambda p: ewa_footprint(p, f, f, std, p[2])), (jnp.array([0.2, 0.1, z]),), order=1
+    )
 
 
 def test_overlaps_vectorise():

@@ -36,15 +36,15 @@ def test_rotation_term_and_gradients_including_identical_rotations():
     valid = jnp.ones(5, bool)
     f = lambda v: smoothness_loss(v["th"], v["to"], so3_exp(v["w"]), valid, 0.3)
     fd_check(f, x)
-    check_grads(
-        lambda w: smoothness_loss(x["th"], x["to"], so3_exp(w), valid, 0.3),
+    check_grads(  # jitted: eager derivatives of the SO(3) maps dispatch op by op (slow)
+        jax.jit(lambda w: smoothness_loss(x["th"], x["to"], so3_exp(w), valid, 0.3)),
         (x["w"],),
         order=1,
         eps=1e-6,
     )
     # zero rotation everywhere: finite gradient
     zero = jnp.zeros((5, 3))
-    g = jax.grad(lambda w: smoothness_loss(zero, zero, so3_exp(w), valid, 1.0))(zero)
+    g = jax.jit(jax.grad(lambda w: smoothness_loss(zero, zero, so3_exp(w), valid, 1.0)))(zero)
     assert np.all(np.isfinite(np.asarray(g)))
     # a rotation jolt is penalised by lambda_R
     w = jnp.zeros((5, 3)).at[2, 2].set(0.1)

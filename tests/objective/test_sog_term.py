@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from objective_synth import fd_check, make_window, rotation
+from objective_synth import fd_check, make_window, objective_terms, rotation
 
 from grag_jax.geometry import so3_log
 from grag_jax.objective import (
@@ -16,7 +16,6 @@ from grag_jax.objective import (
     isotropic_overlap,
     self_overlap,
     sog_energy,
-    stage3_objective_with_terms,
 )
 
 SOG_ONLY = dict(
@@ -147,7 +146,7 @@ def sog_frame():
 
 
 def _energy(y, args):
-    return -float(stage3_objective_with_terms(y, args)[1]["sog"]) / float(args.weights.sog)
+    return -float(objective_terms(y, args)[1]["sog"]) / float(args.weights.sog)
 
 
 def _rotated(y, args, axis_angle):

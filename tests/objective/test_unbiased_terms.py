@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.test_util import check_grads
-from objective_synth import make_window
+from objective_synth import make_window, objective_value
 
 from grag_jax.objective import (
     closest_mean,
@@ -87,18 +87,17 @@ def window():
 
 def test_optimiser_never_ends_worse_and_never_returns_nan(window):
     from grag_jax.config import OptimizerConfig
-    from grag_jax.objective import stage3_objective
     from grag_jax.tracker import ScaleBounds, learning_rates, optimise_window, window_status
 
     y, args, _ = window
     bounds = ScaleBounds.around(y.object_scale, y.hand_scale, OptimizerConfig())
     solve = jax.jit(lambda y0, a, r: optimise_window(y0, a, r, bounds, steps=6))
-    start = float(stage3_objective(y, args))
+    start = float(objective_value(y, args))
     # The paper's rates: the loss falls and the returned iterate is the best one seen.
     rates = learning_rates(OptimizerConfig(), y)
     best, history = solve(y, args, rates)
     assert window_status(history) == "improved"
-    assert float(stage3_objective(best, args)) == pytest.approx(float(np.min(history)), rel=1e-9)
+    assert float(objective_value(best, args)) == pytest.approx(float(np.min(history)), rel=1e-9)
     assert float(np.min(history)) < start
     # Absurd rates overshoot at once: the window keeps its initial values, finite.
     huge = jax.tree.map(lambda r: r * 1e6, rates)
@@ -136,10 +135,11 @@ def test_depth_can_hold_the_rotation(window):
         use_contact=False,
         use_smoothness=False,
     )
+    value_and_grad = jax.jit(jax.value_and_grad(stage3_objective))
     grads = {}
     for held in (False, True):
         a = args.replace(config=only_depth.replace(depth_rotation=not held))
-        value, grads[held] = jax.value_and_grad(stage3_objective)(y, a)
+        value, grads[held] = value_and_grad(y, a)
         grads[held] = (float(value), grads[held])
     (v_free, g_free), (v_held, g_held) = grads[False], grads[True]
     assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)

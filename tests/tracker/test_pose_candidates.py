@@ -39,9 +39,9 @@ def _corrupted(seq, out, flip_axis):
     axis (about the asset centre) and frame JUMPED rotated 30 degrees."""
     shutil.copytree(seq, out)
     tracker = SequenceTracker(seq, None, load_config(), mode="parallel")
-    flips, centre = (np.asarray(a, np.float64) for a in principal_flips(
-        tracker.models.object_sog.means
-    ))
+    flips, centre = (
+        np.asarray(a, np.float64) for a in principal_flips(tracker.models.object_sog.means)
+    )
     init = dict(np.load(seq / "init.npz"))
     rot, trans, s = init["object_R"].copy(), init["object_t"].copy(), float(init["object_scale"])
     new = rot[FLIPPED] @ flips[flip_axis]
@@ -196,4 +196,3 @@ def test_sequential_warm_start_does_not_carry_a_flip(exact_sequence):
     later = slice(anchor + 1, new.stop)
     np.testing.assert_allclose(tracker.estimate["object_R"][later], bias @ init_r[later], atol=1e-9)
     np.testing.assert_allclose(tracker.estimate["object_t"][later], init_t[later] + offset)
-
