@@ -31,6 +31,11 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "no_silhouette": ("w/o silhouette", ["terms.silhouette=false"]),
     "no_depth": ("w/o depth", ["terms.depth=false"]),
     "no_contact": ("w/o contact", ["terms.contact=false"]),
+    "paper_contact": (
+        "contact pulls the object too (the paper's joint form)",
+        ["terms.contact_moves_object=true"],
+    ),
+    "no_penetration": ("contact without penetration", ["weights.penetration=0"]),
     "no_smoothness": ("w/o smoothness", ["terms.smoothness=false"]),
     "no_visibility_gate": ("w/o visibility gate", ["terms.visibility_gate=false"]),
     "anisotropic": ("anisotropic SoG", ["terms.anisotropic=true"]),

@@ -134,6 +134,10 @@ class TermsConfig:
     """The same for the hand's silhouette vertices (ours)."""
     contact_fraction: float = 0.1
     """L_near averages the closest fraction of the contact zone (ours; 1 = the paper's mean)."""
+    contact_moves_object: bool = False
+    """Whether the contact term's gradient reaches the object pose and scale (true: the
+    paper's joint pull; false, ours: contact and penetration move the hand only, which the
+    ablation measures as better; docs/OBJECTIVE.md)."""
     knn_mode: str = "table"
     """SoG neighbours from the per-frame pixel table ("table", ours) or exact k-NN ("exact")."""
     frame_loop: str = "auto"

@@ -86,6 +86,12 @@ class ObjectiveConfig:
             lever arm about the centre turns the object by the depth error, a signal about
             translation, not orientation (docs/OBJECTIVE.md). ``False`` holds the rotation in
             the depth term only; translation and scale keep its full gradient.
+        contact_moves_object: whether the contact term's gradient reaches the object pose
+            and scale. The paper pulls both; the object is observed over its whole visible
+            surface (SoG, silhouette, depth) while the touching fingers are the least observed
+            part of the hand, so a joint pull moves the object by the hand's articulation
+            error. ``False`` (default) holds the object in this term: contact and penetration
+            move the hand (docs/OBJECTIVE.md, the ablation).
         exact_contact_distance: L_near as the exact nearest-centre distance over all object
             Gaussians (the paper's min over the object surface) instead of phi_O^2 read from
             the object SDF grid (the default: the same distance up to trilinear interpolation,
@@ -112,6 +118,7 @@ class ObjectiveConfig:
     frame_loop: str = "auto"
     depth_mode: str = "unbiased"
     depth_rotation: bool = True
+    contact_moves_object: bool = False
 
     def __post_init__(self):
         if self.knn_mode not in KNN_MODES:

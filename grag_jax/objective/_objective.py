@@ -181,6 +181,9 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         if "joints2d" in out:
             out["joints2d"] = out["joints2d"] / (width * width)
     if cfg.use_contact:
+        if not cfg.contact_moves_object:
+            # The object held in this term: contact and penetration move the hand only.
+            rot, trans, scale, pts = jax.lax.stop_gradient((rot, trans, scale, pts))
         ids = hand.contact_ids
         if len(ids) == 0:
             near = jnp.zeros((), pts.dtype)

@@ -62,6 +62,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         frame_loop=terms.frame_loop,
         depth_mode=terms.depth_mode,
         depth_rotation=terms.depth_rotation,
+        contact_moves_object=terms.contact_moves_object,
     )
 
 

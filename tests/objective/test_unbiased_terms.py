@@ -115,9 +115,13 @@ def test_window_status_reads_the_history():
     assert window_status(np.array([3.0, 2.0, np.nan])) == "diverged"
 
 
-def test_depth_can_hold_the_rotation(window):
-    """``depth_rotation=False``: the depth term's value and its translation and scale
-    gradients are unchanged; its object-rotation gradient is zero (and not zero by default)."""
+_OBJECT = ("object_rotation", "object_translation", "object_scale")
+_HAND = ("hand_pose", "hand_orient", "hand_translation", "hand_scale")
+
+
+def _held_and_free(window, term, switch, free_value):
+    """Value and gradient of ``term`` alone, with ``switch`` at ``free_value`` and not, at a
+    point moved off the truth (object 2 cm along z and turned, hand moved 1 cm)."""
     import dataclasses
 
     from grag_jax.objective import stage3_objective
@@ -127,25 +131,46 @@ def test_depth_can_hold_the_rotation(window):
         y,
         object_translation=y.object_translation + jnp.asarray([0.0, 0.0, 0.02]),
         object_rotation=y.object_rotation + jnp.asarray([0.05, -0.03, 0.02]),
+        hand_translation=y.hand_translation + jnp.asarray([0.01, 0.0, 0.0]),
     )
-    only_depth = args.config.replace(
-        use_sog=False,
-        use_silhouette=False,
-        use_joints2d=False,
-        use_contact=False,
-        use_smoothness=False,
-    )
+    names = ("sog", "silhouette", "depth", "joints2d", "contact", "smoothness")
+    alone = args.config.replace(**{f"use_{n}": n == term for n in names})
     value_and_grad = jax.jit(jax.value_and_grad(stage3_objective))
-    grads = {}
+    out = {}
     for held in (False, True):
-        a = args.replace(config=only_depth.replace(depth_rotation=not held))
-        value, grads[held] = value_and_grad(y, a)
-        grads[held] = (float(value), grads[held])
-    (v_free, g_free), (v_held, g_held) = grads[False], grads[True]
+        a = args.replace(config=alone.replace(**{switch: free_value != held}))
+        value, grad = value_and_grad(y, a)
+        out[held] = (float(value), grad)
+    return out[False], out[True]
+
+
+def _assert_same(g_a, g_b, names):
+    for name in names:
+        np.testing.assert_allclose(
+            np.asarray(getattr(g_a, name)), np.asarray(getattr(g_b, name)), rtol=1e-9
+        )
+
+
+def test_depth_can_hold_the_rotation(window):
+    """``depth_rotation=False``: the depth term's value and its translation and scale
+    gradients are unchanged; its object-rotation gradient is zero (and not zero by default)."""
+    (v_free, g_free), (v_held, g_held) = _held_and_free(window, "depth", "depth_rotation", True)
     assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
     assert float(jnp.max(jnp.abs(g_free.object_rotation))) > 1e-6
     np.testing.assert_array_equal(np.asarray(g_held.object_rotation), 0.0)
-    for name in ("object_translation", "object_scale"):
-        np.testing.assert_allclose(
-            np.asarray(getattr(g_held, name)), np.asarray(getattr(g_free, name)), rtol=1e-9
-        )
+    _assert_same(g_held, g_free, ("object_translation", "object_scale"))
+
+
+def test_contact_can_hold_the_object(window):
+    """``contact_moves_object=False`` (default): the contact term's value and its hand
+    gradients are those of the paper's joint form; its object gradients are zero (and not
+    zero in the joint form)."""
+    (v_free, g_free), (v_held, g_held) = _held_and_free(
+        window, "contact", "contact_moves_object", True
+    )
+    assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
+    for name in _OBJECT:
+        assert float(jnp.max(jnp.abs(getattr(g_free, name)))) > 1e-8, name
+        np.testing.assert_array_equal(np.asarray(getattr(g_held, name)), 0.0)
+    _assert_same(g_held, g_free, _HAND)
+    assert float(jnp.max(jnp.abs(g_held.hand_translation))) > 1e-8

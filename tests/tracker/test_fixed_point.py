@@ -28,8 +28,8 @@ def _drift(seq, overrides):
 def test_exact_inputs_stay_at_the_truth(exact_sequence):
     summary, result = _drift(exact_sequence, [])
     assert np.all(np.isfinite(result.state.object_t))
-    # Measured on this sequence: CD_h 0.2 cm^2, translation 2 mm, rotation 1.3 deg, MPJPE
-    # 1.2 mm (docs/OBJECTIVE.md has the suite figures and what still pulls).
+    # Measured on this sequence: CD_h 0.21 cm^2, translation 2.7 mm, rotation 0.96 deg, MPJPE
+    # 1.1 mm (docs/OBJECTIVE.md has the suite figures and what still pulls).
     assert summary["cd_h_sq_cm2"] < 0.5
     assert summary["trans_err_mm"] < 4.0
     assert summary["rot_err_deg"] < 2.5
