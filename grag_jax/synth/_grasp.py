@@ -34,6 +34,7 @@ __all__ = [
     "principal_axes",
 ]
 
+
 def principal_axes(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(centre, axes [3, 3] rows sorted by decreasing extent, half extents [3]) of a point set."""
     p = np.asarray(points, dtype=np.float64)

@@ -209,4 +209,3 @@ def consensus_frame(refined, initial, threshold_deg: float) -> int:
     support = np.sum(cos >= np.cos(np.radians(threshold_deg)), axis=1)
     # argmax takes the first maximum: search from the latest frame backwards.
     return len(support) - 1 - int(np.argmax(support[::-1]))
-

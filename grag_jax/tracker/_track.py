@@ -376,8 +376,11 @@ class SequenceTracker:
 
     def _check_finite(self, k: int, arrays: dict[str, np.ndarray]) -> None:
         """Refuse window k's result if any value is NaN or infinite (it diverged)."""
-        bad = [key for key, v in arrays.items() if np.asarray(v).dtype.kind == "f"
-               and not np.all(np.isfinite(v))]
+        bad = [
+            key
+            for key, v in arrays.items()
+            if np.asarray(v).dtype.kind == "f" and not np.all(np.isfinite(v))
+        ]
         if not bad:
             return
         sl = self.window_slice(k)
