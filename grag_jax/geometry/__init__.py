@@ -7,6 +7,7 @@ from ._camera import (
     mean_focal,
     project_camera_points,
     project_points,
+    projected_radius,
 )
 from ._mesh import vertex_normals
 from ._rigid import compose_rigid, invert_rigid, to_homogeneous, transform_points
@@ -37,6 +38,7 @@ __all__ = [
     "mean_focal",
     "project_camera_points",
     "project_points",
+    "projected_radius",
     "quat_conjugate",
     "quat_multiply",
     "quat_to_axis_angle",

@@ -27,6 +27,22 @@ def mean_focal(intrinsics: Float[ArrayLike, "*batch 3 3"]) -> Float[Array, "*bat
     return 0.5 * (intrinsics[..., 0, 0] + intrinsics[..., 1, 1])
 
 
+def projected_radius(
+    intrinsics: Float[ArrayLike, "*batch 3 3"],
+    radius: Float[ArrayLike, "*batch n"],
+    z: Float[ArrayLike, "*batch n"],
+    valid: Bool[ArrayLike, "*batch n"],
+) -> Float[Array, "*batch n"]:
+    """Image radius (pixels) of a sphere of ``radius`` at camera depth ``z``: ``f_bar r / z``.
+
+    The isotropic footprint of a 3D Gaussian (paper eq. 3). Invalid points (behind the
+    camera, see `project_camera_points`) are measured at depth 1, finite and masked later.
+    """
+    z = jnp.asarray(z)
+    safe_z = jnp.where(jnp.asarray(valid), z, 1.0)
+    return mean_focal(intrinsics)[..., None] * jnp.asarray(radius) / safe_z
+
+
 def project_camera_points(
     intrinsics: Float[ArrayLike, "*batch 3 3"],
     points_cam: Float[ArrayLike, "*batch n 3"],

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ..geometry import MIN_DEPTH, mean_focal, project_camera_points, transform_points
+from ..geometry import MIN_DEPTH, project_camera_points, projected_radius, transform_points
 from ..sog import knn_image_gaussians
 from ._neighbours import lookup_neighbours
 from ._overlap import ewa_footprint, self_overlap
@@ -54,7 +54,7 @@ def project_object_gaussians(
     if anisotropic:
         footprint = ewa_footprint(cam, intrinsics[0, 0], intrinsics[1, 1], std3d, z_safe)
     else:
-        footprint = (mean_focal(intrinsics) * std3d / z_safe) ** 2
+        footprint = projected_radius(intrinsics, std3d, z, in_front) ** 2
     return uv, footprint, z, in_front
 
 

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ..geometry import mean_focal, project_points, transform_points
+from ..geometry import project_points, projected_radius, transform_points
 from ._object import ObjectSoG
 
 __all__ = ["knn_image_gaussians", "project_object_sog"]
@@ -72,6 +72,5 @@ def project_object_sog(
     means = jnp.asarray(sog.means)
     world = transform_points(object_rotation, object_translation, object_scale * means)
     uv, z, valid = project_points(intrinsics, rotation_wc, translation_wc, world)
-    z_safe = jnp.where(valid, z, 1.0)
-    sigma = mean_focal(intrinsics) * object_scale * jnp.asarray(sog.radii) / z_safe
+    sigma = projected_radius(intrinsics, object_scale * jnp.asarray(sog.radii), z, valid)
     return uv, sigma, z, valid

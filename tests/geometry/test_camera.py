@@ -96,3 +96,27 @@ def test_batched_per_frame_cameras_vmap_matches_loop():
     jitted = jax.jit(jax.vmap(geo.project_points))(ks, rots, trans, pts)[0]
     np.testing.assert_allclose(jitted, looped, atol=1e-12)
     assert float(geo.mean_focal(K)) == 505.0
+
+
+def test_projected_radius_value_gradient_and_behind_the_camera():
+    """f_bar r / z; at z = 0 (invalid) finite with a finite gradient; batched = looped."""
+    k = jnp.asarray(K)
+    z = jnp.array([0.5, 2.0, 0.0])
+    valid = z > geo.MIN_DEPTH
+    r = jnp.array([0.01, 0.02, 0.03])
+    f_bar = 0.5 * (K[0, 0] + K[1, 1])
+    out = geo.projected_radius(k, r, z, valid)
+    np.testing.assert_allclose(out[:2], f_bar * r[:2] / z[:2], rtol=1e-12)
+    assert np.all(np.isfinite(np.asarray(out)))
+    g = jax.grad(lambda zz: jnp.sum(geo.projected_radius(k, r, zz, valid)))(z)
+    assert np.all(np.isfinite(np.asarray(g))) and float(g[2]) == 0.0
+    check_grads(
+        jax.jit(lambda rr, zz: geo.projected_radius(k, rr, zz, valid[:2])),
+        (r[:2], z[:2]),
+        order=1,
+        modes=("fwd", "rev"),
+    )
+    ks = jnp.stack([k, 2 * k])
+    batched = jax.jit(geo.projected_radius)(ks, jnp.stack([r, r]), jnp.stack([z, z]), valid)
+    for i in range(2):
+        np.testing.assert_allclose(batched[i], geo.projected_radius(ks[i], r, z, valid))
