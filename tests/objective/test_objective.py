@@ -103,6 +103,19 @@ def _only(weights: LossWeights, name: str) -> LossWeights:
     )
 
 
+def ravel(tree):
+    return jax.flatten_util.ravel_pytree(tree)[0]
+
+
+def _hand_only(v: WindowVariables) -> WindowVariables:
+    """``v`` with its object components set to zero."""
+    return eqx.tree_at(
+        lambda t: (t.object_rotation, t.object_translation, t.object_scale),
+        v,
+        replace_fn=jnp.zeros_like,
+    )
+
+
 def test_every_term_gradient_matches_finite_differences(window):
     """Directional derivatives of every weighted term (the total with the other weights at
     0: the module's compiled programs, new weight values) in reverse mode against central
@@ -123,6 +136,11 @@ def test_every_term_gradient_matches_finite_differences(window):
         while checked < 2:
             assert skipped < 4, f"{name}: too many directions cross a discrete selection"
             v = rng.normal(size=flat.shape)
+            if name == "contact":
+                # The default holds the object in the contact term (contact_moves_object):
+                # its derivative is the one along the hand; the joint form's object
+                # derivative is checked in test_unbiased_terms.py.
+                v = np.asarray(ravel(_hand_only(unravel(jnp.asarray(v)))))
             v = jnp.asarray(v / np.linalg.norm(v))
             fds = [
                 (value(flat + h * v) - value(flat - h * v)) / (2 * h) for h in (1e-7, 2e-7, 4e-7)

@@ -136,12 +136,13 @@ def _held_and_free(window, term, switch, free_value):
     names = ("sog", "silhouette", "depth", "joints2d", "contact", "smoothness")
     alone = args.config.replace(**{f"use_{n}": n == term for n in names})
     value_and_grad = jax.jit(jax.value_and_grad(stage3_objective))
-    out = {}
+    out, variant = {}, {}
     for held in (False, True):
-        a = args.replace(config=alone.replace(**{switch: free_value != held}))
-        value, grad = value_and_grad(y, a)
+        variant[held] = args.replace(config=alone.replace(**{switch: free_value != held}))
+        value, grad = value_and_grad(y, variant[held])
         out[held] = (float(value), grad)
-    return out[False], out[True]
+    free_value_at = lambda yy: float(value_and_grad(yy, variant[False])[0])
+    return out[False], out[True], (y, free_value_at)
 
 
 def _assert_same(g_a, g_b, names):
@@ -154,7 +155,7 @@ def _assert_same(g_a, g_b, names):
 def test_depth_can_hold_the_rotation(window):
     """``depth_rotation=False``: the depth term's value and its translation and scale
     gradients are unchanged; its object-rotation gradient is zero (and not zero by default)."""
-    (v_free, g_free), (v_held, g_held) = _held_and_free(window, "depth", "depth_rotation", True)
+    (v_free, g_free), (v_held, g_held), _ = _held_and_free(window, "depth", "depth_rotation", True)
     assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
     assert float(jnp.max(jnp.abs(g_free.object_rotation))) > 1e-6
     np.testing.assert_array_equal(np.asarray(g_held.object_rotation), 0.0)
@@ -165,7 +166,7 @@ def test_contact_can_hold_the_object(window):
     """``contact_moves_object=False`` (default): the contact term's value and its hand
     gradients are those of the paper's joint form; its object gradients are zero (and not
     zero in the joint form)."""
-    (v_free, g_free), (v_held, g_held) = _held_and_free(
+    (v_free, g_free), (v_held, g_held), (y, free_value_at) = _held_and_free(
         window, "contact", "contact_moves_object", True
     )
     assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
@@ -174,3 +175,15 @@ def test_contact_can_hold_the_object(window):
         np.testing.assert_array_equal(np.asarray(getattr(g_held, name)), 0.0)
     _assert_same(g_held, g_free, _HAND)
     assert float(jnp.max(jnp.abs(g_held.hand_translation))) > 1e-8
+    # The joint form's object derivative against central differences (float64); the
+    # held form's hand derivative is checked with the other terms in test_objective.py.
+    import dataclasses
+
+    direction = jnp.asarray([0.3, -0.5, 0.8])
+    h = 1e-7
+    moved = lambda s: dataclasses.replace(
+        y, object_translation=y.object_translation + s * h * direction
+    )
+    fd = (free_value_at(moved(1.0)) - free_value_at(moved(-1.0))) / (2 * h)
+    ad = float(jnp.sum(g_free.object_translation * direction))
+    np.testing.assert_allclose(ad, fd, rtol=1e-4, atol=1e-6)
