@@ -103,7 +103,8 @@ def _only(weights: LossWeights, name: str) -> LossWeights:
     )
 
 
-def ravel(tree):
+def _ravel(tree):
+    """The leaves of ``tree`` as one flat vector (the layout of ``ravel_pytree``)."""
     return jax.flatten_util.ravel_pytree(tree)[0]
 
 
@@ -130,7 +131,7 @@ def test_every_term_gradient_matches_finite_differences(window):
         value = lambda z, only=only: float(_terms(unravel(z), only)[0])
         # the term alone is the total with the other weights at 0
         np.testing.assert_allclose(value(flat), float(_terms(yp, args)[1][name]), rtol=1e-12)
-        g = np.asarray(jax.flatten_util.ravel_pytree(_grad(yp, only))[0])
+        g = np.asarray(_ravel(_grad(yp, only)))
         assert np.all(np.isfinite(g))
         checked, skipped = 0, 0
         while checked < 2:
@@ -140,7 +141,7 @@ def test_every_term_gradient_matches_finite_differences(window):
                 # The default holds the object in the contact term (contact_moves_object):
                 # its derivative is the one along the hand; the joint form's object
                 # derivative is checked in test_unbiased_terms.py.
-                v = np.asarray(ravel(_hand_only(unravel(jnp.asarray(v)))))
+                v = np.asarray(_ravel(_hand_only(unravel(jnp.asarray(v)))))
             v = jnp.asarray(v / np.linalg.norm(v))
             fds = [
                 (value(flat + h * v) - value(flat - h * v)) / (2 * h) for h in (1e-7, 2e-7, 4e-7)
@@ -168,7 +169,7 @@ def test_every_term_gradient_in_float32(window):
     flat64, unravel64 = jax.flatten_util.ravel_pytree(yp)
     flat32, unravel32 = jax.flatten_util.ravel_pytree(to32(yp))
     assert flat32.dtype == jnp.float32
-    grad64 = lambda z, a: jax.flatten_util.ravel_pytree(_grad(unravel64(z), a))[0]
+    grad64 = lambda z, a: _ravel(_grad(unravel64(z), a))
     grad32 = jax.jit(jax.grad(lambda z, a: stage3_objective(unravel32(z), a)))
     rng = np.random.default_rng(1)
     directions = rng.normal(size=(4, flat64.shape[0]))

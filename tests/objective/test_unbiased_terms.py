@@ -8,6 +8,7 @@ from jax.test_util import check_grads
 from objective_synth import make_window, objective_value
 
 from grag_jax.objective import (
+    TERM_NAMES,
     closest_mean,
     depth_frame_loss,
     depth_residual_frame_loss,
@@ -133,8 +134,7 @@ def _held_and_free(window, term, switch, free_value):
         object_rotation=y.object_rotation + jnp.asarray([0.05, -0.03, 0.02]),
         hand_translation=y.hand_translation + jnp.asarray([0.01, 0.0, 0.0]),
     )
-    names = ("sog", "silhouette", "depth", "joints2d", "contact", "smoothness")
-    alone = args.config.replace(**{f"use_{n}": n == term for n in names})
+    alone = args.config.replace(**{f"use_{n}": n == term for n in TERM_NAMES})
     value_and_grad = jax.jit(jax.value_and_grad(stage3_objective))
     out, variant = {}, {}
     for held in (False, True):
