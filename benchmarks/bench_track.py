@@ -96,9 +96,9 @@ def main(argv=None) -> int:
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
     }
     if args.evaluate:
-        from grag_jax.evaluation import TrackResult, evaluate_sequence, result_from_initialisation
+        from grag_jax.evaluation import evaluate_sequence, result_from_initialisation
 
-        tracked = TrackResult.from_state(result.state)
+        tracked = result.state
         keys = ("mpjpe_mm", "cd_h_sq_cm2", "rot_err_deg", "trans_err_mm", "scale_err_pct")
         for name, res in (("before", result_from_initialisation(seq)), ("after", tracked)):
             summary = evaluate_sequence(res, seq)["summary"]

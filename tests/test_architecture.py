@@ -123,3 +123,71 @@ def test_imports_are_statements_not_dunder_import_calls():
     scripts = [*PACKAGE_ROOT.rglob("*.py"), *(PACKAGE_ROOT.parent / "benchmarks").glob("*.py")]
     found = [f"{p.name}:{line}" for p in scripts for line in dynamic_imports(p.read_text())]
     assert not found, f"__import__ calls: {found}"
+
+
+def _public_packages():
+    import importlib
+    import pkgutil
+
+    for info in pkgutil.iter_modules(grag_jax.__path__):
+        if not info.name.startswith("_"):
+            yield info.name, importlib.import_module(f"grag_jax.{info.name}")
+
+
+def documented_constants(folder: Path) -> set[str]:
+    """Module-level names of ``folder``'s modules assigned under a ``#:`` comment or followed
+    by a string (the two ways Sphinx and readers take a constant's docstring)."""
+    found = set()
+    for path in folder.glob("*.py"):
+        lines = path.read_text().splitlines()
+        body = ast.parse("\n".join(lines)).body
+        for i, node in enumerate(body):
+            if isinstance(node, ast.Assign):
+                names = [t.id for t in node.targets if isinstance(t, ast.Name)]
+            elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                names = [node.target.id]
+            else:
+                continue
+            comment = node.lineno > 1 and lines[node.lineno - 2].strip().startswith("#:")
+            after = body[i + 1] if i + 1 < len(body) else None
+            string = isinstance(after, ast.Expr) and isinstance(
+                getattr(after, "value", None), ast.Constant
+            )
+            if comment or (string and isinstance(after.value.value, str)):
+                found.update(names)
+    return found
+
+
+def undocumented_public_names(name: str, module) -> list[str]:
+    """Names in ``module.__all__`` without a docstring of their own (a dataclass's generated
+    signature does not count) or, for constants, without a ``#:`` comment."""
+    import inspect
+
+    constants = documented_constants(PACKAGE_ROOT / name)
+    missing = []
+    for public in module.__all__:
+        obj = getattr(module, public)
+        if inspect.isclass(obj) or inspect.isfunction(obj) or callable(obj):
+            doc = (obj.__doc__ or "").strip()
+            if not doc or doc.startswith(f"{public}(") or doc == (type(obj).__doc__ or "").strip():
+                missing.append(public)
+        elif public not in constants:
+            missing.append(f"{public} (constant)")
+    return missing
+
+
+def test_the_docstring_check_sees_missing_ones(tmp_path):
+    folder = tmp_path / "pkg"
+    folder.mkdir()
+    (folder / "_m.py").write_text('#: Said.\nA = 1\nB = 2\nC = 3\n"""Said after."""\n')
+    assert documented_constants(folder) == {"A", "C"}
+
+
+def test_every_public_name_has_a_docstring():
+    missing = {}
+    for name, module in _public_packages():
+        assert hasattr(module, "__all__"), f"grag_jax.{name} has no __all__"
+        assert (module.__doc__ or "").strip(), f"grag_jax.{name} has no docstring"
+        if found := undocumented_public_names(name, module):
+            missing[name] = found
+    assert not missing, f"public names without a docstring: {missing}"

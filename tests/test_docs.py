@@ -67,7 +67,8 @@ def test_bench_summary_parser_reads_reports_after_progress_lines():
 
 def test_readme_names_the_association_the_tracker_uses():
     """The README's SoG section says which neighbour search the tracker runs by default."""
-    from grag_jax.objective import KNN_MODES, ObjectiveConfig
+    from grag_jax.objective import ObjectiveConfig
+    from grag_jax.objective._config import KNN_MODES
 
     readme = (ROOT / "README.md").read_text()
     default = ObjectiveConfig().knn_mode

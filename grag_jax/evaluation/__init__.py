@@ -19,23 +19,14 @@ from ._metrics import (
     scale_error_pct,
     translation_error_mm,
 )
-from ._result import (
-    RESULT_FILE,
-    RESULT_KEYS,
-    TrackResult,
-    load_result,
-    result_from_initialisation,
-    save_result,
-)
+from ._result import RESULT_KEYS, load_result, result_from_initialisation, save_result
 
 __all__ = [
     "CDH_FAILURE_THRESHOLD",
-    "RESULT_FILE",
     "RESULT_KEYS",
     "TABLE_COLUMNS",
     "ChamferResult",
     "SimilarityAlignment",
-    "TrackResult",
     "acceleration_error_ms2",
     "chamfer_distance",
     "contact_deviation_mm",

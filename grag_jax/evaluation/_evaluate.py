@@ -27,9 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..formats import HandObjectState
 from . import _metrics as M
 from ._mesh import load_mesh_geometry
-from ._result import TrackResult
+from ._result import _require_joints
 
 __all__ = ["evaluate_sequence", "summarise", "format_table", "TABLE_COLUMNS", "write_report"]
 
@@ -66,7 +67,7 @@ def _to_camera(R_wc, t_wc, X):
 
 
 def evaluate_sequence(
-    result: TrackResult,
+    result: HandObjectState,
     sequence: str | Path,
     *,
     icp_random_starts: int = 8,
@@ -75,8 +76,10 @@ def evaluate_sequence(
 ) -> dict:
     """All metrics of ``result`` on ``sequence`` (which must hold ground truth).
 
+    ``result`` is a result as the tracker returns it (``.state``) or `load_result` reads it.
     Returns a dict with ``summary`` (scalars, units in the names) and ``per_frame`` (lists).
     """
+    _require_joints(result, "evaluate_sequence")
     from ..formats import open_sequence, read_gaussian_ply
     from ..hand import load_hand_model, posed_hand
 

@@ -29,7 +29,7 @@ __all__ = [
     "CDH_FAILURE_THRESHOLD",
 ]
 
-# HOLD/GraG: a sequence fails when the hand-relative chamfer distance reaches 1000.
+#: HOLD/GraG: a sequence fails when the hand-relative chamfer distance reaches 1000 cm².
 CDH_FAILURE_THRESHOLD = 1000.0
 
 

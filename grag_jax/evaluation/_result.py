@@ -1,22 +1,22 @@
-"""What the tracker outputs (``result.npz``), and the initialisation seen as such a result."""
+"""Reading and writing what the tracker outputs (``result.npz``), and the initialisation seen
+as such a result. A result is a `grag_jax.formats.HandObjectState` that carries ``joints3d``
+(and optionally ``object_points`` and ``hand_vertices``): the type the tracker returns."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..formats import RESULT_FILE, HandObjectState
+
 __all__ = [
-    "TrackResult",
     "load_result",
     "save_result",
     "result_from_initialisation",
-    "RESULT_FILE",
     "RESULT_KEYS",
 ]
 
-RESULT_FILE = "result.npz"
 #: Required keys of result.npz and their per-frame shapes (None: one value per sequence).
 RESULT_KEYS = {
     "object_R": (3, 3),
@@ -31,52 +31,7 @@ RESULT_KEYS = {
 }
 
 
-@dataclass(frozen=True)
-class TrackResult:
-    """Per-frame hand and object estimates in the sequence's world frame (metres).
-
-    Object: X_world = object_scale * object_R[t] @ x + object_t[t] for object-local x.
-    Hand: MANO-style parameters as in the sequence format, and the 21 world joints.
-    Optional: ``object_points`` [P, 3], the predicted object shape in object-local coordinates
-    (default: the sequence's Gaussian asset means), and ``hand_vertices`` [N, V, 3] world.
-    """
-
-    object_R: np.ndarray
-    object_t: np.ndarray
-    object_scale: float
-    hand_pose: np.ndarray
-    hand_global_orient: np.ndarray
-    hand_transl: np.ndarray
-    hand_betas: np.ndarray
-    hand_scale: float
-    joints3d: np.ndarray
-    object_points: np.ndarray | None = None
-    hand_vertices: np.ndarray | None = None
-
-    @property
-    def num_frames(self) -> int:
-        return int(self.object_R.shape[0])
-
-    @classmethod
-    def from_state(cls, state) -> TrackResult:
-        """From a `grag_jax.formats.HandObjectState` that carries ``joints3d`` (a tracker
-        result's ``state``)."""
-        if state.joints3d is None:
-            raise ValueError("TrackResult.from_state: the state has no joints3d")
-        return cls(
-            object_R=state.object_R,
-            object_t=state.object_t,
-            object_scale=state.object_scale,
-            hand_pose=state.hand_pose,
-            hand_global_orient=state.hand_global_orient,
-            hand_transl=state.hand_transl,
-            hand_betas=state.hand_betas,
-            hand_scale=state.hand_scale,
-            joints3d=state.joints3d,
-        )
-
-
-def load_result(path: str | Path) -> TrackResult:
+def load_result(path: str | Path) -> HandObjectState:
     """Read ``result.npz`` (or a folder holding one), checking every key, shape and value.
 
     Raises ``FileNotFoundError`` or ``ValueError`` (the message names the file and field),
@@ -118,7 +73,7 @@ def load_result(path: str | Path) -> TrackResult:
         if not np.all(np.isfinite(arrays[key])):
             raise ValueError(f"{path}: field '{key}' has non-finite values")
     betas = arrays["hand_betas"]
-    return TrackResult(
+    return HandObjectState(
         object_R=arrays["object_R"].astype(np.float64),
         object_t=arrays["object_t"].astype(np.float64),
         object_scale=float(arrays["object_scale"]),
@@ -133,22 +88,26 @@ def load_result(path: str | Path) -> TrackResult:
     )
 
 
-def save_result(path: str | Path, result: TrackResult) -> Path:
-    """Write a TrackResult as ``result.npz`` (a folder gets ``result.npz`` inside)."""
+def save_result(path: str | Path, result: HandObjectState) -> Path:
+    """Write a result as ``result.npz`` (a folder gets ``result.npz`` inside)."""
+    _require_joints(result, "save_result")
     path = Path(path)
     if path.suffix != ".npz":
         path = path / RESULT_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {k: np.asarray(getattr(result, k)) for k in RESULT_KEYS}
-    for k in ("object_points", "hand_vertices"):
-        if getattr(result, k) is not None:
-            arrays[k] = np.asarray(getattr(result, k))
+    arrays = {k: v for k, v in result.to_arrays().items() if k != "contact"}
     np.savez(path, **arrays)
     return path
 
 
-def result_from_initialisation(sequence) -> TrackResult:
-    """The sequence's Stage 1-2 initialisation as a TrackResult ("before" tracking).
+def _require_joints(result: HandObjectState, caller: str) -> None:
+    # The 21 world joints are what MPJPE, CD_h and MRRPE are measured on.
+    if result.joints3d is None:
+        raise ValueError(f"{caller}: the result has no joints3d (a result carries the 21 joints)")
+
+
+def result_from_initialisation(sequence) -> HandObjectState:
+    """The sequence's Stage 1-2 initialisation as a result ("before" tracking).
 
     ``sequence`` is a folder or an open ``SequenceReader``; joints and vertices come from the
     hand model named in meta.json (`grag_jax.hand.load_hand_model`).
@@ -164,7 +123,7 @@ def result_from_initialisation(sequence) -> TrackResult:
     # hand_forward's convention: world = s * MANO(...) + transl.
     verts = s * verts + init.hand_transl[:, None]
     joints = s * joints + init.hand_transl[:, None]
-    return TrackResult(
+    return HandObjectState(
         object_R=np.asarray(init.object_R, np.float64),
         object_t=np.asarray(init.object_t, np.float64),
         object_scale=float(init.object_scale),

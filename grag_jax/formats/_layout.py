@@ -10,26 +10,45 @@ import dataclasses
 
 import numpy as np
 
+#: The ``format`` value of every sequence's meta.json.
 FORMAT_NAME = "grag-jax-sequence"
+#: The version of the format this package reads and writes (docs/FORMAT.md).
 FORMAT_VERSION = 1
+#: 2D and 3D hand joints per frame (the OpenPose / MANO 21-joint order).
 NUM_JOINTS = 21
 NUM_ARTICULATION = 45
 NUM_BETAS = 10
 
+#: Sequence metadata: format, version, fps, image size, hand model, provenance.
 META_FILE = "meta.json"
+#: Per-frame RGB images (``000000.png`` ...).
 RGB_DIR = "rgb"
+#: Per-frame binary object masks (Stage 1).
 OBJECT_MASK_DIR = "masks/object"
+#: Per-frame binary hand masks (Stage 1).
 HAND_MASK_DIR = "masks/hand"
+#: Per-frame HOLD label images, an alternative to the two mask folders.
 LABEL_DIR = "labels"
+#: Per-frame intrinsics K and world-to-camera pose.
 CAMERAS_FILE = "cameras.npz"
+#: Per-frame metric depth maps, (T, H, W) metres.
 DEPTH_FILE = "depth.npy"
+#: Per-frame pointmaps, (T, H, W, 3) camera-frame metres (an alternative to the depth maps).
 POINTMAP_FILE = "pointmap.npy"
+#: Per-frame 2D hand joints and their confidences.
 JOINTS2D_FILE = "joints2d.npz"
+#: Per-frame hand-object contact flags (a list of 0/1 or VLM intervals).
 CONTACT_FILE = "contact.json"
+#: The Stage 1-2 initialisation (a `HandObjectState`).
 INIT_FILE = "init.npz"
+#: The object's 3D Gaussian asset (3DGS PLY).
 GAUSSIANS_FILE = "object/gaussians.ply"
+#: Ground truth, when the sequence has it (a `HandObjectState` with joints3d and contact).
 GT_FILE = "gt/gt.npz"
+#: Ground-truth hand vertices, (T, V, 3) world metres, when the hand model has them.
 GT_HAND_VERTICES_FILE = "gt/hand_vertices.npy"
+#: The tracker's result, in a tracker output folder (docs/OUTPUT.md), not a sequence folder.
+RESULT_FILE = "result.npz"
 
 #: HOLD's label-image values (background 0, object 50, right hand 150, left hand 250).
 HOLD_LABELS = {"background": 0, "object": 50, "right": 150, "left": 250}
@@ -104,7 +123,8 @@ class FrameBatch:
 
 @dataclasses.dataclass(frozen=True)
 class HandObjectState:
-    """Per-frame hand and object parameters: the Stage 1–2 initialisation, or ground truth.
+    """Per-frame hand and object parameters: the Stage 1–2 initialisation, ground truth, or a
+    tracking result (``result.npz``: the tracker's output and the evaluation's input).
 
     Object: ``X_world = object_scale * object_R[t] @ x + object_t[t]`` for an object-local point
     x of the Gaussian asset. Hand: MANO-style parameters in the world frame, articulation in
@@ -132,6 +152,10 @@ class HandObjectState:
     """(N, 21, 3) world-frame 3D joints (ground truth only), metres."""
     contact: np.ndarray | None = None
     """(N,) true contact flags (ground truth only)."""
+    object_points: np.ndarray | None = None
+    """(P, 3) predicted object shape, object-local (results only; default: the asset means)."""
+    hand_vertices: np.ndarray | None = None
+    """(N, V, 3) world-frame hand vertices (results only; default: posed from the parameters)."""
 
     #: NPZ keys and their per-frame shapes (None: a scalar or a per-sequence array).
     PER_FRAME = {
@@ -142,7 +166,13 @@ class HandObjectState:
         "hand_transl": (3,),
     }
 
+    @property
+    def num_frames(self) -> int:
+        """N, the number of frames."""
+        return int(np.shape(self.object_R)[0])
+
     def to_arrays(self) -> dict[str, np.ndarray]:
+        """The NPZ arrays (float64; contact float32); optional fields only when present."""
         out = {
             "object_R": np.asarray(self.object_R, np.float64),
             "object_t": np.asarray(self.object_t, np.float64),
@@ -157,10 +187,14 @@ class HandObjectState:
             out["joints3d"] = np.asarray(self.joints3d, np.float64)
         if self.contact is not None:
             out["contact"] = np.asarray(self.contact, np.float32)
+        for key in ("object_points", "hand_vertices"):
+            if getattr(self, key) is not None:
+                out[key] = np.asarray(getattr(self, key), np.float64)
         return out
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]) -> HandObjectState:
+        """From NPZ arrays as `to_arrays` writes them (keys of other fields are ignored)."""
         return cls(
             object_R=arrays["object_R"],
             object_t=arrays["object_t"],
@@ -172,6 +206,8 @@ class HandObjectState:
             hand_scale=float(arrays["hand_scale"]),
             joints3d=arrays.get("joints3d"),
             contact=arrays.get("contact"),
+            object_points=arrays.get("object_points"),
+            hand_vertices=arrays.get("hand_vertices"),
         )
 
     def slice(self, start: int, stop: int) -> HandObjectState:
@@ -185,6 +221,7 @@ class HandObjectState:
             hand_transl=self.hand_transl[start:stop],
             joints3d=None if self.joints3d is None else self.joints3d[start:stop],
             contact=None if self.contact is None else self.contact[start:stop],
+            hand_vertices=None if self.hand_vertices is None else self.hand_vertices[start:stop],
         )
 
 

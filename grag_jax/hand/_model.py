@@ -54,6 +54,7 @@ FINGER_JOINTS: tuple[tuple[int, int, int], ...] = (
     (10, 11, 12),  # ring
     (7, 8, 9),  # pinky
 )
+#: The five fingers, thumb first, in the order of the finger chains above.
 FINGER_NAMES: tuple[str, ...] = ("thumb", "index", "middle", "ring", "pinky")
 
 #: Names of the 21 output joints.

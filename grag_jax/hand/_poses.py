@@ -15,6 +15,7 @@ from ._forward import hand_forward, rest_joints
 from ._model import FINGER_JOINTS, MANO_PARENTS, NUM_POSE, HandModel
 from ._rigging import palmar_direction
 
+#: Names of the articulations `preset_pose` builds.
 PRESET_POSES: tuple[str, ...] = ("open", "fist", "pinch")
 
 

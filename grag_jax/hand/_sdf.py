@@ -44,6 +44,7 @@ _FINGER_BONES = tuple(
     for a, b, col in zip(chain, chain[1:] + (16 + finger,), chain, strict=True)
 )
 _PALM_BONES = tuple((0, int(_N21[j]), 0) for j in (1, 4, 10, 7))  # wrist -> index..pinky MCP
+#: (start joint, end joint, skinning column) of every capsule: finger bones, then palm bones.
 CAPSULE_BONES = _FINGER_BONES + _PALM_BONES
 _PALM_BASE_SPREAD = 0.6
 _TIP_CAPSULES = np.array([b[1] in (4, 8, 12, 16, 20) for b in CAPSULE_BONES])

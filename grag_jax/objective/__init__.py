@@ -3,33 +3,35 @@
 ``stage3_objective(y, args) -> scalar`` has optimistix's signature: ``y`` holds a window's
 variables (:class:`WindowVariables`), ``args`` its preprocessed data, the static models and
 the dynamic weights (:class:`ObjectiveArgs`). See docs/OBJECTIVE.md.
+
+The public face:
+
+- The objective: `stage3_objective` (the scalar), `stage3_objective_with_terms` (and each
+  weighted term, named as in `TERM_NAMES`), `stage3_frame_losses` (per frame).
+- Its arguments: `ObjectiveArgs`; `ObjectiveConfig` (static switches) and `LossWeights`
+  (dynamic weights); `WindowVariables` (what is optimised) and `window_parameters` (them,
+  from a window's initial estimates).
+- A window's data: `WindowData`, built by `preprocess_window` from a window's frames, with
+  `signed_distance_transform`, `pointmap_median_depths` and `build_neighbour_table` for
+  callers that assemble it themselves (the online tracker).
+- The object's shape for contact and penetration: `ObjectShape`, `build_object_shape`,
+  `object_sdf`.
+- Posing: `object_pose` (per-frame rotation, translation, scale), `hand_world` (world joints
+  and vertices).
+- The paper's SoG energy on its own: `sog_energy` (E_t of one frame) and `isotropic_overlap`
+  (the closed-form overlap of two isotropic Gaussians).
+
+Everything else (the per-frame pieces of each term, sampling, order statistics) is private.
 """
 
-from ._config import (
-    DEPTH_MODES,
-    IMAGE_UNITS,
-    KNN_MODES,
-    SOG_NORMALISATIONS,
-    LossWeights,
-    ObjectiveConfig,
-)
-from ._contact import closest_mean, near_distance_sq, object_sdf_world, penetration
+from ._config import LossWeights, ObjectiveConfig
 from ._data import (
     WindowData,
     pointmap_median_depths,
     preprocess_window,
     signed_distance_transform,
 )
-from ._depth import (
-    depth_frame_loss,
-    depth_residual_frame_loss,
-    masked_median,
-    order_statistics,
-    rendered_median_depth,
-)
-from ._frames import FRAME_LOOPS, map_frames
-from ._joints import joints2d_frame_loss
-from ._neighbours import build_neighbour_table, lookup_neighbours
+from ._neighbours import build_neighbour_table
 from ._object_shape import ObjectShape, build_object_shape, object_sdf
 from ._objective import (
     TERM_NAMES,
@@ -38,38 +40,11 @@ from ._objective import (
     stage3_objective,
     stage3_objective_with_terms,
 )
-from ._overlap import (
-    anisotropic_overlap,
-    colour_kernel,
-    ewa_footprint,
-    isotropic_overlap,
-    self_overlap,
-)
-from ._sampling import in_image, pixel_lookup, sample_bilinear
-from ._silhouette import boundary_mean_abs, object_contour
-from ._smoothness import smoothness_loss
-from ._sog_term import (
-    image_planes,
-    project_object_gaussians,
-    sog_energy,
-    sog_energy_from_planes,
-)
-from ._variables import (
-    WindowVariables,
-    freeze_frames,
-    hand_world,
-    object_points_world,
-    object_pose,
-    window_parameters,
-)
+from ._overlap import isotropic_overlap
+from ._sog_term import sog_energy
+from ._variables import WindowVariables, hand_world, object_pose, window_parameters
 
 __all__ = [
-    "FRAME_LOOPS",
-    "map_frames",
-    "DEPTH_MODES",
-    "IMAGE_UNITS",
-    "KNN_MODES",
-    "SOG_NORMALISATIONS",
     "TERM_NAMES",
     "LossWeights",
     "ObjectShape",
@@ -77,42 +52,16 @@ __all__ = [
     "ObjectiveConfig",
     "WindowData",
     "WindowVariables",
-    "anisotropic_overlap",
-    "boundary_mean_abs",
     "build_neighbour_table",
     "build_object_shape",
-    "colour_kernel",
-    "depth_frame_loss",
-    "depth_residual_frame_loss",
-    "ewa_footprint",
-    "freeze_frames",
     "hand_world",
-    "in_image",
     "isotropic_overlap",
-    "joints2d_frame_loss",
-    "lookup_neighbours",
-    "masked_median",
-    "order_statistics",
-    "closest_mean",
-    "near_distance_sq",
-    "object_contour",
-    "object_points_world",
     "object_pose",
     "object_sdf",
-    "object_sdf_world",
-    "penetration",
-    "pixel_lookup",
     "pointmap_median_depths",
     "preprocess_window",
-    "project_object_gaussians",
-    "rendered_median_depth",
-    "sample_bilinear",
-    "self_overlap",
     "signed_distance_transform",
-    "smoothness_loss",
     "sog_energy",
-    "sog_energy_from_planes",
-    "image_planes",
     "stage3_frame_losses",
     "stage3_objective",
     "stage3_objective_with_terms",

@@ -76,8 +76,8 @@ class ObjectiveConfig:
         contact_fraction: L_near averages the closest ``contact_fraction`` of the contact-zone
             vertices (1: the paper's mean over the whole zone, which pulls fingers that do not
             touch onto the surface too).
-        frame_loop: how the frames of a window are evaluated, see
-            :data:`grag_jax.objective.FRAME_LOOPS` (``"auto"``: one after another on a CPU,
+        frame_loop: how the frames of a window are evaluated, one of ``FRAME_LOOPS``
+            (``"map"``, ``"vmap"``; ``"auto"``: one after another on a CPU,
             where it keeps each frame's working set in cache, batched elsewhere). Changes
             speed only.
         depth_mode: see :data:`DEPTH_MODES`.

@@ -36,7 +36,10 @@ def build_neighbour_table(
     cell: int = 8,
     workers: int = 1,
 ) -> Int[np.ndarray, "GY GX k"]:
-    """Host-side table of the ``k`` valid image Gaussians nearest to each block centre.
+    """Host-side table of ``k`` valid image Gaussians for each ``cell`` x ``cell`` block.
+
+    Of the ``2k`` nearest to the block's centre, those inside the block come first (by
+    distance to the centre), then the nearest outside it (by distance to the block square).
 
     Entries beyond the number of valid Gaussians point at an invalid (padding) slot, so their
     contributions are masked by the image SoG's ``valid`` flag; with no valid Gaussian at all

@@ -25,6 +25,7 @@ from ._tracker import FrameResult, OnlineTracker
 
 __all__ = ["ONLINE_FILE", "track_online"]
 
+#: The per-frame JSON lines of ``track --online``, in the output folder.
 ONLINE_FILE = "online.jsonl"
 
 

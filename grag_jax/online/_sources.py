@@ -47,6 +47,7 @@ __all__ = [
     "sequence_info",
 ]
 
+#: The ``format`` value of a stream folder's header (docs/ONLINE.md).
 STREAM_FORMAT = "grag-jax-stream"
 STREAM_FILE = "stream.json"
 END_FILE = "END"

@@ -97,6 +97,7 @@ class NoiseLevel:
         return dataclasses.replace(self, **changes)
 
 
+#: The named Stage 1-2 error models of ``synth --noise`` (``none``: exact inputs).
 NOISE_LEVELS: dict[str, NoiseLevel] = {
     "none": NoiseLevel(name="none"),
     "light": NoiseLevel(

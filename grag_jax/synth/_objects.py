@@ -340,6 +340,7 @@ def make_mug(
     return TexturedMesh("mug", v, f, uv, tex)
 
 
+#: The procedural objects by name, each a builder of its mesh and texture.
 PROCEDURAL_OBJECTS = {"printed_box": make_printed_box, "bottle": make_bottle, "mug": make_mug}
 
 

@@ -41,7 +41,7 @@ from ._output import (
     write_result,
 )
 from ._overlay import draw_tracking, overlay_montage, plot_errors
-from ._solve import WindowTask, solve_tasks, stack_tasks, trace_count
+from ._solve import WindowTask, solve_layout, solve_tasks, stack_tasks
 from ._track import (
     MODES,
     SequenceResult,
@@ -87,9 +87,9 @@ __all__ = [
     "overlay_montage",
     "plot_errors",
     "publish_outputs",
+    "solve_layout",
     "solve_tasks",
     "stack_tasks",
-    "trace_count",
     "track_sequence",
     "track_sequences",
     "window_status",

@@ -126,12 +126,19 @@ def pad_object_shape(shape: ObjectShape, dims: tuple[int, int, int]) -> ObjectSh
     return eqx.tree_at(lambda s: s.sdf, shape, padded)
 
 
-@eqx.filter_jit
 def world_hand(hand: HandModel, betas, pose, orient, transl, scale):
     """Posed world hand (vertices, 21 joints) for a batch of frames.
 
-    The model is an argument, not a closed-over constant, so one compile serves every call.
+    The model is an argument, not a closed-over constant, so one compile serves every call;
+    the scale is made an array first (a Python float would be a static argument of the
+    program: one compile per sequence's hand scale).
     """
+    scale = jnp.asarray(scale, jnp.result_type(float))
+    return _posed_world_hand(hand, betas, pose, orient, transl, scale)
+
+
+@eqx.filter_jit
+def _posed_world_hand(hand, betas, pose, orient, transl, scale):
     return hand_forward(hand, betas, pose, orient, transl, scale)
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import GragConfig, to_toml
-from ..formats import read_json, write_json, write_npz
+from ..formats import RESULT_FILE, read_json, write_json, write_npz
 from ._optimise import window_status
 
 __all__ = [
@@ -41,7 +41,6 @@ __all__ = [
     "write_result",
 ]
 
-RESULT_FILE = "result.npz"
 SUMMARY_FILE = "result.json"
 CONFIG_FILE = "config.toml"
 MESH_DIR = "meshes"

@@ -7,7 +7,7 @@ or both) and the batch size is kept constant (padded), so the program compiles o
 accelerators the batch is solved with ``vmap`` and sharded over ``jax.devices()`` when there
 are several, so a dataset spreads over all GPUs of a machine (or all hosts under
 ``jax.distributed``). On the CPU a host loop solves the real tasks one per host device per
-call (see :func:`batch_strategy`).
+call (see :func:`solve_layout`).
 """
 
 from __future__ import annotations
@@ -36,20 +36,7 @@ from ._candidates import choose_pose_candidates
 from ._models import pad_object_shape
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
 
-__all__ = ["WindowTask", "solve_tasks", "stack_tasks", "take_rows", "trace_count"]
-
-_TRACES = {"count": 0}
-_LAYOUT = {"devices": 0, "strategy": None}
-
-
-def last_layout() -> dict:
-    """How the last batch was laid out: number of devices it was sharded over and strategy."""
-    return dict(_LAYOUT)
-
-
-def trace_count() -> int:
-    """How many times the window solver has been traced (compiled) in this process."""
-    return _TRACES["count"]
+__all__ = ["WindowTask", "solve_layout", "solve_tasks", "stack_tasks", "take_rows"]
 
 
 @eqx.filter_jit
@@ -143,7 +130,6 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
 @functools.partial(eqx.filter_jit, donate="none")
 def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items):
     """Every task of the batch side by side (``vmap``): accelerators."""
-    _TRACES["count"] += 1
     opt = dict(opt_items)
     solve = lambda t: _solve_one(t, hand, weights, rates, objective_config, opt)
     return jax.vmap(solve)(tasks)
@@ -152,14 +138,12 @@ def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items):
 @functools.partial(eqx.filter_jit, donate="none")
 def _solve_single(task, hand, weights, rates, objective_config, opt_items):
     """One task (no batch axis): the CPU program, called once per window."""
-    _TRACES["count"] += 1
     return _solve_one(task, hand, weights, rates, objective_config, dict(opt_items))
 
 
 @functools.partial(eqx.filter_jit, donate="none")
 def _solve_per_device(tasks, hand, weights, rates, objective_config, opt_items, devices):
     """One task per host device (a batch of ``devices`` tasks), side by side (``shard_map``)."""
-    _TRACES["count"] += 1
     opt = dict(opt_items)
     mesh = Mesh(np.asarray(jax.devices()[:devices]), ("batch",))
     arrays, static = eqx.partition((tasks, hand, weights, rates), eqx.is_array)
@@ -177,19 +161,23 @@ def _solve_per_device(tasks, hand, weights, rates, objective_config, opt_items, 
     )(arrays)
 
 
-def batch_strategy(num_devices: int) -> str:
-    """How a batch of windows is laid out: ``vmap`` (one wide program) or ``loop``.
+def solve_layout(batch: int) -> tuple[str, int]:
+    """How a batch of ``batch`` windows is laid out: (strategy, devices per program call).
 
     On accelerators ``vmap`` runs the windows side by side (padding included: one static
-    shape). On the CPU the windows are solved in a host loop, one window per host device per
-    call (``shard_map`` over the devices when there are several): the padding that keeps a
-    batched program's shape static is then never solved (a parallel-mode chunk of 8 windows
-    for a 9-frame clip holds 2 real ones), and one window's working set stays in cache (on a
-    single CPU device the batched gathers and scatters of the SoG term were measured 3x slower
-    than the unbatched ones).
+    shape), sharded over every device when the batch divides evenly. On the CPU the windows
+    are solved in a host loop (``loop``), one window per host device per call (``shard_map``
+    over the devices when there are several): the padding that keeps a batched program's
+    shape static is then never solved (a parallel-mode chunk of 8 windows for a 9-frame clip
+    holds 2 real ones), and one window's working set stays in cache (on a single CPU device
+    the batched gathers and scatters of the SoG term were measured 3x slower than the
+    unbatched ones).
     """
-    del num_devices
-    return "vmap" if jax.default_backend() != "cpu" else "loop"
+    num_devices = len(jax.devices())
+    if jax.default_backend() != "cpu":
+        sharded = num_devices > 1 and batch % num_devices == 0
+        return "vmap", num_devices if sharded else 1
+    return "loop", min(num_devices, batch)
 
 
 def _shard(tree, num_devices: int):
@@ -229,20 +217,16 @@ def solve_tasks(
     rates = learning_rates(opt, take_rows(tasks.y0, np.asarray(0)))
     batch = int(tasks.hand_betas.shape[0])
     devices = jax.devices()
-    strategy = batch_strategy(len(devices))
+    strategy, per_call = solve_layout(batch)
     if strategy == "vmap":
-        sharded = len(devices) > 1 and batch % len(devices) == 0
-        if sharded:
-            tasks = _shard(tasks, len(devices))
-        _LAYOUT.update(devices=len(devices) if sharded else 1, strategy=strategy)
+        if per_call > 1:
+            tasks = _shard(tasks, per_call)
         y, history = _solve_batch(tasks, hand, weights, rates, objective_config, opt_items)
         return jax.block_until_ready((y, history))
     # Padding tasks (``stack_tasks`` repeats the last one) are not solved on the CPU: their
     # results are copies of the last real task's.
     count = batch if count is None else min(max(int(count), 1), batch)
     # One program per batch size: the device count per call follows the padded size.
-    per_call = min(len(devices), batch)
-    _LAYOUT.update(devices=per_call, strategy=strategy)
     outputs = []
     for c in range(0, count, per_call):
         if per_call == 1:

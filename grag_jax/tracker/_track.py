@@ -80,6 +80,7 @@ __all__ = [
     "track_sequences",
 ]
 
+#: Window orders: one after another (the paper's) or all at once (docs/OBJECTIVE.md).
 MODES = ("sequential", "parallel")
 _PER_FRAME_KEYS = ("object_R", "object_t", "hand_pose", "hand_global_orient", "hand_transl")
 

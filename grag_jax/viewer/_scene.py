@@ -30,7 +30,9 @@ __all__ = [
 
 #: Hand colours (RGB 0-255): results cycle through these; init and ground truth have their own.
 RESULT_COLORS = ((255, 140, 40), (170, 90, 235), (40, 190, 200), (230, 70, 120))
+#: Hand colour of the initialisation layer.
 INIT_COLOR = (90, 140, 255)
+#: Hand colour of the ground-truth layer.
 GT_COLOR = (60, 200, 90)
 
 #: The object asset drawn per result layer: the most opaque Gaussians, up to this many.

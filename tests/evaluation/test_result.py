@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from grag_jax.evaluation import TrackResult, load_result, save_result
+from grag_jax.evaluation import load_result, save_result
+from grag_jax.formats import HandObjectState
 
 
 def _result(n=3):
     rng = np.random.default_rng(0)
-    return TrackResult(
+    return HandObjectState(
         object_R=np.tile(np.eye(3), (n, 1, 1)),
         object_t=rng.normal(size=(n, 3)),
         object_scale=1.1,
@@ -31,6 +32,32 @@ def test_round_trip(tmp_path):
     for key in ("object_R", "object_t", "hand_pose", "joints3d", "hand_betas"):
         np.testing.assert_array_equal(getattr(back, key), getattr(r, key))
     assert back.object_scale == pytest.approx(1.1)
+    assert back.object_points is None and back.hand_vertices is None
+
+
+def test_round_trip_keeps_the_optional_shape_fields(tmp_path):
+    import dataclasses
+
+    rng = np.random.default_rng(1)
+    r = dataclasses.replace(
+        _result(), object_points=rng.normal(size=(7, 3)), hand_vertices=rng.normal(size=(3, 5, 3))
+    )
+    back = load_result(save_result(tmp_path / "r.npz", r))
+    np.testing.assert_array_equal(back.object_points, r.object_points)
+    np.testing.assert_array_equal(back.hand_vertices, r.hand_vertices)
+    assert back.slice(1, 3).hand_vertices.shape == (2, 5, 3)
+
+
+def test_a_state_without_joints_is_not_a_result(tmp_path):
+    import dataclasses
+
+    from grag_jax.evaluation import evaluate_sequence
+
+    r = dataclasses.replace(_result(), joints3d=None)
+    with pytest.raises(ValueError, match="save_result: the result has no joints3d"):
+        save_result(tmp_path, r)
+    with pytest.raises(ValueError, match="evaluate_sequence: the result has no joints3d"):
+        evaluate_sequence(r, tmp_path)
 
 
 def test_bad_result_names_file_and_field(tmp_path):

@@ -8,19 +8,14 @@ from jax.test_util import check_grads
 from objective_synth import fd_check
 
 from grag_jax.objective import (
-    boundary_mean_abs,
     build_neighbour_table,
-    in_image,
-    lookup_neighbours,
-    masked_median,
-    object_contour,
-    order_statistics,
-    pixel_lookup,
     pointmap_median_depths,
-    rendered_median_depth,
-    sample_bilinear,
     signed_distance_transform,
 )
+from grag_jax.objective._depth import masked_median, order_statistics, rendered_median_depth
+from grag_jax.objective._neighbours import lookup_neighbours
+from grag_jax.objective._sampling import in_image, pixel_lookup, sample_bilinear
+from grag_jax.objective._silhouette import boundary_mean_abs, object_contour
 from grag_jax.sog import knn_image_gaussians
 
 

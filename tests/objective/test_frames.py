@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from grag_jax.objective import map_frames
+from grag_jax.objective._frames import map_frames
 
 
 def _loss(variables, frame_data, shared):

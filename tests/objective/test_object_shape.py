@@ -7,7 +7,8 @@ import pytest
 from jax.test_util import check_grads
 from objective_synth import fd_check
 
-from grag_jax.objective import build_object_shape, object_sdf, object_sdf_world
+from grag_jax.objective import build_object_shape, object_sdf
+from grag_jax.objective._contact import object_sdf_world
 
 
 def _sphere(n=1500, r=0.05):

@@ -3,11 +3,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.test_util import check_grads
 
-from grag_jax.objective import (
+from grag_jax.objective import isotropic_overlap
+from grag_jax.objective._overlap import (
     anisotropic_overlap,
     colour_kernel,
     ewa_footprint,
-    isotropic_overlap,
     self_overlap,
 )
 

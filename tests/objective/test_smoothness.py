@@ -5,7 +5,7 @@ from jax.test_util import check_grads
 from objective_synth import fd_check
 
 from grag_jax.geometry import so3_exp
-from grag_jax.objective import smoothness_loss
+from grag_jax.objective._smoothness import smoothness_loss
 
 
 def test_zero_for_constant_velocity_and_constant_angular_velocity():

@@ -10,13 +10,8 @@ import pytest
 from objective_synth import fd_check, make_window, objective_terms, rotation
 
 from grag_jax.geometry import so3_log
-from grag_jax.objective import (
-    ObjectiveConfig,
-    colour_kernel,
-    isotropic_overlap,
-    self_overlap,
-    sog_energy,
-)
+from grag_jax.objective import ObjectiveConfig, isotropic_overlap, sog_energy
+from grag_jax.objective._overlap import colour_kernel, self_overlap
 
 SOG_ONLY = dict(
     use_silhouette=False,
@@ -96,7 +91,8 @@ def sog_frame():
     object Gaussians are small relative to their spacing (no saturation of the min), so the
     energy must fall as soon as the pose moves.
     """
-    from grag_jax.objective import build_neighbour_table, project_object_gaussians
+    from grag_jax.objective import build_neighbour_table
+    from grag_jax.objective._sog_term import project_object_gaussians
     from grag_jax.sog import ImageSoG, ObjectSoG
 
     y, args, _ = make_window(

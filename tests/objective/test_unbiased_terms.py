@@ -7,12 +7,9 @@ import pytest
 from jax.test_util import check_grads
 from objective_synth import make_window, objective_value
 
-from grag_jax.objective import (
-    TERM_NAMES,
-    closest_mean,
-    depth_frame_loss,
-    depth_residual_frame_loss,
-)
+from grag_jax.objective import TERM_NAMES
+from grag_jax.objective._contact import closest_mean
+from grag_jax.objective._depth import depth_frame_loss, depth_residual_frame_loss
 
 
 def test_closest_mean_is_the_mean_of_the_smallest_values():

@@ -21,6 +21,7 @@ from grag_jax.online import (
     sequence_info,
     track_online,
 )
+from grag_jax.runtime import count_traces
 from grag_jax.tracker import (
     ScaleBounds,
     WindowTask,
@@ -29,7 +30,6 @@ from grag_jax.tracker import (
     objective_config,
     solve_tasks,
     stack_tasks,
-    trace_count,
 )
 
 W, STEPS, FRAMES = 8, 4, 11
@@ -59,12 +59,12 @@ def sequence(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def replay(sequence, config):
-    """The stream's results, and the trace count once warmed up and after the stream."""
+    """The stream's results, and the traces of the stream after the warm-up."""
     tracker = OnlineTracker(config, **sequence_info(sequence).tracker_kwargs())
     tracker.warm_up()
-    before = trace_count()
-    results = list(tracker.run(sequence_frames(sequence)))
-    return tracker, results, before, trace_count()
+    with count_traces() as traces:
+        results = list(tracker.run(sequence_frames(sequence)))
+    return tracker, results, traces
 
 
 def _warm_start(prev: dict, prev_up: dict, up: dict) -> dict:
@@ -84,7 +84,7 @@ def _warm_start(prev: dict, prev_up: dict, up: dict) -> dict:
 def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, replay):
     """Each push is one solve of the offline window problem: rebuild every window from the
     folder (whole-window preprocessing, offline models) and solve it directly."""
-    _, results, _, _ = replay
+    _, results, _ = replay
     reader = open_sequence(sequence)
     init = reader.init()
     models = load_sequence_models(reader, config)
@@ -172,14 +172,16 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
 
 
 def test_one_compile_for_the_whole_stream(sequence, config, replay):
-    tracker, results, before, after = replay
-    assert after == before  # warm-up compiled everything; the stream, its start included, reuses it
+    tracker, results, traces = replay
+    # The warm-up compiled everything; the stream, its start included, reuses it.
+    assert not traces, f"retraced: {dict(traces)}"
     assert [len(r.window_indices) for r in results] == [1, 2, 3, 4, 5, 6, 7, 8, 8, 8, 8]
     # Another stream, other values (weights, learning rates, data): still no retrace.
     other = config.replace(**{"weights.depth": 10.0, "optimizer.lr_object_translation": 1e-2})
     second = OnlineTracker(other, **sequence_info(sequence).tracker_kwargs())
-    list(second.run(sequence_frames(sequence, 2, 12)))
-    assert trace_count() == before
+    with count_traces() as traces:
+        list(second.run(sequence_frames(sequence, 2, 12)))
+    assert not traces, f"retraced: {dict(traces)}"
     state = tracker.state()
     assert state.object_t.shape == (FRAMES, 3) and state.joints3d.shape == (FRAMES, 21, 3)
     assert tracker.loss_history.shape == (FRAMES, STEPS)
@@ -197,9 +199,9 @@ def test_drops_and_resumes_with_a_status_per_frame(sequence, config):
     frames[6] = drop(frames[6], rgb=np.zeros((10, 10, 3), np.uint8))  # unusable: wrong size
     tracker = OnlineTracker(config, **sequence_info(sequence).tracker_kwargs())
     errors = []
-    before = trace_count()
-    results = list(tracker.run(frames, on_error=lambda pos, err: errors.append((pos, err))))
-    assert trace_count() == before
+    with count_traces() as traces:
+        results = list(tracker.run(frames, on_error=lambda pos, err: errors.append((pos, err))))
+    assert not traces["_solve_single"], f"retraced: {dict(traces)}"
     got = {r.index: (r.status, r.missing) for r in results}
     assert got[2] == ("ok", ())
     assert got[3] == ("partial", ("object_mask", "hand_mask"))
@@ -220,7 +222,7 @@ def test_track_online_command_and_follow(sequence, config, replay, tmp_path, cap
     from grag_jax.cli import main
     from grag_jax.evaluation import load_result
 
-    _, results, _, _ = replay
+    _, results, _ = replay
     out = tmp_path / "cli"
     args = ["track", "--online", str(sequence), "--out", str(out), "--quiet"]
     assert main([*args, *[a for o in OVERRIDES for a in ("--set", o)]]) == 0

@@ -120,23 +120,15 @@ def test_noise_levels_corrupt_inputs(noisy_seq):
 
 
 def test_evaluation_ground_truth_is_perfect_and_init_is_not(noisy_seq):
-    from grag_jax.evaluation import TrackResult, evaluate_sequence, result_from_initialisation
+    import dataclasses
+
+    from grag_jax.evaluation import evaluate_sequence, result_from_initialisation
 
     rd = open_sequence(noisy_seq)
     gt = rd.ground_truth()
     mesh = load_textured_mesh(rd.gt_mesh_path, texture_size=None)
-    perfect = TrackResult(
-        gt.object_R,
-        gt.object_t,
-        gt.object_scale,
-        gt.hand_pose,
-        gt.hand_global_orient,
-        gt.hand_transl,
-        gt.hand_betas,
-        gt.hand_scale,
-        gt.joints3d,
-        object_points=mesh.vertices / gt.object_scale,  # asset coordinates
-    )
+    # Ground truth is a result too: the true object shape, in asset coordinates.
+    perfect = dataclasses.replace(gt, object_points=mesh.vertices / gt.object_scale)
     s = evaluate_sequence(perfect, noisy_seq, icp_random_starts=0)["summary"]
     assert s["mpjpe_mm"] == pytest.approx(0.0, abs=1e-6)
     assert s["cd_sq_cm2"] == pytest.approx(0.0, abs=1e-9) and s["f10_pct"] == 100.0

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from grag_jax.config import load_config
-from grag_jax.evaluation import TrackResult, evaluate_sequence
+from grag_jax.evaluation import evaluate_sequence
 from grag_jax.synth import SynthConfig, generate_sequence
 from grag_jax.tracker import track_sequence
 
@@ -21,7 +21,7 @@ def exact_sequence(tmp_path_factory):
 def _drift(seq, overrides):
     config = load_config(overrides=["window.steps=60", *overrides])
     result = track_sequence(seq, None, config, mode="parallel")
-    s = evaluate_sequence(TrackResult.from_state(result.state), seq, icp_random_starts=0)
+    s = evaluate_sequence(result.state, seq, icp_random_starts=0)
     return s["summary"], result
 
 

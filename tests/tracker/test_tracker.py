@@ -6,9 +6,9 @@ import pytest
 
 from grag_jax.config import load_config
 from grag_jax.formats import write_example_sequence
+from grag_jax.runtime import count_traces
 from grag_jax.tracker import (
     SequenceTracker,
-    trace_count,
     track_sequence,
     track_sequences,
     write_result,
@@ -50,9 +50,9 @@ def test_sequential_covers_every_frame(sequences, config, tmp_path):
     lo, hi = config.optimizer.object_scale_clamp
     assert lo <= result.state.object_scale <= hi
     write_result(tmp_path / "out", result, config)
-    from grag_jax.evaluation import TrackResult, load_result
+    from grag_jax.evaluation import load_result
 
-    assert TrackResult.from_state(result.state).num_frames == n
+    assert result.state.num_frames == n
     loaded = load_result(tmp_path / "out")
     np.testing.assert_array_equal(loaded.object_t, result.state.object_t)
     np.testing.assert_array_equal(loaded.joints3d, result.state.joints3d)
@@ -84,11 +84,11 @@ def test_checkpoints_of_other_settings_are_refused(sequences, config, tmp_path):
 
 def test_no_retrace_when_values_change(sequences, config, tmp_path):
     track_sequence(sequences[0], None, config)
-    before = trace_count()
-    # Other data values, other weights and learning rates: same shapes, no new trace.
+    # Other data values, other weights and learning rates: same shapes, no new trace at all.
     changed = config.replace(**{"weights.depth": 10.0, "optimizer.lr_object_translation": 1e-2})
-    track_sequence(sequences[1], None, changed)
-    assert trace_count() == before
+    with count_traces() as second:
+        track_sequence(sequences[1], None, changed)
+    assert not second, f"retraced: {dict(second)}"
 
 
 def test_parallel_mode_reconciles_overlaps(sequences, config):
@@ -222,12 +222,13 @@ from grag_jax.tracker import SequenceTracker, track_sequences
 use_cpu_devices(2)
 jax.config.update("jax_enable_x64", True)
 from grag_jax.config import load_config
-from grag_jax.tracker._solve import last_layout
+from grag_jax.tracker import solve_layout
 config = load_config(overrides=json.loads(sys.argv[1]))
 trackers = [SequenceTracker(s, None, config) for s in sys.argv[2:4]]
 results = track_sequences(trackers)
 np.savez(sys.argv[4], *[r.state.object_t for r in results])
-print(json.dumps({"devices": len(jax.devices()), **last_layout()}))
+strategy, per_call = solve_layout(len(trackers))
+print(json.dumps({"devices": len(jax.devices()), "strategy": strategy, "per_call": per_call}))
 """
 
 
@@ -259,7 +260,7 @@ def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
         check=True,
     )
     layout = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert layout == {"devices": 2, "strategy": "loop"}
+    assert layout == {"devices": 2, "strategy": "loop", "per_call": 2}
     sharded = np.load(out)
     for i, seq in enumerate(sequences):
         single = track_sequence(seq, None, config).state.object_t
