@@ -37,6 +37,10 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     ),
     "no_penetration": ("contact without penetration", ["weights.penetration=0"]),
     "no_smoothness": ("w/o smoothness", ["terms.smoothness=false"]),
+    "no_contour_offset": (
+        "silhouette on the contour Gaussians (no outline offset)",
+        ["terms.contour_offset=false"],
+    ),
     "no_visibility_gate": ("w/o visibility gate", ["terms.visibility_gate=false"]),
     "anisotropic": ("anisotropic SoG", ["terms.anisotropic=true"]),
     "exact_knn": ("exact kNN instead of the neighbour table", ["terms.knn_mode=exact"]),

@@ -130,6 +130,10 @@ class TermsConfig:
     """L_near as the exact nearest-Gaussian distance instead of the SDF grid (ours: the grid)."""
     contour_grid: int = 48
     """Cells per side of the occupancy grid that finds the rendered object contour (ours)."""
+    contour_offset: bool = True
+    """Compare the footprint's outline, not each contour Gaussian, with the mask boundary:
+    each contour point's depth inside the outline is added to its SDT value (ours; false:
+    the contour cells' depth grows the object by about half a cell per side)."""
     hand_contour_grid: int = 24
     """The same for the hand's silhouette vertices (ours)."""
     contact_fraction: float = 0.1

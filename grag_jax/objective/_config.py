@@ -72,6 +72,10 @@ class ObjectiveConfig:
             that finds the object contour. Finer cells keep the contour on the outermost
             Gaussians: at 24 cells the contour Gaussians of a true pose sit 1.8 px inside the
             mask on average and the silhouette term inflates the object, at 48 cells 0.8 px.
+        contour_offset: add each contour Gaussian's depth inside the footprint's outline
+            (`contour_depth`) to its SDT value, so the outline is what meets the mask
+            boundary. Without it the L1 term puts the median contour Gaussian on the boundary
+            and grows the object: +3.3 % scale with exact inputs at 48 cells, 0.0 % with it.
         hand_contour_grid: the same for the hand's vertices (fewer points: coarser).
         contact_fraction: L_near averages the closest ``contact_fraction`` of the contact-zone
             vertices (1: the paper's mean over the whole zone, which pulls fingers that do not
@@ -112,6 +116,7 @@ class ObjectiveConfig:
     sog_facing: bool = True
     image_units: str = "normalised"
     contour_grid: int = 48
+    contour_offset: bool = True
     hand_contour_grid: int = 24
     contact_fraction: float = 0.1
     exact_contact_distance: bool = False

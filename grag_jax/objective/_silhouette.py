@@ -29,7 +29,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ._sampling import sample_bilinear
 
-__all__ = ["boundary_mean_abs", "object_contour"]
+__all__ = ["boundary_mean_abs", "contour_depth", "object_contour"]
 
 
 def _neighbourhood(occ: Array, reduce) -> Array:
@@ -51,12 +51,8 @@ def _erode(occ: Array) -> Array:
     return _neighbourhood(occ, jnp.logical_and)
 
 
-def object_contour(
-    uv: Float[ArrayLike, "N 2"], ok: Bool[ArrayLike, " N"], grid: int = 24
-) -> Bool[Array, " N"]:
-    """Which points lie on the contour of the projected footprint of the ``ok`` points."""
-    uv = jax.lax.stop_gradient(jnp.asarray(uv))
-    ok = jnp.asarray(ok, bool)
+def _footprint_cells(uv: Array, ok: Array, grid: int) -> tuple[Array, Array]:
+    """Cell (column, row) of every point, and the closed occupancy of the ``ok`` points."""
     any_ok = jnp.any(ok)
     big = jnp.asarray(1e30, uv.dtype)
     lo = jnp.min(jnp.where(ok[:, None], uv, big), axis=0)
@@ -70,19 +66,88 @@ def object_contour(
     ij = jnp.floor((uv - centre) / cell + grid / 2).astype(jnp.int32)
     ij = jnp.clip(ij, 0, grid - 1)
     occ = jnp.zeros((grid, grid), bool).at[ij[:, 1], ij[:, 0]].max(ok)
-    closed = _erode(_dilate(occ))
+    return ij, _erode(_dilate(occ))
+
+
+def object_contour(
+    uv: Float[ArrayLike, "N 2"], ok: Bool[ArrayLike, " N"], grid: int = 24
+) -> Bool[Array, " N"]:
+    """Which points lie on the contour of the projected footprint of the ``ok`` points."""
+    uv = jax.lax.stop_gradient(jnp.asarray(uv))
+    ok = jnp.asarray(ok, bool)
+    ij, closed = _footprint_cells(uv, ok, grid)
     boundary = closed & ~_erode(closed)
     return ok & boundary[ij[:, 1], ij[:, 0]]
+
+
+def contour_depth(
+    uv: Float[ArrayLike, "N 2"], ok: Bool[ArrayLike, " N"], grid: int = 24
+) -> Float[Array, " N"]:
+    """How far inside the footprint's outline each point lies (pixels, >= 0).
+
+    A contour cell is about one cell deep, so the points `object_contour` selects lie up to a
+    cell inside the outline, and the L1 silhouette term, whose minimum puts the *median*
+    contour point on the mask boundary, would grow the object by about half a cell per side
+    (3 % of its size at the default grid, measured with exact inputs). The outline near a
+    point is the outermost ``ok`` point of its 3x3 cell neighbourhood along the cell's outward
+    normal (the mean direction to the empty neighbours of the closed footprint); the depth
+    is that point's lead over this one, ``(uv_outer - uv_i) . n``. Which point is outermost and
+    the normal are discrete choices (no gradient); the two positions carry their gradient, so
+    ``Phi(uv_i) + depth_i`` is Phi at the outline point to first order, and its derivative
+    moves the outline.
+    """
+    uv = jnp.asarray(uv)
+    fixed = jax.lax.stop_gradient(uv)
+    ok = jnp.asarray(ok, bool)
+    n = uv.shape[0]
+    ij, closed = _footprint_cells(fixed, ok, grid)
+    empty = jnp.pad(~closed, 1, constant_values=True).astype(uv.dtype)
+    offsets = [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    window = lambda dx, dy: empty[1 + dy : 1 + dy + grid, 1 + dx : 1 + dx + grid]
+    nx = sum(dx * window(dx, dy) for dx, dy in offsets)
+    ny = sum(dy * window(dx, dy) for dx, dy in offsets)
+    norm = jnp.sqrt(nx * nx + ny * ny)
+    safe = jnp.where(norm > 0, norm, 1.0)
+    normal = jnp.stack(
+        [jnp.where(norm > 0, nx / safe, 0.0), jnp.where(norm > 0, ny / safe, 0.0)], -1
+    )
+    # lead[c] = max over the ok points j of c's 3x3 neighbourhood of uv_j . normal[c], and
+    # outer[c] the index of that point (the highest index among ties).
+    lowest = jnp.asarray(-1e30, uv.dtype)
+    lead = jnp.full((grid, grid), lowest, uv.dtype)
+    targets = []
+    for dx, dy in offsets:
+        col, row = ij[:, 0] + dx, ij[:, 1] + dy
+        inside = ok & (col >= 0) & (col < grid) & (row >= 0) & (row < grid)
+        col, row = jnp.clip(col, 0, grid - 1), jnp.clip(row, 0, grid - 1)
+        reach = jnp.where(inside, jnp.sum(fixed * normal[row, col], axis=-1), lowest)
+        lead = lead.at[row, col].max(reach)
+        targets.append((row, col, reach))
+    outer = jnp.full((grid, grid), -1, jnp.int32)
+    index = jnp.arange(n, dtype=jnp.int32)
+    for row, col, reach in targets:
+        wins = (reach == lead[row, col]) & (reach > lowest)
+        outer = outer.at[row, col].max(jnp.where(wins, index, -1))
+    own_row, own_col = ij[:, 1], ij[:, 0]
+    # Every ok point is in its own neighbourhood, so its cell has an outermost point.
+    j = jnp.clip(outer[own_row, own_col], 0, n - 1)
+    depth = jnp.sum((uv[j] - uv) * normal[own_row, own_col], axis=-1)
+    return jnp.where(ok, depth, 0.0)
 
 
 def boundary_mean_abs(
     sdt: Float[ArrayLike, "H W"],
     uv: Float[ArrayLike, "N 2"],
     weights: Float[ArrayLike, " N"],
+    depth: Float[ArrayLike, " N"] | float = 0.0,
 ) -> Float[Array, ""]:
-    """``sum_n w_n |Phi(uv_n)| / sum_n w_n`` (0 when no point has weight)."""
+    """``sum_n w_n |Phi(uv_n) + depth_n| / sum_n w_n`` (0 when no point has weight).
+
+    ``depth``: how far inside the outline each point lies (`contour_depth`), so that the
+    outline, not the point, is compared with the mask boundary (Phi has unit gradient).
+    """
     weights = jnp.asarray(weights)
-    phi = sample_bilinear(sdt, uv)
+    phi = sample_bilinear(sdt, uv) + depth
     # |x| has a kink at 0; sqrt(x^2 + eps^2) - eps is smooth and equal to |x| to 1e-3 px.
     abs_phi = jnp.sqrt(phi * phi + 1e-6) - 1e-3
     total = jnp.sum(weights)

@@ -56,6 +56,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         sog_facing=config.sog.facing,
         image_units=terms.image_units,
         contour_grid=terms.contour_grid,
+        contour_offset=terms.contour_offset,
         hand_contour_grid=terms.hand_contour_grid,
         contact_fraction=terms.contact_fraction,
         exact_contact_distance=terms.exact_contact_distance,

@@ -15,7 +15,7 @@ from grag_jax.objective import (
 from grag_jax.objective._depth import masked_median, order_statistics, rendered_median_depth
 from grag_jax.objective._neighbours import lookup_neighbours
 from grag_jax.objective._sampling import in_image, pixel_lookup, sample_bilinear
-from grag_jax.objective._silhouette import boundary_mean_abs, object_contour
+from grag_jax.objective._silhouette import boundary_mean_abs, contour_depth, object_contour
 from grag_jax.sog import knn_image_gaussians
 
 
@@ -169,6 +169,53 @@ def test_object_contour_selects_the_rim_of_a_projected_disk():
     assert not np.any(np.asarray(object_contour(uv, jnp.zeros(2000, bool))))
 
 
+def test_contour_depth_is_the_distance_to_the_outline():
+    # A 1 px lattice filling the square [0, 40]^2: away from the corners the outline of a
+    # contour point is the lattice's outer row along the axis normal to its edge.
+    g = np.arange(41.0)
+    uu, vv = np.meshgrid(g, g, indexing="xy")
+    uv = jnp.asarray(np.stack([uu.ravel(), vv.ravel()], -1))
+    ok = jnp.ones(uv.shape[0], bool)
+    contour = np.asarray(object_contour(uv, ok, grid=12))  # 4.4 px cells: 3 rows deep
+    depth = np.asarray(contour_depth(uv, ok, grid=12))
+    to_edge = np.minimum.reduce([uu.ravel(), vv.ravel(), 40 - uu.ravel(), 40 - vv.ravel()])
+    along = contour & (np.minimum(uu.ravel(), 40 - uu.ravel()) > 6) & (to_edge < 6)
+    assert along.sum() > 40 and to_edge[along].max() > 0  # the band is deeper than one row
+    np.testing.assert_allclose(depth[along], to_edge[along], atol=1e-9)
+    assert np.all(depth >= 0) and np.all(np.isfinite(depth))
+    # Random samples of a disc of radius 50: the offset halves the contour's inward bias
+    # (what is left is the gap between the outermost samples and the true outline).
+    rng = np.random.default_rng(0)
+    p = rng.uniform(-1, 1, size=(6000, 2))
+    p = p[np.hypot(*p.T) < 1][:1500] * 50.0
+    uv, ok = jnp.asarray(p + 100.0), jnp.ones(1500, bool)
+    rim = np.asarray(object_contour(uv, ok, grid=48))
+    inward = 50.0 - np.hypot(*p.T)
+    depth = np.asarray(contour_depth(uv, ok, grid=48))
+    assert np.median(inward[rim] - depth[rim]) < 0.6 * np.median(inward[rim])
+
+
+def test_contour_depth_gradient_moves_the_outline_and_is_finite_without_points():
+    rng = np.random.default_rng(2)
+    uv = jnp.asarray(rng.uniform(0, 30, size=(200, 2)))
+    ok = jnp.ones(200, bool)
+    # A shift of the whole footprint leaves every depth unchanged: zero derivative along it.
+    jac = jax.jacobian(lambda x: contour_depth(x, ok, 16))(uv)
+    np.testing.assert_allclose(np.asarray(jac.sum(axis=1)), 0.0, atol=1e-12)
+    # Along a random direction (no outermost point or normal switches there) it matches
+    # central differences.
+    fd_check(lambda x: contour_depth(x, ok, 16).sum(), uv, seed=0)
+    none = np.asarray(contour_depth(uv, jnp.zeros(200, bool), 16))
+    assert np.all(none == 0.0)
+    one = np.asarray(contour_depth(uv, jnp.zeros(200, bool).at[3].set(True), 16))
+    assert np.all(one == 0.0)
+    # jit and eager agree; a batch of footprints equals a loop over them
+    batch = jnp.stack([uv, uv[::-1] * 0.5])
+    eager = [np.asarray(contour_depth(b, ok, 16)) for b in batch]
+    mapped = np.asarray(jax.jit(jax.vmap(lambda b: contour_depth(b, ok, 16)))(batch))
+    np.testing.assert_allclose(mapped, np.stack(eager), atol=1e-12)
+
+
 def test_boundary_mean_abs_values_and_gradients():
     h, w = 20, 30
     vv, uu = np.mgrid[0:h, 0:w]
@@ -176,6 +223,9 @@ def test_boundary_mean_abs_values_and_gradients():
     uv = jnp.array([[12.0, 5.0], [8.0, 6.0], [15.0, 3.0]])
     wts = jnp.array([1.0, 1.0, 0.0])
     np.testing.assert_allclose(float(boundary_mean_abs(sdt, uv, wts)), 2.0, atol=1e-3)
+    # a point 1.5 px inside the outline is compared 1.5 px further out
+    deeper = boundary_mean_abs(sdt, uv, wts, jnp.array([0.0, 1.5, 0.0]))
+    np.testing.assert_allclose(float(deeper), (1.5 + 1.0) / 2, atol=1e-3)
     assert float(boundary_mean_abs(sdt, uv, jnp.zeros(3))) == 0.0
     fd_check(lambda p: boundary_mean_abs(sdt, p, wts), uv + 0.1)
     g = jax.grad(lambda p: boundary_mean_abs(sdt, p, jnp.zeros(3)))(uv)

@@ -1,11 +1,12 @@
-"""With exact inputs the truth is (nearly) a fixed point of the tracker, and the unbiased depth
-term is what makes it so: the paper's literal depth coupling pulls hand and object apart."""
+"""With exact inputs the truth is (nearly) a fixed point of the tracker; the unbiased depth
+term and the silhouette's outline offset are what make it so."""
 
 import numpy as np
 import pytest
 
 from grag_jax.config import load_config
 from grag_jax.evaluation import evaluate_sequence
+from grag_jax.formats import open_sequence
 from grag_jax.synth import SynthConfig, generate_sequence
 from grag_jax.tracker import track_sequence
 
@@ -28,9 +29,20 @@ def _drift(seq, overrides):
 def test_exact_inputs_stay_at_the_truth(exact_sequence):
     summary, result = _drift(exact_sequence, [])
     assert np.all(np.isfinite(result.state.object_t))
-    # Measured on this sequence: CD_h 0.21 cm^2, translation 2.7 mm, rotation 0.96 deg, MPJPE
-    # 1.1 mm (docs/OBJECTIVE.md has the suite figures and what still pulls).
+    # Measured on this sequence: CD_h 0.11 cm^2, translation 0.81 mm, rotation 0.56 deg, MPJPE
+    # 0.97 mm, scale 0.01 % (the bounds asserted are the method issue's); without the
+    # silhouette's outline offset the object grew by 3.3 % and moved 2.3 mm (docs/OBJECTIVE.md).
     assert summary["cd_h_sq_cm2"] < 0.5
-    assert summary["trans_err_mm"] < 4.0
-    assert summary["rot_err_deg"] < 2.5
-    assert summary["mpjpe_mm"] < 2.0
+    assert summary["trans_err_mm"] < 2.0
+    assert summary["rot_err_deg"] < 1.0
+    assert summary["mpjpe_mm"] < 1.0
+    assert summary["scale_err_pct"] < 1.0
+
+
+@pytest.mark.slow  # a second compile of the window solver (another static switch)
+def test_without_the_outline_offset_the_object_grows(exact_sequence):
+    summary, result = _drift(exact_sequence, ["terms.contour_offset=false"])
+    truth = open_sequence(exact_sequence).ground_truth()
+    # The contour Gaussians sit up to a cell inside the outline: the L1 term inflates the object.
+    assert result.state.object_scale > 1.02 * truth.object_scale
+    assert summary["scale_err_pct"] > 2.0
