@@ -37,6 +37,10 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     ),
     "no_penetration": ("contact without penetration", ["weights.penetration=0"]),
     "no_smoothness": ("w/o smoothness", ["terms.smoothness=false"]),
+    "plain_depth_median": (
+        "depth residual as the plain median (hidden points count)",
+        ["terms.depth_window=0"],
+    ),
     "no_contour_offset": (
         "silhouette on the contour Gaussians (no outline offset)",
         ["terms.contour_offset=false"],

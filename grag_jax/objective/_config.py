@@ -85,6 +85,10 @@ class ObjectiveConfig:
             where it keeps each frame's working set in cache, batched elsewhere). Changes
             speed only.
         depth_mode: see :data:`DEPTH_MODES`.
+        depth_window: in the unbiased depth form, the residual of a shape is the median of
+            its visible surface's residuals: those within this many metres of the lowest
+            cluster (`surface_residual_median`), which leaves out front-facing points hidden
+            behind another part of the same shape (0: the plain median; docs/OBJECTIVE.md).
         depth_rotation: whether the depth term's gradient reaches the object rotation. Its
             residual is a median over points: the gradient flows through one point, whose
             lever arm about the centre turns the object by the depth error, a signal about
@@ -117,6 +121,7 @@ class ObjectiveConfig:
     image_units: str = "normalised"
     contour_grid: int = 48
     contour_offset: bool = True
+    depth_window: float = 0.01
     hand_contour_grid: int = 24
     contact_fraction: float = 0.1
     exact_contact_distance: bool = False
@@ -147,6 +152,10 @@ class ObjectiveConfig:
         if self.frame_loop not in FRAME_LOOPS:
             raise ValueError(
                 f"ObjectiveConfig.frame_loop must be one of {FRAME_LOOPS}, got {self.frame_loop!r}"
+            )
+        if not self.depth_window >= 0:
+            raise ValueError(
+                f"ObjectiveConfig.depth_window must be >= 0 metres, got {self.depth_window}"
             )
         if self.num_neighbours < 1:
             raise ValueError(

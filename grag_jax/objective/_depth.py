@@ -48,6 +48,7 @@ __all__ = [
     "masked_median",
     "order_statistics",
     "rendered_median_depth",
+    "surface_residual_median",
 ]
 
 
@@ -150,6 +151,38 @@ def depth_frame_loss(
     return obj + hand + couple
 
 
+def surface_residual_median(
+    residuals: Float[ArrayLike, " N"], mask: Bool[ArrayLike, " N"], window: float
+):
+    """``(median residual of the points on the visible surface, any selected)``.
+
+    Front-facing points hidden behind another part of the same shape (the palm and inner
+    finger surfaces behind curled fingers) read the occluder's nearer depth: their residual
+    ``z - D(u)`` is too large by the occluder's thickness, and in a grasp they are the
+    majority (56 % of the hand's front-facing vertices in its mask, at the true pose, on a
+    heavy-occlusion sequence), which moves the plain median by 2 cm. The visible points'
+    residuals form the lowest cluster: starting from the lower quartile, twice take the
+    median of the residuals within ``window`` (metres) of the current estimate. With
+    ``window <= 0`` it is the plain median. The selections carry no gradient; it flows to
+    the middle element(s) as in `masked_median`.
+    """
+    residuals = jnp.asarray(residuals)
+    mask = jnp.asarray(mask, bool)
+    if window <= 0:
+        return masked_median(residuals, mask)
+    fixed = jax.lax.stop_gradient(residuals)
+    n = residuals.shape[0]
+    count = jnp.sum(mask)
+    quartile = jnp.clip((count - 1) // 4, 0, n - 1)
+    centre = fixed[order_statistics(fixed, quartile[None], mask)[0]]
+    for _ in range(2):
+        near = mask & (jnp.abs(fixed - centre) <= window)
+        value, _ = masked_median(residuals, near)
+        centre = jax.lax.stop_gradient(value)
+    has = count > 0
+    return jnp.where(has, value, 0.0), has
+
+
 def depth_residual_frame_loss(
     z_object,
     d_object,
@@ -158,17 +191,25 @@ def depth_residual_frame_loss(
     d_hand,
     visible_hand,
     contact,
+    window: float = 0.0,
 ) -> Float[Array, ""]:
     """One frame's unbiased L_depth (see the module docstring).
 
     ``z_*`` are the camera depths of the points, ``d_*`` the observed depth at their pixels
-    (0 = invalid), ``visible_*`` which points are visible and inside their own mask.
+    (0 = invalid), ``visible_*`` which points are visible and inside their own mask;
+    ``window`` as in `surface_residual_median`, for the hand (0: plain medians).
     """
     d_object, d_hand = jnp.asarray(d_object), jnp.asarray(d_hand)
     sel_o = jnp.asarray(visible_object, bool) & (d_object > 0)
     sel_h = jnp.asarray(visible_hand, bool) & (d_hand > 0)
+    # The object's front-facing Gaussians are rarely hidden by the object itself (a median
+    # residual of 0.0 mm at the truth of a curved banana), and away from the truth its
+    # residuals spread with the pose error, so a window would select by that error: the
+    # object keeps the plain median.
     r_o, has_o = masked_median(jnp.asarray(z_object) - jax.lax.stop_gradient(d_object), sel_o)
-    r_h, has_h = masked_median(jnp.asarray(z_hand) - jax.lax.stop_gradient(d_hand), sel_h)
+    r_h, has_h = surface_residual_median(
+        jnp.asarray(z_hand) - jax.lax.stop_gradient(d_hand), sel_h, window
+    )
     obj = jnp.where(has_o, r_o * r_o, 0.0)
     hand = jnp.where(has_h, r_h * r_h, 0.0)
     couple = jnp.where(has_o & has_h, contact * (r_o - r_h) ** 2, 0.0)

@@ -170,6 +170,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 pixel_lookup(d.depth_map, uvh),
                 fronth & facingh & hand_in_mask,
                 d.contact,
+                cfg.depth_window,
             )
     if cfg.use_joints2d:
         out["joints2d"] = joints2d_frame_loss(

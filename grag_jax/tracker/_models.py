@@ -57,6 +57,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         image_units=terms.image_units,
         contour_grid=terms.contour_grid,
         contour_offset=terms.contour_offset,
+        depth_window=terms.depth_window,
         hand_contour_grid=terms.hand_contour_grid,
         contact_fraction=terms.contact_fraction,
         exact_contact_distance=terms.exact_contact_distance,

@@ -52,6 +52,7 @@ def test_objective_config_defaults_equal_the_default_file():
         "terms.contour_grid": ("contour_grid", "16"),
         "terms.hand_contour_grid": ("hand_contour_grid", "16"),
         "terms.contour_offset": ("contour_offset", "false"),
+        "terms.depth_window": ("depth_window", "0.02"),
         "terms.contact_fraction": ("contact_fraction", "1.0"),
         "terms.exact_contact_distance": ("exact_contact_distance", "true"),
         "terms.frame_loop": ("frame_loop", "vmap"),

@@ -12,7 +12,12 @@ from grag_jax.objective import (
     pointmap_median_depths,
     signed_distance_transform,
 )
-from grag_jax.objective._depth import masked_median, order_statistics, rendered_median_depth
+from grag_jax.objective._depth import (
+    masked_median,
+    order_statistics,
+    rendered_median_depth,
+    surface_residual_median,
+)
 from grag_jax.objective._neighbours import lookup_neighbours
 from grag_jax.objective._sampling import in_image, pixel_lookup, sample_bilinear
 from grag_jax.objective._silhouette import boundary_mean_abs, contour_depth, object_contour
@@ -230,3 +235,37 @@ def test_boundary_mean_abs_values_and_gradients():
     fd_check(lambda p: boundary_mean_abs(sdt, p, wts), uv + 0.1)
     g = jax.grad(lambda p: boundary_mean_abs(sdt, p, jnp.zeros(3)))(uv)
     assert np.all(np.asarray(g) == 0)
+
+
+def test_surface_residual_median_leaves_out_points_hidden_by_the_shape_itself():
+    # 44 % visible (residual 0.03 m +- 2 mm: a common depth error), 56 % hidden behind other
+    # fingers (residual larger by 1-4 cm): the plain median is off by centimetres.
+    rng = np.random.default_rng(0)
+    visible = 0.03 + rng.normal(0.0, 0.002, size=170)
+    hidden = 0.03 + rng.uniform(0.012, 0.04, size=220)
+    res = jnp.asarray(rng.permutation(np.concatenate([visible, hidden])))
+    mask = jnp.ones(res.shape, bool).at[:5].set(False)
+    value, has = surface_residual_median(res, mask, 0.01)
+    assert bool(has)
+    np.testing.assert_allclose(float(value), np.median(visible), atol=5e-4)
+    plain, _ = surface_residual_median(res, mask, 0.0)
+    assert float(plain) > np.median(visible) + 0.005
+    np.testing.assert_allclose(float(plain), float(masked_median(res, mask)[0]), atol=0)
+    # Without hidden points it is the plain median's neighbour; nothing selected gives 0.
+    clean = jnp.asarray(visible)
+    np.testing.assert_allclose(
+        float(surface_residual_median(clean, jnp.ones(170, bool), 0.01)[0]),
+        np.median(visible),
+        atol=3e-4,
+    )
+    none = surface_residual_median(res, jnp.zeros(res.shape, bool), 0.01)
+    assert float(none[0]) == 0.0 and not bool(none[1])
+    # The gradient reaches the middle element(s) only, as through a sort; jit = eager and
+    # vmap = loop.
+    fd_check(lambda r: surface_residual_median(r, mask, 0.01)[0], res, seed=1)
+    grad = np.asarray(jax.grad(lambda r: surface_residual_median(r, mask, 0.01)[0])(res))
+    assert 1 <= np.count_nonzero(grad) <= 2 and np.isclose(grad.sum(), 1.0)
+    batch = jnp.stack([res, res[::-1]])
+    looped = [float(surface_residual_median(b, mask, 0.01)[0]) for b in batch]
+    mapped = jax.jit(jax.vmap(lambda b: surface_residual_median(b, mask, 0.01)[0]))(batch)
+    np.testing.assert_allclose(np.asarray(mapped), looped, atol=1e-12)
