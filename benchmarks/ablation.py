@@ -37,9 +37,9 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     ),
     "no_penetration": ("contact without penetration", ["weights.penetration=0"]),
     "no_smoothness": ("w/o smoothness", ["terms.smoothness=false"]),
-    "plain_depth_median": (
-        "depth residual as the plain median (hidden points count)",
-        ["terms.depth_window=0"],
+    "hand_depth_window": (
+        "the hand's depth over its visible surface (1 cm window)",
+        ["terms.depth_window=0.01"],
     ),
     "no_contour_offset": (
         "silhouette on the contour Gaussians (no outline offset)",

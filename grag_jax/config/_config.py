@@ -130,10 +130,11 @@ class TermsConfig:
     """L_near as the exact nearest-Gaussian distance instead of the SDF grid (ours: the grid)."""
     contour_grid: int = 48
     """Cells per side of the occupancy grid that finds the rendered object contour (ours)."""
-    depth_window: float = 0.01
-    """Unbiased depth: a shape's residual is the median over its visible surface, the
-    residuals within this many metres of their lowest cluster (ours; 0: the plain median,
-    which front-facing points hidden by the shape itself bias; docs/OBJECTIVE.md)."""
+    depth_window: float = 0.0
+    """Unbiased depth: with a value > 0 the hand's residual is the median over its visible
+    surface, the residuals within this many metres of their lowest cluster (ours; 0, the
+    default: the plain median, which the hand's own hidden front faces bias in a grasp;
+    0.01 helps heavy occlusion and hurts light occlusion, docs/OBJECTIVE.md)."""
     contour_offset: bool = True
     """Compare the footprint's outline, not each contour Gaussian, with the mask boundary:
     each contour point's depth inside the outline is added to its SDT value (ours; false:

@@ -121,7 +121,7 @@ class ObjectiveConfig:
     image_units: str = "normalised"
     contour_grid: int = 48
     contour_offset: bool = True
-    depth_window: float = 0.01
+    depth_window: float = 0.0
     hand_contour_grid: int = 24
     contact_fraction: float = 0.1
     exact_contact_distance: bool = False

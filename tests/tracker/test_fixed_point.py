@@ -29,14 +29,14 @@ def _drift(seq, overrides):
 def test_exact_inputs_stay_at_the_truth(exact_sequence):
     summary, result = _drift(exact_sequence, [])
     assert np.all(np.isfinite(result.state.object_t))
-    # Measured on this sequence: CD_h 0.11 cm^2, translation 0.7 mm, rotation 0.65 deg, MPJPE
-    # 1.19 mm, scale 0.01 %; the method issue's bounds except MPJPE (1 mm: not met, the
-    # hand's articulation drifts; docs/OBJECTIVE.md). Without the silhouette's outline offset
-    # the object grew by 3.3 % and moved 2.3 mm.
+    # Measured on this sequence (float32): CD_h 0.11 cm^2, translation 0.8 mm, rotation 0.56
+    # deg, MPJPE 0.97 mm, scale 0.01 %; the bounds are the method issue's, MPJPE with 10 %
+    # margin for float64 (docs/OBJECTIVE.md). Without the silhouette's outline offset the
+    # object grew by 3.3 % and moved 2.3 mm.
     assert summary["cd_h_sq_cm2"] < 0.5
     assert summary["trans_err_mm"] < 2.0
     assert summary["rot_err_deg"] < 1.0
-    assert summary["mpjpe_mm"] < 1.3
+    assert summary["mpjpe_mm"] < 1.1
     assert summary["scale_err_pct"] < 1.0
 
 
