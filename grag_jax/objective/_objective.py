@@ -33,7 +33,7 @@ from ._frames import map_frames, resolve_frame_loop
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
-from ._silhouette import boundary_mean_abs, contour_depth, object_contour
+from ._silhouette import boundary_mean_abs, contour_and_depth, object_contour
 from ._smoothness import smoothness_loss
 from ._sog_term import (
     image_planes,
@@ -127,10 +127,13 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             energy = jnp.where(e_self > 0, energy * count / jnp.maximum(e_self, 1e-12), 0.0)
         out["sog"] = energy
     if cfg.use_silhouette:
-        contour = object_contour(uv, in_front, cfg.contour_grid) & inside
+        if cfg.contour_offset:
+            contour, depth = contour_and_depth(uv, in_front, cfg.contour_grid)
+        else:
+            contour, depth = object_contour(uv, in_front, cfg.contour_grid), 0.0
+        contour = contour & inside
         if cfg.use_visibility_gate:
             contour = contour & ~hand_occ
-        depth = contour_depth(uv, in_front, cfg.contour_grid) if cfg.contour_offset else 0.0
         l_obj = boundary_mean_abs(d.object_sdt, uv, contour.astype(uv.dtype), depth)
         sil_w = silhouette_weights(verts, hand, d.rotation_wc, d.translation_wc)
         # Contour-generator vertices include inner contours (a finger over the palm); keeping

@@ -29,7 +29,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ._sampling import sample_bilinear
 
-__all__ = ["boundary_mean_abs", "contour_depth", "object_contour"]
+__all__ = ["boundary_mean_abs", "contour_and_depth", "contour_depth", "object_contour"]
 
 
 def _neighbourhood(occ: Array, reduce) -> Array:
@@ -75,9 +75,22 @@ def object_contour(
     """Which points lie on the contour of the projected footprint of the ``ok`` points."""
     uv = jax.lax.stop_gradient(jnp.asarray(uv))
     ok = jnp.asarray(ok, bool)
-    ij, closed = _footprint_cells(uv, ok, grid)
+    return _on_contour(ok, *_footprint_cells(uv, ok, grid))
+
+
+def _on_contour(ok: Array, ij: Array, closed: Array) -> Array:
     boundary = closed & ~_erode(closed)
     return ok & boundary[ij[:, 1], ij[:, 0]]
+
+
+def contour_and_depth(
+    uv: Float[ArrayLike, "N 2"], ok: Bool[ArrayLike, " N"], grid: int = 24
+) -> tuple[Bool[Array, " N"], Float[Array, " N"]]:
+    """`object_contour` and `contour_depth` from one occupancy grid."""
+    uv = jnp.asarray(uv)
+    ok = jnp.asarray(ok, bool)
+    cells = _footprint_cells(jax.lax.stop_gradient(uv), ok, grid)
+    return _on_contour(ok, *cells), _depth_in_cells(uv, ok, grid, *cells)
 
 
 def contour_depth(
@@ -96,11 +109,12 @@ def contour_depth(
     ``Phi(uv_i) + depth_i`` is Phi at the outline point to first order, and its derivative
     moves the outline.
     """
-    uv = jnp.asarray(uv)
+    return contour_and_depth(uv, ok, grid)[1]
+
+
+def _depth_in_cells(uv: Array, ok: Array, grid: int, ij: Array, closed: Array) -> Array:
     fixed = jax.lax.stop_gradient(uv)
-    ok = jnp.asarray(ok, bool)
     n = uv.shape[0]
-    ij, closed = _footprint_cells(fixed, ok, grid)
     empty = jnp.pad(~closed, 1, constant_values=True).astype(uv.dtype)
     offsets = [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
     window = lambda dx, dy: empty[1 + dy : 1 + dy + grid, 1 + dx : 1 + dx + grid]

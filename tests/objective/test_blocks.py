@@ -20,7 +20,12 @@ from grag_jax.objective._depth import (
 )
 from grag_jax.objective._neighbours import lookup_neighbours
 from grag_jax.objective._sampling import in_image, pixel_lookup, sample_bilinear
-from grag_jax.objective._silhouette import boundary_mean_abs, contour_depth, object_contour
+from grag_jax.objective._silhouette import (
+    boundary_mean_abs,
+    contour_and_depth,
+    contour_depth,
+    object_contour,
+)
 from grag_jax.sog import knn_image_gaussians
 
 
@@ -188,6 +193,9 @@ def test_contour_depth_is_the_distance_to_the_outline():
     assert along.sum() > 40 and to_edge[along].max() > 0  # the band is deeper than one row
     np.testing.assert_allclose(depth[along], to_edge[along], atol=1e-9)
     assert np.all(depth >= 0) and np.all(np.isfinite(depth))
+    both = contour_and_depth(uv, ok, grid=12)  # one grid for both: the same answers
+    np.testing.assert_array_equal(np.asarray(both[0]), contour)
+    np.testing.assert_array_equal(np.asarray(both[1]), depth)
     # Random samples of a disc of radius 50: the offset halves the contour's inward bias
     # (what is left is the gap between the outermost samples and the true outline).
     rng = np.random.default_rng(0)
