@@ -144,7 +144,7 @@ def tracked(work: Path, seq: Path) -> Path:
 
 
 def outputs_ok(work: Path, seq: Path, gt: Path, text: str) -> str | None:
-    from grag_jax.tracker import verify_outputs
+    from grag_jax.formats import verify_outputs
 
     try:
         verify_outputs(work / "out")

@@ -74,11 +74,11 @@ def _io_message(err: OSError) -> str:
 def explain(err: BaseException) -> tuple[int, str] | None:
     """(exit code, message) of an anticipated failure, or None for a bug."""
     from ..config import ConfigError
-    from ..formats import FormatError, SequenceInvalidError
+    from ..formats import FormatError, OutputsIncompleteError, SequenceInvalidError
 
     if isinstance(err, CliError):
         return err.code, str(err)
-    if isinstance(err, SequenceInvalidError | ConfigError | FormatError):
+    if isinstance(err, SequenceInvalidError | ConfigError | FormatError | OutputsIncompleteError):
         return EXIT_USAGE, str(err)
     # The tracker's anticipated failures (imported lazily: it pulls in JAX).
     import sys
@@ -87,10 +87,7 @@ def explain(err: BaseException) -> tuple[int, str] | None:
     if tracker is not None:
         if isinstance(err, tracker.WindowDivergedError | tracker.NonFiniteResultError):
             return EXIT_DIVERGED, str(err)
-        if isinstance(
-            err,
-            tracker.OutputLockedError | tracker.CheckpointError | tracker.OutputsIncompleteError,
-        ):
+        if isinstance(err, tracker.OutputLockedError | tracker.CheckpointError):
             return EXIT_USAGE, str(err)
     if isinstance(err, MemoryError):
         return EXIT_IO, "out of memory; use fewer sequences at once or a smaller --parallel-chunk"

@@ -66,6 +66,8 @@ class OptimizerConfig:
     """Learning rate of the hand global orientation (tangent-space radians)."""
     lr_hand_scale: float = 2e-4
     """Learning rate of the shared hand scale."""
+    parallel_object_lr_factor: float = 3.0
+    """Parallel mode: object rotation and scale learning rates times this (README, "Modes")."""
     object_scale_clamp: tuple[float, float] = (0.75, 2.0)
     """Object scale is clamped to this range times its initial value after every step."""
     hand_scale_clamp: tuple[float, float] = (0.98, 1.04)

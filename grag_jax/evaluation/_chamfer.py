@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 __all__ = ["ChamferResult", "chamfer_distance", "nearest_distances"]
 
@@ -46,6 +45,9 @@ def nearest_distances(query: np.ndarray, reference: np.ndarray) -> np.ndarray:
     reference = np.asarray(reference, dtype=np.float64).reshape(-1, 3)
     if len(query) == 0 or len(reference) == 0:
         raise ValueError("nearest_distances: both point sets must be non-empty")
+    # Imported here: scipy.spatial takes ~0.4 s to import, and viewing a result does not need it.
+    from scipy.spatial import cKDTree
+
     d, _ = cKDTree(reference).query(query, k=1)
     return d
 

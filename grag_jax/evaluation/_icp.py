@@ -14,11 +14,14 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ._chamfer import chamfer_distance
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 __all__ = ["SimilarityAlignment", "umeyama", "icp_similarity", "cube_rotations"]
 
@@ -141,6 +144,8 @@ def icp_similarity(
     src_c, tgt_c = src_full - c_src, tgt_full - c_tgt
     src = src_c[rng.permutation(len(src_c))[:max_points]]
     tgt = tgt_c[rng.permutation(len(tgt_c))[:max_points]]
+    from scipy.spatial import cKDTree  # imported here: see _chamfer.nearest_distances
+
     tree = cKDTree(tgt)
     extent = float(np.max(np.linalg.norm(tgt, axis=1)))
     start_thr = max(2.0 * extent, threshold)

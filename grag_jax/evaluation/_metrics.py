@@ -9,7 +9,6 @@ metres. Per-frame functions return arrays with NaN where a frame is not scored, 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ._chamfer import ChamferResult, chamfer_distance
 
@@ -126,6 +125,8 @@ def gt_hand_object_contacts(
     Returns (dist [T, V], idx [T, V], contact [T, V] bool = dist < threshold), ARCTIC's
     ``dist.ro`` / ``idx.ro`` with its 3 mm contact threshold.
     """
+    from scipy.spatial import cKDTree  # imported here: see _chamfer.nearest_distances
+
     hv = np.asarray(gt_hand_vertices, dtype=np.float64)
     ov = np.asarray(gt_object_vertices, dtype=np.float64)
     dist = np.empty(hv.shape[:2])

@@ -38,15 +38,13 @@ def load_result(path: str | Path) -> HandObjectState:
     and ``OutputsIncompleteError`` (a ``ValueError``) for a tracker output folder whose
     publication was interrupted.
     """
-    from ..formats import FormatError, read_npz
+    from ..formats import FormatError, read_npz, verify_outputs
 
     path = Path(path)
     if path.is_dir():
         path = path / RESULT_FILE
     if path.name == RESULT_FILE and path.parent.is_dir():
         # A tracker's output folder is published as one unit: refuse a half-published one.
-        from ..tracker import verify_outputs
-
         verify_outputs(path.parent)
     if not path.is_file():
         if not path.parent.is_dir() or not (path.exists() or path.suffix == ".npz"):

@@ -1,4 +1,5 @@
-"""On-disk formats: the sequence folder (version 1) and 3D Gaussian Splatting PLY files.
+"""On-disk formats: the sequence folder (version 1), 3D Gaussian Splatting PLY files and the
+manifest of a tracker's published output folder.
 
 See ``docs/FORMAT.md``.
 """
@@ -44,6 +45,17 @@ from ._layout import (
     SequenceMeta,
     frame_name,
 )
+from ._outputs import (
+    CONFIG_FILE,
+    LOCK_FILE,
+    OUTPUTS_FORMAT,
+    OUTPUTS_MANIFEST,
+    SUMMARY_FILE,
+    OutputsIncompleteError,
+    file_sha256,
+    published_fingerprint,
+    verify_outputs,
+)
 from ._sequence import (
     SequenceReader,
     SequenceWriter,
@@ -66,6 +78,15 @@ from ._validate import (
 
 __all__ = [
     "CAMERAS_FILE",
+    "CONFIG_FILE",
+    "LOCK_FILE",
+    "OUTPUTS_FORMAT",
+    "OUTPUTS_MANIFEST",
+    "SUMMARY_FILE",
+    "OutputsIncompleteError",
+    "file_sha256",
+    "published_fingerprint",
+    "verify_outputs",
     "CONTACT_FILE",
     "DEPTH_FILE",
     "GAUSSIANS_FILE",

@@ -36,7 +36,7 @@ from ._model import (
 from ._posed import posed_hand
 from ._poses import PRESET_POSES, flexion_axes, pose_from_flexion, preset_pose
 from ._preview import render_preset_poses
-from ._procedural import default_hand
+from ._procedural import HAND_CACHE_ENV, default_hand
 from ._resolve import load_hand_model
 from ._rigging import geometric_contact_zones
 from ._sdf import CAPSULE_BONES, Capsules, hand_capsules, hand_sdf, segment_distance
@@ -50,6 +50,7 @@ __all__ = [
     "GLTFFormatError",
     "GLTFSkin",
     "HAND_BONES",
+    "HAND_CACHE_ENV",
     "JOINT_NAMES_21",
     "MANOFormatError",
     "MANO_FINGERTIP_IDS",

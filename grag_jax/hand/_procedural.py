@@ -26,8 +26,14 @@ pose blend shapes are zero (plain LBS), and the pose PCA is the identity basis w
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import hashlib
+import os
+import uuid
+import zipfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -435,8 +441,92 @@ def _orient_outward(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return faces if volume > 0 else faces[:, ::-1].copy()
 
 
+#: Environment variable naming the folder of the procedural hand's stored arrays (or ``off``).
+HAND_CACHE_ENV = "GRAG_JAX_HAND_CACHE"
+_CACHE_OFF = frozenset({"off", "none", "0", "false", "no"})
+# The generator's inputs: a change to any of these modules (or to numpy) builds it afresh.
+_GENERATOR_SOURCES = ("_procedural.py", "_rigging.py", "_model.py")
+
+
+def _hand_cache_file() -> Path | None:
+    """Where the generated arrays are kept between processes (``None``: not kept).
+
+    Building the hand runs the generator 21 times (the rest shape and the central differences
+    of ten shape directions), most of a second on two cores, in every process that needs a
+    hand; the arrays depend only on the generator's code, so they are kept in the user's cache
+    (``$GRAG_JAX_HAND_CACHE``, else ``$XDG_CACHE_HOME/grag_jax/hand``) under a name that hashes
+    that code and the numpy version.
+    """
+    setting = os.environ.get(HAND_CACHE_ENV, "").strip()
+    if setting.lower() in _CACHE_OFF and setting:
+        return None
+    if setting:
+        folder = Path(setting).expanduser()
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+        folder = Path(base) / "grag_jax" / "hand"
+    digest = hashlib.sha256(np.__version__.encode())
+    here = Path(__file__).resolve().parent
+    for name in _GENERATOR_SOURCES:
+        digest.update((here / name).read_bytes())
+    return folder / f"procedural-right-{digest.hexdigest()[:20]}.npz"
+
+
+def _read_stored(path: Path) -> dict | None:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: np.array(data[k]) for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        return None  # absent, or unreadable: build it again
+    if set(arrays) != set(_STORED_KEYS):
+        return None
+    for key in ("fingertip_ids", "contact_ids"):
+        arrays[key] = tuple(int(i) for i in arrays[key])
+    return arrays
+
+
+def _store(path: Path, arrays: dict) -> None:
+    # Written under a private name and renamed, so a reader never sees half a file; a cache
+    # that cannot be written (read-only home, full disk) only means the next process builds.
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as f:
+            np.savez(f, **{k: np.asarray(v) for k, v in arrays.items()})
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+
+
+_STORED_KEYS = (
+    "v_template",
+    "shapedirs",
+    "posedirs",
+    "j_regressor",
+    "weights",
+    "hands_components",
+    "hands_mean",
+    "faces",
+    "fingertip_ids",
+    "contact_ids",
+)
+
+
 @functools.lru_cache(maxsize=1)
 def _procedural_right_arrays() -> dict:
+    path = _hand_cache_file()
+    stored = None if path is None else _read_stored(path)
+    if stored is not None:
+        return stored
+    arrays = _generate_right_arrays()
+    if path is not None:
+        _store(path, arrays)
+    return arrays
+
+
+def _generate_right_arrays() -> dict:
+    """Run the generator: the right hand's arrays at rest, with its shape directions."""
     zero = np.zeros(NUM_BETAS)
     verts, faces, weights, joints, candidates, tip_ids = _build(zero)
     faces = _orient_outward(verts, faces)
@@ -467,8 +557,9 @@ def _procedural_right_arrays() -> dict:
 def default_hand(side: str = "right") -> HandModel:
     """The embedded procedural hand (deterministic), right or left (the mirrored right).
 
-    The geometry is generated once per process and cached; the arrays take the current JAX
-    default float dtype (float64 when x64 is enabled).
+    The geometry is generated once and kept, per process and in the user's cache between
+    processes (``$GRAG_JAX_HAND_CACHE``; ``off`` builds it in every process); the arrays take
+    the current JAX default float dtype (float64 when x64 is enabled).
     """
     if side not in ("right", "left"):
         raise ValueError(f"default_hand: side must be 'right' or 'left', got {side!r}")

@@ -33,10 +33,8 @@ from ._optimise import (
 )
 from ._output import (
     NonFiniteResultError,
-    OutputsIncompleteError,
     check_finite_result,
     publish_outputs,
-    verify_outputs,
     write_meshes,
     write_result,
 )
@@ -61,7 +59,6 @@ __all__ = [
     "NonFiniteResultError",
     "OutputLock",
     "OutputLockedError",
-    "OutputsIncompleteError",
     "ScaleBounds",
     "SequenceModels",
     "SequenceTracker",
@@ -93,7 +90,6 @@ __all__ = [
     "track_sequence",
     "track_sequences",
     "window_status",
-    "verify_outputs",
     "write_meshes",
     "write_result",
 ]

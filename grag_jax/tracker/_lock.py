@@ -21,9 +21,9 @@ import threading
 import time
 from pathlib import Path
 
-__all__ = ["LOCK_FILE", "OutputLock", "OutputLockedError"]
+from ..formats import LOCK_FILE
 
-LOCK_FILE = ".grag-jax.lock"
+__all__ = ["OutputLock", "OutputLockedError"]
 
 try:  # POSIX; elsewhere the lock degrades to the holder record alone.
     import fcntl

@@ -59,14 +59,28 @@ class ScaleBounds(eqx.Module):
         )
 
 
-def learning_rates(config: OptimizerConfig, like: WindowVariables) -> WindowVariables:
-    """A pytree shaped like the variables holding each variable's learning rate (scalars)."""
+def learning_rates(
+    config: OptimizerConfig, like: WindowVariables, *, from_init: bool = False
+) -> WindowVariables:
+    """A pytree shaped like the variables holding each variable's learning rate (scalars).
+
+    ``from_init``: the window starts from the Stage 1-2 initialisation rather than from its
+    predecessor's result (parallel mode). A sequential window inherits the corrections of
+    every earlier one, so the paper's rates need only follow the motion; a window that starts
+    from the initialisation must make the whole correction within its own steps, and AdamW
+    moves a parameter by at most about one rate per step: 100 steps at the paper's rotation
+    rate are 4.6 degrees, less than the initial rotation errors the tracker has to remove. Its
+    object rotation and scale rates are ``parallel_object_lr_factor`` times the paper's
+    (measured: README, "Modes"; a schedule that falls back to the paper's rates within the
+    window kept less of the gain).
+    """
     dtype = like.object_translation.dtype
     lr = lambda value: jnp.asarray(value, dtype)
+    factor = config.parallel_object_lr_factor if from_init else 1.0
     return WindowVariables(
-        object_rotation=lr(config.lr_object_rotation),
+        object_rotation=lr(factor * config.lr_object_rotation),
         object_translation=lr(config.lr_object_translation),
-        object_scale=lr(config.lr_object_scale),
+        object_scale=lr(factor * config.lr_object_scale),
         hand_pose=lr(config.lr_hand_articulation),
         hand_orient=lr(config.lr_hand_orientation),
         hand_translation=lr(config.lr_hand_translation),

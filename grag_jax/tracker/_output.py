@@ -9,15 +9,15 @@ The outputs are published as one unit. Everything is first written into a stagin
 inside OUT; then the previous run's manifest ``OUT/outputs.json`` is removed, the staged files
 are renamed into place (and files of the previous run that the new one does not write are
 deleted), and the new manifest, listing every file with its size and SHA-256, is written
-last. A folder whose manifest is missing or does not match its files is incomplete, and
-`verify_outputs` (used by ``load_result`` and ``eval``) refuses it. Before anything is
-written the arrays are checked: a non-finite value is refused naming the field, the frame
-and the window, so no output ever holds NaN or infinity.
+last (the names and the manifest's check live in `grag_jax.formats`). A folder whose
+manifest is missing or does not match its files is incomplete, and
+`grag_jax.formats.verify_outputs` (used by ``load_result`` and ``eval``) refuses it. Before
+anything is written the arrays are checked: a non-finite value is refused naming the field,
+the frame and the window, so no output ever holds NaN or infinity.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 import shutil
@@ -27,25 +27,29 @@ from pathlib import Path
 import numpy as np
 
 from ..config import GragConfig, to_toml
-from ..formats import RESULT_FILE, read_json, write_json, write_npz
+from ..formats import (
+    CONFIG_FILE,
+    OUTPUTS_FORMAT,
+    OUTPUTS_MANIFEST,
+    RESULT_FILE,
+    SUMMARY_FILE,
+    file_sha256,
+    read_json,
+    write_json,
+    write_npz,
+)
 from ._optimise import window_status
 
 __all__ = [
     "NonFiniteResultError",
-    "OutputsIncompleteError",
     "check_finite_result",
     "publish_outputs",
     "remove_outputs",
-    "verify_outputs",
     "write_meshes",
     "write_result",
 ]
 
-SUMMARY_FILE = "result.json"
-CONFIG_FILE = "config.toml"
 MESH_DIR = "meshes"
-OUTPUTS_MANIFEST = "outputs.json"
-OUTPUTS_FORMAT = "grag-jax-outputs"
 _STAGING_PREFIX = ".staging-"
 _MESH_FILE = re.compile(r"^(hand|object)_\d{6}\.(ply|obj)$")
 # Temporary names of `formats.atomic_path` for the files written here.
@@ -54,10 +58,6 @@ _TEMP = re.compile(r"^\.(result\.npz|result\.json|config\.toml|outputs\.json)\..
 
 class NonFiniteResultError(ValueError):
     """A result array holds NaN or infinity; nothing was written."""
-
-
-class OutputsIncompleteError(ValueError):
-    """An output folder whose files do not match its manifest (an interrupted publication)."""
 
 
 def check_finite_result(result, window_starts=None) -> None:
@@ -87,14 +87,6 @@ def check_finite_result(result, window_starts=None) -> None:
             "the optimisation diverged there; nothing was written (lower the learning rates "
             "or check that window's inputs)"
         )
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _write_result_files(folder: Path, result, config: GragConfig, extra: dict | None) -> None:
@@ -148,7 +140,8 @@ def publish_outputs(
             write_meshes(stage, result, **meshes)
         files = sorted(p.relative_to(stage).as_posix() for p in stage.rglob("*") if p.is_file())
         listing = {
-            f: {"bytes": (stage / f).stat().st_size, "sha256": _sha256(stage / f)} for f in files
+            f: {"bytes": (stage / f).stat().st_size, "sha256": file_sha256(stage / f)}
+            for f in files
         }
         _fsync_tree(stage)
         remove_outputs(out, keep=set(files), stage=stage)
@@ -223,58 +216,6 @@ def remove_temporaries(out: str | Path, *, stage: Path | None = None) -> None:
         for path in mesh_dir.iterdir():
             if path.is_file() and path.name.startswith(".") and ".tmp" in path.name:
                 path.unlink()
-
-
-def published_fingerprint(out: str | Path) -> str | None:
-    """The fingerprint recorded by the outputs published in ``out`` (None: none)."""
-    manifest = Path(out) / OUTPUTS_MANIFEST
-    if not manifest.is_file():
-        return None
-    try:
-        return read_json(manifest).get("fingerprint")
-    except (ValueError, AttributeError):
-        return None
-
-
-def verify_outputs(out: str | Path, *, hashes: bool = True) -> None:
-    """Raise `OutputsIncompleteError` unless ``out`` holds a complete, published set.
-
-    A folder with a manifest must hold every listed file with its size (and SHA-256 with
-    ``hashes``). A folder a tracker ran in (it has ``checkpoints/`` or the lock file) but no
-    manifest was interrupted while publishing. Any other folder (a ``result.npz`` written by
-    hand or by ``evaluation.save_result``) has nothing to verify.
-    """
-    from ._lock import LOCK_FILE
-
-    out = Path(out)
-    manifest = out / OUTPUTS_MANIFEST
-    rerun = "rerun the same `grag-jax track` command to publish it again"
-    if not manifest.is_file():
-        if (out / "checkpoints").is_dir() or (out / LOCK_FILE).is_file():
-            raise OutputsIncompleteError(
-                f"{out}: no {OUTPUTS_MANIFEST}: the outputs are incomplete (a run was "
-                f"interrupted, or is running); {rerun}"
-            )
-        return
-    try:
-        listing = read_json(manifest)["files"]
-        items = list(listing.items())
-    except (ValueError, KeyError, TypeError, AttributeError):
-        raise OutputsIncompleteError(f"{manifest}: unreadable manifest; {rerun}") from None
-    for name, entry in items:
-        path = out / name
-        if not path.is_file():
-            raise OutputsIncompleteError(
-                f"{path}: listed in {OUTPUTS_MANIFEST} but missing; {rerun}"
-            )
-        if path.stat().st_size != entry.get("bytes") or (
-            hashes
-            and name in (RESULT_FILE, SUMMARY_FILE, CONFIG_FILE)
-            and _sha256(path) != entry.get("sha256")
-        ):
-            raise OutputsIncompleteError(
-                f"{path}: does not match {OUTPUTS_MANIFEST} (changed or from another run); {rerun}"
-            )
 
 
 def write_result(out: str | Path, result, config: GragConfig, *, extra: dict | None = None) -> Path:

@@ -31,6 +31,7 @@ from ..objective import (
     WindowData,
     WindowVariables,
 )
+from ..runtime import stored_program_call
 from ..sog import ObjectSoG
 from ._candidates import choose_pose_candidates
 from ._models import pad_object_shape
@@ -135,15 +136,32 @@ def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items):
     return jax.vmap(solve)(tasks)
 
 
-@functools.partial(eqx.filter_jit, donate="none")
-def _solve_single(task, hand, weights, rates, objective_config, opt_items):
-    """One task (no batch axis): the CPU program, called once per window."""
+def _solve_single_traced(task, hand, weights, rates, objective_config, opt_items):
     return _solve_one(task, hand, weights, rates, objective_config, dict(opt_items))
 
 
-@functools.partial(eqx.filter_jit, donate="none")
+def _solve_single(task, hand, weights, rates, objective_config, opt_items):
+    """One task (no batch axis): the CPU program, called once per window.
+
+    Kept as a stored program (`grag_jax.runtime.stored_program_call`): a rerun of the same
+    shapes and settings loads it instead of tracing the objective again.
+    """
+    args = (task, hand, weights, rates, objective_config, opt_items)
+    out_tree = jax.tree.structure((task.y0, 0))  # (variables, loss history)
+    return stored_program_call("window_solve", _solve_single_traced, args, out_tree)
+
+
 def _solve_per_device(tasks, hand, weights, rates, objective_config, opt_items, devices):
-    """One task per host device (a batch of ``devices`` tasks), side by side (``shard_map``)."""
+    """One task per host device (a batch of ``devices`` tasks), side by side (``shard_map``).
+
+    A stored program, as `_solve_single`.
+    """
+    args = (tasks, hand, weights, rates, objective_config, opt_items, devices)
+    out_tree = jax.tree.structure((tasks.y0, 0))
+    return stored_program_call("window_solve_devices", _solve_per_device_traced, args, out_tree)
+
+
+def _solve_per_device_traced(tasks, hand, weights, rates, objective_config, opt_items, devices):
     opt = dict(opt_items)
     mesh = Mesh(np.asarray(jax.devices()[:devices]), ("batch",))
     arrays, static = eqx.partition((tasks, hand, weights, rates), eqx.is_array)
@@ -195,8 +213,12 @@ def solve_tasks(
     objective_config: ObjectiveConfig,
     *,
     count: int | None = None,
+    from_init: bool = False,
 ) -> tuple[WindowVariables, jax.Array]:
     """Solve a stacked batch of tasks; returns stacked variables and loss histories.
+
+    ``from_init``: the tasks start from the initialisation (parallel mode; see
+    `learning_rates`).
 
     ``count``: how many leading tasks are real (the rest pad the batch to a static size, as
     `stack_tasks` does); on the CPU only those are solved. On accelerators the batch is
@@ -214,7 +236,7 @@ def solve_tasks(
         ("candidate_margin", config.window.candidate_margin),
         ("jump_threshold_deg", config.window.jump_threshold_deg),
     )
-    rates = learning_rates(opt, take_rows(tasks.y0, np.asarray(0)))
+    rates = learning_rates(opt, take_rows(tasks.y0, np.asarray(0)), from_init=from_init)
     batch = int(tasks.hand_betas.shape[0])
     devices = jax.devices()
     strategy, per_call = solve_layout(batch)

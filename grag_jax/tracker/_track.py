@@ -45,6 +45,7 @@ from ..formats import (
     HandObjectState,
     SequenceReader,
     open_sequence,
+    published_fingerprint,
     require_valid,
     window_starts,
 )
@@ -68,7 +69,7 @@ from ._models import (
     world_hand,
 )
 from ._optimise import WINDOW_STATUSES, window_status
-from ._output import published_fingerprint, remove_outputs, remove_temporaries
+from ._output import remove_outputs, remove_temporaries
 from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks, take_rows
 
 __all__ = [
@@ -550,7 +551,9 @@ def track_sequences(
     def run(batch_tasks: list[WindowTask], size: int):
         t0 = time.perf_counter()
         stacked = stack_tasks(batch_tasks, size)
-        y, hist = solve_tasks(stacked, hand, weights, config, ocfg, count=len(batch_tasks))
+        y, hist = solve_tasks(
+            stacked, hand, weights, config, ocfg, count=len(batch_tasks), from_init=from_init
+        )
         timings["solve_seconds"].append(time.perf_counter() - t0)
         return stacked, y, hist
 

@@ -8,12 +8,19 @@ import trimesh
 
 from grag_jax.hand import (
     FINGER_JOINTS,
+    HAND_CACHE_ENV,
     default_hand,
     geometric_contact_zones,
     hand_forward,
     rest_joints,
 )
-from grag_jax.hand._procedural import _build
+from grag_jax.hand._procedural import (
+    _build,
+    _generate_right_arrays,
+    _hand_cache_file,
+    _procedural_right_arrays,
+    _read_stored,
+)
 
 
 def test_closed_genus_zero_mesh_of_several_hundred_vertices():
@@ -83,3 +90,61 @@ def test_contact_zones_cover_pads_and_palm():
     finger_ids = np.concatenate([zones[n] for n in ("index", "middle", "ring", "pinky")])
     assert np.all(v[finger_ids, 1] < np.asarray(rest_joints(hand))[[2, 5, 8, 11], 1].max())
     assert set(finger_ids) <= set(ids)
+
+
+def _stored_equals_generated(stored: dict, generated: dict) -> None:
+    assert set(stored) == set(generated)
+    for key, value in generated.items():
+        if isinstance(value, tuple):
+            assert stored[key] == value, key
+        else:
+            assert stored[key].dtype == np.asarray(value).dtype, key
+            np.testing.assert_array_equal(stored[key], value, err_msg=key)
+
+
+def test_hand_cache_keeps_the_generated_arrays_exactly(tmp_path, monkeypatch):
+    monkeypatch.setenv(HAND_CACHE_ENV, str(tmp_path))
+    path = _hand_cache_file()
+    assert path.parent == tmp_path
+    generated = _generate_right_arrays()
+    _procedural_right_arrays.cache_clear()
+    try:
+        first = _procedural_right_arrays()  # builds and stores
+        assert path.is_file()
+        _stored_equals_generated(first, generated)
+        _procedural_right_arrays.cache_clear()
+        _stored_equals_generated(_procedural_right_arrays(), generated)  # read back
+        # A damaged file is rebuilt, not trusted, and replaced by a good one.
+        path.write_bytes(b"not an npz")
+        _procedural_right_arrays.cache_clear()
+        _stored_equals_generated(_procedural_right_arrays(), generated)
+        _stored_equals_generated(_read_stored(path), generated)
+        # A file with other keys (another generator's) is not used.
+        np.savez(path, v_template=np.zeros((3, 3)))
+        assert _read_stored(path) is None
+    finally:
+        _procedural_right_arrays.cache_clear()
+
+
+def test_hand_cache_off_and_unwritable(tmp_path, monkeypatch):
+    monkeypatch.setenv(HAND_CACHE_ENV, "off")
+    assert _hand_cache_file() is None
+    blocked = tmp_path / "file"
+    blocked.write_text("a file where the folder would go")
+    monkeypatch.setenv(HAND_CACHE_ENV, str(blocked / "sub"))
+    _procedural_right_arrays.cache_clear()
+    try:
+        arrays = _procedural_right_arrays()  # builds; the store fails quietly
+        assert not (blocked / "sub").exists()
+        assert arrays["v_template"].shape[0] == default_hand().num_vertices
+    finally:
+        _procedural_right_arrays.cache_clear()
+
+
+def test_hand_cache_key_follows_the_generator_code(tmp_path, monkeypatch):
+    monkeypatch.setenv(HAND_CACHE_ENV, str(tmp_path))
+    import grag_jax.hand._procedural as procedural
+
+    before = _hand_cache_file()
+    monkeypatch.setattr(procedural, "_GENERATOR_SOURCES", ("_procedural.py", "_rigging.py"))
+    assert _hand_cache_file() != before

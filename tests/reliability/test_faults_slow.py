@@ -70,7 +70,7 @@ def _leftovers(out):
 
 def test_kill_during_the_final_write_over_an_earlier_run(sequence, tmp_path):
     from grag_jax.evaluation import load_result
-    from grag_jax.tracker import OutputsIncompleteError, verify_outputs
+    from grag_jax.formats import OutputsIncompleteError, verify_outputs
 
     out = tmp_path / "out"
     assert _run(_args(sequence, out)).returncode == 0
@@ -93,7 +93,7 @@ def test_kill_during_the_final_write_over_an_earlier_run(sequence, tmp_path):
 
 
 def test_a_second_run_on_the_same_out_is_refused(sequence, tmp_path):
-    from grag_jax.tracker import verify_outputs
+    from grag_jax.formats import verify_outputs
 
     out = tmp_path / "out"
     first = subprocess.Popen(
@@ -126,7 +126,7 @@ def _mount_tmpfs(path, size):
 
 @pytest.mark.skipif(os.geteuid() != 0 or shutil.which("mount") is None, reason="needs root")
 def test_full_disk_while_writing_meshes(sequence, tmp_path):
-    from grag_jax.tracker import verify_outputs
+    from grag_jax.formats import verify_outputs
 
     full = tmp_path / "full"
     assert _run(_args(sequence, full, "--meshes", "ply")).returncode == 0

@@ -4,8 +4,8 @@ import json
 import subprocess
 import sys
 
+from grag_jax.formats import LOCK_FILE
 from grag_jax.tracker import OutputLock
-from grag_jax.tracker._lock import LOCK_FILE
 
 _TRY = """
 import sys

@@ -10,14 +10,8 @@ from reliability_helpers import fake_result
 
 from grag_jax.config import GragConfig
 from grag_jax.evaluation import load_result
-from grag_jax.formats import write_json
-from grag_jax.tracker import (
-    NonFiniteResultError,
-    OutputsIncompleteError,
-    _output,
-    publish_outputs,
-    verify_outputs,
-)
+from grag_jax.formats import OutputsIncompleteError, verify_outputs, write_json
+from grag_jax.tracker import NonFiniteResultError, _output, publish_outputs
 
 
 def _strict_json(path):

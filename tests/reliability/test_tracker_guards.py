@@ -10,13 +10,13 @@ import pytest
 from reliability_helpers import fake_result
 
 from grag_jax.config import GragConfig, load_config
+from grag_jax.formats import LOCK_FILE
 from grag_jax.tracker import (
     OutputLockedError,
     SequenceTracker,
     WindowDivergedError,
     publish_outputs,
 )
-from grag_jax.tracker._lock import LOCK_FILE
 
 OVERRIDES = ["window.steps=4", "sog.num_object_gaussians=64", "sog.max_image_gaussians=64"]
 

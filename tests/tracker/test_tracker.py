@@ -91,6 +91,27 @@ def test_no_retrace_when_values_change(sequences, config, tmp_path):
     assert not second, f"retraced: {dict(second)}"
 
 
+def test_rerun_loads_the_stored_window_program(sequences, config, tmp_path, monkeypatch):
+    import grag_jax.runtime._program_store as store
+
+    monkeypatch.setattr(store, "program_store_folder", lambda: tmp_path)
+    monkeypatch.setattr(store, "_LOADED", {})
+    first = track_sequence(sequences[0], None, config)
+    assert len(list(tmp_path.glob("window_solve-*"))) == 1
+    # A later process: nothing loaded yet; the stored program is read, the objective is not
+    # traced (an export traces `flat`, the objective inside it), and the result is the same.
+    monkeypatch.setattr(store, "_LOADED", {})
+    with count_traces() as traces:
+        again = track_sequence(sequences[0], None, config)
+    objective = {"flat", "_solve_single_traced", "stage3_objective"}
+    assert not objective & set(traces), dict(traces)
+    arrays, again_arrays = first.state.to_arrays(), again.state.to_arrays()
+    assert arrays.keys() == again_arrays.keys()
+    for key, value in arrays.items():
+        np.testing.assert_array_equal(value, again_arrays[key], err_msg=key)
+    np.testing.assert_array_equal(first.loss_history, again.loss_history)
+
+
 def test_parallel_mode_reconciles_overlaps(sequences, config):
     result = track_sequence(sequences[0], None, config, mode="parallel", parallel_chunk=4)
     assert result.loss_history.shape == (3, 4)
@@ -276,3 +297,23 @@ def test_cpu_devices_must_be_chosen_before_jax_runs():
         use_cpu_devices(2)
     with pytest.raises(ValueError, match=">= 1"):
         use_cpu_devices(0)
+
+
+def test_parallel_windows_take_larger_object_rates():
+    import dataclasses
+
+    from grag_jax.config import OptimizerConfig
+    from grag_jax.objective import WindowVariables
+    from grag_jax.tracker import learning_rates
+
+    z = jax.numpy.zeros
+    like = WindowVariables(z((2, 3)), z((2, 3)), z(()), z((2, 45)), z((2, 3)), z((2, 3)), z(()))
+    opt = dataclasses.replace(OptimizerConfig(), parallel_object_lr_factor=2.5)
+    chained, from_init = learning_rates(opt, like), learning_rates(opt, like, from_init=True)
+    assert float(chained.object_rotation) == opt.lr_object_rotation
+    assert float(from_init.object_rotation) == 2.5 * opt.lr_object_rotation
+    assert float(from_init.object_scale) == 2.5 * opt.lr_object_scale
+    # Everything else keeps the paper's rate in both modes.
+    for name in ("object_translation", "hand_pose", "hand_orient", "hand_translation"):
+        assert float(getattr(from_init, name)) == float(getattr(chained, name)), name
+    assert float(from_init.hand_scale) == opt.lr_hand_scale
