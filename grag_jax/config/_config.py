@@ -202,9 +202,12 @@ class OnlineConfig:
     window: int = 4
     """Frames in the online window W, the newest and W - 1 older ones (ours: half the paper's
     |W| = 8, which halves the cost of a step; README "Online" gives the measured trade-off)."""
-    steps: int = 4
+    steps: int = 8
     """AdamW steps per arriving frame (ours: the latency budget; each frame is refined in
     W - 1 pushes, so it receives (W - 1) x steps steps in all)."""
+    object_lr_factor: float = 3.0
+    """The object's rotation, translation and scale rates times this in the online window
+    (ours: a frame receives (W - 1) x steps steps, not a window's 100; README "Online")."""
     neighbour_cell: int = 16
     """Pixel block of the SoG neighbour table (the offline tracker's is 8): the host table
     costs about 8x less to build per frame, and each list is still the block's nearest image

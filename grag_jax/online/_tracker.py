@@ -254,8 +254,17 @@ class OnlineTracker:
         self.bounds = ScaleBounds.around(
             jnp.asarray(object_scale, dtype), jnp.asarray(hand_scale, dtype), config.optimizer
         )
-        # The window solver reads the step count from window.steps (a static number).
-        self._solver_config = config.replace(**{"window.steps": config.online.steps})
+        # The window solver reads the step count from window.steps (a static number), and the
+        # object's rates from the optimizer (scaled: a frame gets only its few pushes' steps).
+        opt, factor = config.optimizer, config.online.object_lr_factor
+        self._solver_config = config.replace(
+            **{
+                "window.steps": config.online.steps,
+                "optimizer.lr_object_rotation": factor * opt.lr_object_rotation,
+                "optimizer.lr_object_translation": factor * opt.lr_object_translation,
+                "optimizer.lr_object_scale": factor * opt.lr_object_scale,
+            }
+        )
         self._weights = loss_weights(config)
         self._objective_config = objective_config(config)
         # The per-stream constants, with the batch axis of one task the solver expects.

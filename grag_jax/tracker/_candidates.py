@@ -161,6 +161,21 @@ def choose_pose_candidates(
     data = args.data
     base = jax.lax.stop_gradient(jnp.asarray(data.object_rotation_ref))
     own = jnp.einsum("tij,tjk->tik", so3_exp(y0.object_rotation), base)
+    outlier = temporal_outliers(own, data.valid, threshold)
+    movable = outlier & ~jnp.asarray(data.frozen, bool)
+    # Most windows have no outlier: then the candidates' objective evaluations (six
+    # value passes, as much as two solver steps) are skipped (a `lax.cond`; under `vmap`
+    # both branches run, as before).
+    return jax.lax.cond(
+        jnp.any(movable),
+        lambda: _judge_candidates(y0, args, margin, threshold, own, base, movable),
+        lambda: (y0, jnp.zeros(own.shape[0], jnp.int32)),
+    )
+
+
+def _judge_candidates(y0, args, margin, threshold, own, base, movable):
+    """`choose_pose_candidates` for a window with at least one movable outlier."""
+    data = args.data
     flips, centre = principal_flips(args.object_sog.means)
     rots, to_neighbour = _candidate_rotations(own, flips, data.valid)
     deltas = so3_log(jnp.einsum("ctij,tkj->ctik", rots, base))
@@ -181,10 +196,8 @@ def choose_pose_candidates(
     own_loss = losses[0]
     best = jnp.argmin(losses, axis=0)
     gain = own_loss - jnp.min(losses, axis=0)
-    outlier = temporal_outliers(own, data.valid, threshold)
-    movable = outlier & ~jnp.asarray(data.frozen, bool)
     better = movable & jnp.isfinite(gain) & (gain > margin)
-    choice = jnp.where(better, best, 0)
+    choice = jnp.where(better, best, 0).astype(jnp.int32)
     frames = jnp.arange(own.shape[0])
     chosen = with_pose(deltas[choice, frames], trans[choice, frames])
     return chosen, choice

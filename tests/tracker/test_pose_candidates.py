@@ -2,6 +2,7 @@
 
 import shutil
 
+import jax
 import numpy as np
 import pytest
 
@@ -97,8 +98,12 @@ def test_candidates_undo_a_flip_and_a_jump_and_leave_other_frames(exact_sequence
     exact = SequenceTracker(exact_sequence, None, config, mode="parallel").task(
         WINDOW, from_init=True
     )
-    _, choice_exact = choose(exact.y0, args.replace(data=exact.data), 0.1, np.radians(15.0))
+    y_exact, choice_exact = choose(exact.y0, args.replace(data=exact.data), 0.1, np.radians(15.0))
     assert np.all(np.asarray(choice_exact) == 0)
+    # ... and with no outlier the variables pass unchanged, bit for bit (the candidates are
+    # not evaluated then: `lax.cond`).
+    for a, b in zip(jax.tree.leaves(y_exact), jax.tree.leaves(exact.y0), strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.slow  # two tracking runs (about 2 minutes); the choice itself is tested above
