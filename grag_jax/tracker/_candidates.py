@@ -169,7 +169,9 @@ def choose_pose_candidates(
     return jax.lax.cond(
         jnp.any(movable),
         lambda: _judge_candidates(y0, args, margin, threshold, own, base, movable),
-        lambda: (y0, jnp.zeros(own.shape[0], jnp.int32)),
+        # Zeros derived from the window's values: under shard_map they vary over the batch
+        # axis like the other branch's choice.
+        lambda: (y0, (0 * movable).astype(jnp.int32)),
     )
 
 
