@@ -326,8 +326,13 @@ def _check(config: Any, prefix: str, source: str) -> None:
             low, high = getattr(config, name)
             if not 0 < low <= 1.0 <= high:
                 problems.append((name, "[low, high] with 0 < low <= 1 <= high"))
-    if isinstance(config, TermsConfig) and config.image_units not in ("pixels", "normalised"):
-        problems.append(("image_units", 'one of "pixels", "normalised"'))
+        if not config.parallel_object_lr_factor > 0:
+            problems.append(("parallel_object_lr_factor", "a positive number"))
+    if isinstance(config, TermsConfig):
+        if config.image_units not in ("pixels", "normalised"):
+            problems.append(("image_units", 'one of "pixels", "normalised"'))
+        if not config.depth_window >= 0:
+            problems.append(("depth_window", "at least 0 (metres)"))
     if isinstance(config, SoGConfig):
         if config.normalisation not in ("none", "self", "count"):
             problems.append(("normalisation", 'one of "none", "self", "count"'))
@@ -340,6 +345,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("steps", "at least 1"))
         if config.neighbour_cell < 1:
             problems.append(("neighbour_cell", "at least 1"))
+        if not config.object_lr_factor > 0:
+            problems.append(("object_lr_factor", "a positive number"))
     for key, expected in problems:
         raise ConfigError(f"{source}: key '{prefix}{key}' must be {expected}")
 

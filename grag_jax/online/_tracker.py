@@ -254,17 +254,10 @@ class OnlineTracker:
         self.bounds = ScaleBounds.around(
             jnp.asarray(object_scale, dtype), jnp.asarray(hand_scale, dtype), config.optimizer
         )
-        # The window solver reads the step count from window.steps (a static number), and the
-        # object's rates from the optimizer (scaled: a frame gets only its few pushes' steps).
-        opt, factor = config.optimizer, config.online.object_lr_factor
-        self._solver_config = config.replace(
-            **{
-                "window.steps": config.online.steps,
-                "optimizer.lr_object_rotation": factor * opt.lr_object_rotation,
-                "optimizer.lr_object_translation": factor * opt.lr_object_translation,
-                "optimizer.lr_object_scale": factor * opt.lr_object_scale,
-            }
-        )
+        # The window solver reads the step count from window.steps (a static number).
+        self._solver_config = config.replace(**{"window.steps": config.online.steps})
+        # A frame gets only its few pushes' steps: the object's rates are scaled.
+        self._object_lr_factors = (config.online.object_lr_factor,) * 3
         self._weights = loss_weights(config)
         self._objective_config = objective_config(config)
         # The per-stream constants, with the batch axis of one task the solver expects.
@@ -457,7 +450,12 @@ class OnlineTracker:
         self.last_task = task
         t_solve = time.perf_counter()
         y, history = solve_tasks(
-            task, self.hand, self._weights, self._solver_config, self._objective_config
+            task,
+            self.hand,
+            self._weights,
+            self._solver_config,
+            self._objective_config,
+            object_lr_factors=self._object_lr_factors,
         )
         solve_s = time.perf_counter() - t_solve
         params, joints, scales = jax.device_get(_read_out(y, task.data, self.hand, self.hand_betas))

@@ -29,6 +29,7 @@ from ._optimise import (
     learning_rates,
     optimise_window,
     optimise_window_optimistix,
+    parallel_object_factors,
     window_status,
 )
 from ._output import (
@@ -79,6 +80,7 @@ __all__ = [
     "quadtree_options",
     "optimise_window",
     "optimise_window_optimistix",
+    "parallel_object_factors",
     "principal_flips",
     "temporal_outliers",
     "overlay_montage",

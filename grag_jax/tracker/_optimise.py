@@ -25,6 +25,7 @@ __all__ = [
     "WINDOW_STATUSES",
     "ScaleBounds",
     "learning_rates",
+    "parallel_object_factors",
     "optimise_window",
     "optimise_window_optimistix",
     "window_status",
@@ -60,32 +61,41 @@ class ScaleBounds(eqx.Module):
 
 
 def learning_rates(
-    config: OptimizerConfig, like: WindowVariables, *, from_init: bool = False
+    config: OptimizerConfig,
+    like: WindowVariables,
+    *,
+    object_factors: tuple[float, float, float] = (1.0, 1.0, 1.0),
 ) -> WindowVariables:
     """A pytree shaped like the variables holding each variable's learning rate (scalars).
 
-    ``from_init``: the window starts from the Stage 1-2 initialisation rather than from its
-    predecessor's result (parallel mode). A sequential window inherits the corrections of
-    every earlier one, so the paper's rates need only follow the motion; a window that starts
-    from the initialisation must make the whole correction within its own steps, and AdamW
-    moves a parameter by at most about one rate per step: 100 steps at the paper's rotation
-    rate are 4.6 degrees, less than the initial rotation errors the tracker has to remove. Its
-    object rotation and scale rates are ``parallel_object_lr_factor`` times the paper's
-    (measured: README, "Modes"; a schedule that falls back to the paper's rates within the
-    window kept less of the gain).
+    ``object_factors`` multiply the object's (rotation, translation, scale) rates, for
+    windows that must make a larger correction in their steps than the paper's sequential
+    windows: a sequential window inherits the corrections of every earlier one, so the
+    paper's rates need only follow the motion, while AdamW moves a parameter by at most about
+    one rate per step (100 steps at the paper's rotation rate are 4.6 degrees). Parallel
+    windows start from the initialisation (`parallel_object_factors`), and an online frame
+    gets a few pushes' steps (`OnlineConfig.object_lr_factor`); both measured in README.
     """
     dtype = like.object_translation.dtype
     lr = lambda value: jnp.asarray(value, dtype)
-    factor = config.parallel_object_lr_factor if from_init else 1.0
+    rotation, translation, scale = object_factors
     return WindowVariables(
-        object_rotation=lr(factor * config.lr_object_rotation),
-        object_translation=lr(config.lr_object_translation),
-        object_scale=lr(factor * config.lr_object_scale),
+        object_rotation=lr(rotation * config.lr_object_rotation),
+        object_translation=lr(translation * config.lr_object_translation),
+        object_scale=lr(scale * config.lr_object_scale),
         hand_pose=lr(config.lr_hand_articulation),
         hand_orient=lr(config.lr_hand_orientation),
         hand_translation=lr(config.lr_hand_translation),
         hand_scale=lr(config.lr_hand_scale),
     )
+
+
+def parallel_object_factors(config: OptimizerConfig) -> tuple[float, float, float]:
+    """The object's rate factors of a parallel-mode window, which starts from the
+    initialisation: rotation and scale times ``parallel_object_lr_factor``, translation as
+    the paper's (raising it too made the translation worse; README, "Modes")."""
+    factor = config.parallel_object_lr_factor
+    return (factor, 1.0, factor)
 
 
 def _adamw(beta1: float, beta2: float, weight_decay: Float[Array, ""]):

@@ -213,12 +213,12 @@ def solve_tasks(
     objective_config: ObjectiveConfig,
     *,
     count: int | None = None,
-    from_init: bool = False,
+    object_lr_factors: tuple[float, float, float] = (1.0, 1.0, 1.0),
 ) -> tuple[WindowVariables, jax.Array]:
     """Solve a stacked batch of tasks; returns stacked variables and loss histories.
 
-    ``from_init``: the tasks start from the initialisation (parallel mode; see
-    `learning_rates`).
+    ``object_lr_factors``: the object's (rotation, translation, scale) rates times these
+    (`learning_rates`; values, so another choice does not compile again).
 
     ``count``: how many leading tasks are real (the rest pad the batch to a static size, as
     `stack_tasks` does); on the CPU only those are solved. On accelerators the batch is
@@ -236,7 +236,8 @@ def solve_tasks(
         ("candidate_margin", config.window.candidate_margin),
         ("jump_threshold_deg", config.window.jump_threshold_deg),
     )
-    rates = learning_rates(opt, take_rows(tasks.y0, np.asarray(0)), from_init=from_init)
+    like = take_rows(tasks.y0, np.asarray(0))
+    rates = learning_rates(opt, like, object_factors=object_lr_factors)
     batch = int(tasks.hand_betas.shape[0])
     devices = jax.devices()
     strategy, per_call = solve_layout(batch)

@@ -68,7 +68,7 @@ from ._models import (
     quadtree_options,
     world_hand,
 )
-from ._optimise import WINDOW_STATUSES, window_status
+from ._optimise import WINDOW_STATUSES, parallel_object_factors, window_status
 from ._output import remove_outputs, remove_temporaries
 from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks, take_rows
 
@@ -552,7 +552,7 @@ def track_sequences(
         t0 = time.perf_counter()
         stacked = stack_tasks(batch_tasks, size)
         y, hist = solve_tasks(
-            stacked, hand, weights, config, ocfg, count=len(batch_tasks), from_init=from_init
+            stacked, hand, weights, config, ocfg, count=len(batch_tasks), object_lr_factors=factors
         )
         timings["solve_seconds"].append(time.perf_counter() - t0)
         return stacked, y, hist
@@ -573,6 +573,8 @@ def track_sequences(
                 yield pending[c : c + chunk], chunk
 
     from_init = mode == "parallel"
+    # A parallel window makes the whole correction from the initialisation in its own steps.
+    factors = parallel_object_factors(config.optimizer) if from_init else (1.0, 1.0, 1.0)
     schedule = batches()
     part_size = next(schedule, None)
     try:

@@ -119,6 +119,9 @@ def test_overrides_are_typed():
         ("terms.sog=1", "'terms.sog' expects bool"),
         ("optimizer.solver=sgd", "'optimizer.solver' must be one of"),
         ("window.stride=9", "'window.stride' must be between"),
+        ("optimizer.parallel_object_lr_factor=0", "'optimizer.parallel_object_lr_factor' must"),
+        ("online.object_lr_factor=-1", "'online.object_lr_factor' must be a positive"),
+        ("terms.depth_window=-0.01", "'terms.depth_window' must be at least 0"),
         ("window.steps", "expected key=value"),
     ],
 )

@@ -89,15 +89,8 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
     init = reader.init()
     models = load_sequence_models(reader, config)
     # The online window's solver: its steps per push, the object's rates times the factor.
-    opt, factor = config.optimizer, config.online.object_lr_factor
-    solver_config = config.replace(
-        **{
-            "window.steps": STEPS,
-            "optimizer.lr_object_rotation": factor * opt.lr_object_rotation,
-            "optimizer.lr_object_translation": factor * opt.lr_object_translation,
-            "optimizer.lr_object_scale": factor * opt.lr_object_scale,
-        }
-    )
+    solver_config = config.replace(**{"window.steps": STEPS})
+    factors = (config.online.object_lr_factor,) * 3
     f64 = lambda v: jnp.asarray(v, jnp.float64)  # not weakly typed, as the tracker's bounds
     bounds = ScaleBounds.around(f64(init.object_scale), f64(init.hand_scale), config.optimizer)
     q = config.quadtree
@@ -148,6 +141,7 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
             loss_weights(config),
             solver_config,
             objective_config(config),
+            object_lr_factors=factors,
         )
         y = type(y)(
             *(
