@@ -5,7 +5,13 @@ then iterates all windows (8 frames, stride 7: RGB, both masks, depth, cameras, 
 contact) in a fresh child process and reports that process's peak resident set size.
 The claim under test: memory is bounded by the window, not by the sequence length.
 
+With ``--track`` the second child *tracks* the whole sequence (sequential mode, results
+written to disk) instead of only reading it, with ``--steps`` AdamW steps per window (default
+2: the memory of a window does not depend on its step count, and the paper's 100 steps would
+take hours for 10,000 frames on a CPU) and its peak resident memory is the figure.
+
     python benchmarks/bench_memory.py [--frames 2000] [--width 640] [--height 480] [--dir DIR]
+        [--track [--steps 2]]
 """
 
 from __future__ import annotations
@@ -34,6 +40,20 @@ print(json.dumps({"windows": windows, "seconds": elapsed, "peak_rss_mib": peak_k
 """
 
 
+_TRACK = r"""
+import json, resource, sys, time
+from grag_jax.config import load_config
+from grag_jax.tracker import track_sequence
+start = time.perf_counter()
+config = load_config(overrides=[f"window.steps={int(sys.argv[3])}"])
+result = track_sequence(sys.argv[1], sys.argv[2], config)
+elapsed = time.perf_counter() - start
+peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({"windows": int(result.loss_history.shape[0]), "seconds": elapsed,
+                  "peak_rss_mib": peak_kib / 1024}))
+"""
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=2000)
@@ -42,7 +62,11 @@ def main() -> None:
     parser.add_argument(
         "--dir", type=Path, default=None, help="where to write (default: a temp dir)"
     )
+    parser.add_argument("--track", action="store_true", help="track the sequence, not only read it")
+    parser.add_argument("--steps", type=int, default=2, help="AdamW steps per window (--track)")
+    parser.add_argument("--limit-mib", type=float, default=None, help="pass/fail limit")
     args = parser.parse_args()
+    limit = args.limit_mib or (2048.0 if args.track else 1024.0)
     with tempfile.TemporaryDirectory(dir=args.dir) as tmp:
         root = Path(tmp) / "long_sequence"
         start = time.perf_counter()
@@ -60,24 +84,29 @@ def main() -> None:
             check=True,
         )
         write_s = time.perf_counter() - start
-        out = subprocess.run(
-            [sys.executable, "-c", _ITERATE, str(root)], check=True, capture_output=True, text=True
-        )
-        result = json.loads(out.stdout)
+        if args.track:
+            command = [sys.executable, "-c", _TRACK, str(root), str(Path(tmp) / "out")]
+            command.append(str(args.steps))
+        else:
+            command = [sys.executable, "-c", _ITERATE, str(root)]
+        out = subprocess.run(command, check=True, capture_output=True, text=True)
+        result = json.loads(out.stdout.strip().splitlines()[-1])
     frame_mib = args.width * args.height * (3 + 1 + 1 + 4) / 2**20
     print(
         json.dumps(
             {
-                "benchmark": "window_iteration_memory",
+                "benchmark": "tracking_memory" if args.track else "window_iteration_memory",
+                "units": {"seconds": "s", "memory": "MiB"},
                 "frames": args.frames,
                 "image_size": [args.width, args.height],
                 "windows": result["windows"],
+                "steps_per_window": args.steps if args.track else None,
                 "write_seconds": round(write_s, 2),
-                "iterate_seconds": round(result["seconds"], 2),
+                ("track_seconds" if args.track else "iterate_seconds"): round(result["seconds"], 2),
                 "peak_rss_mib": round(result["peak_rss_mib"], 1),
                 "whole_sequence_decoded_mib": round(frame_mib * args.frames, 1),
-                "limit_mib": 1024,
-                "under_limit": result["peak_rss_mib"] < 1024,
+                "limit_mib": limit,
+                "under_limit": result["peak_rss_mib"] < limit,
             },
             indent=2,
         )

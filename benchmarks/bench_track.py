@@ -2,7 +2,7 @@
 
     python benchmarks/bench_track.py [--frames 100] [--width 640] [--height 480]
         [--mode sequential|parallel] [--solver adamw|bfgs|nonlinear_cg] [--dir DIR]
-        [--set key=value ...] [--evaluate] [--cpu-devices N]
+        [--set key=value ...] [--preset default|fast] [--evaluate] [--cpu-devices N]
 
 Generates (once, into DIR) a synthetic sequence with ground truth, tracks it in a fresh
 process and prints JSON: compile time (first window minus a steady window), steady-state
@@ -46,6 +46,7 @@ def main(argv=None) -> int:
     parser.add_argument("--parallel-chunk", type=int, default=8)
     parser.add_argument("--dir", type=Path, default=ROOT / "bench_output" / "track")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--preset", default="default", help="configs/<preset>.toml")
     parser.add_argument("--evaluate", action="store_true", help="also score before/after")
     parser.add_argument(
         "--cpu-devices", type=int, default=1, help="host devices (parallel mode: one per core)"
@@ -59,11 +60,13 @@ def main(argv=None) -> int:
 
         use_cpu_devices(args.cpu_devices)
 
-    from grag_jax.config import load_config
+    from grag_jax.config import load_config, preset_path
     from grag_jax.tracker import track_sequence
 
     seq = bench_sequence(args.dir, args.object, args.frames, args.width, args.height)
-    config = load_config(overrides=[f"optimizer.solver={args.solver}", *args.overrides])
+    config = load_config(
+        preset_path(args.preset), [f"optimizer.solver={args.solver}", *args.overrides]
+    )
     start = time.perf_counter()
     result = track_sequence(seq, None, config, mode=args.mode, parallel_chunk=args.parallel_chunk)
     wall = time.perf_counter() - start
@@ -84,6 +87,7 @@ def main(argv=None) -> int:
         "frames": args.frames,
         "image_size": [args.width, args.height],
         "mode": args.mode,
+        "preset": args.preset,
         "solver": args.solver,
         "steps_per_window": config.window.steps,
         "windows": t["windows"],

@@ -38,6 +38,11 @@ QUICK = {
         ["--repeats", "3", "--no-anisotropic"],
         "value and gradient of the full objective, one window",
     ),
+    "bound": (
+        "bench_bound.py",
+        ["--repeats", "3"],
+        "this machine's rates and the arithmetic lower bound of one objective step",
+    ),
     "render": (
         "bench_render.py",
         ["--object", "printed_box", "--repeats", "2", "--width", "320", "--height", "240"],

@@ -78,12 +78,15 @@ def generate(
     return generate_sequence(cfg, path)
 
 
-def track_into(seq: Path, out: Path, mode: str, overrides: list[str]) -> dict:
-    """Track ``seq`` with the paper's settings (plus overrides) into ``out``; return timings."""
-    from grag_jax.config import load_config
+def track_into(
+    seq: Path, out: Path, mode: str, overrides: list[str], preset: str = "default"
+) -> dict:
+    """Track ``seq`` with a preset's settings (the paper's by default) plus overrides into
+    ``out``; return timings."""
+    from grag_jax.config import load_config, preset_path
     from grag_jax.tracker import track_sequence, write_result
 
-    config = load_config(overrides=overrides)
+    config = load_config(preset_path(preset), overrides)
     result = track_sequence(seq, out, config, mode=mode, restart=True)
     write_result(out, result, config, extra={"sequence": str(seq), "mode": mode})
     print(
@@ -120,6 +123,7 @@ def main(argv=None) -> int:
         help="run the tracker on each sequence into --results/<name> first",
     )
     parser.add_argument("--mode", default="sequential", choices=("sequential", "parallel"))
+    parser.add_argument("--preset", default="default", help="configs/<preset>.toml for --track")
     parser.add_argument(
         "--set",
         dest="overrides",
@@ -171,7 +175,7 @@ def main(argv=None) -> int:
         if args.results is not None:
             rpath = Path(args.results) / e.name
             if args.track:
-                track_into(seq, rpath, args.mode, args.overrides)
+                track_into(seq, rpath, args.mode, args.overrides, args.preset)
             if (rpath / "result.npz").is_file():
                 r2 = evaluate_sequence(load_result(rpath), seq, icp_random_starts=args.icp_starts)
                 reports["result"].append(r2)

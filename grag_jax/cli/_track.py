@@ -30,6 +30,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="TOML config (default: configs/default.toml, the paper's values)",
     )
     parser.add_argument(
+        "--preset",
+        default=None,
+        metavar="NAME",
+        help="a config shipped in configs/: default (the paper's values), fast (half the "
+        "steps) or fastest (a quarter), at larger rates (README, Presets); not with --config",
+    )
+    parser.add_argument(
         "--set",
         dest="overrides",
         action="append",
@@ -133,6 +140,12 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--parallel-chunk must be at least 1, got {args.parallel_chunk}")
     if args.cpu_devices < 1:
         raise CliError(f"--cpu-devices must be at least 1, got {args.cpu_devices}")
+    if args.preset is not None:
+        from ..config import preset_path
+
+        if args.config is not None:
+            raise CliError("--preset and --config name two configs; give one (or --set)")
+        args.config = preset_path(args.preset)  # an unknown name: one line (ConfigError)
     names = [Path(s).resolve().name for s in args.sequences]
     if len(set(names)) != len(names):
         raise CliError("two SEQ_DIRs have the same folder name; their results would collide")

@@ -1,6 +1,7 @@
 """Typed, frozen configuration with the paper's Stage 3 hyperparameters as defaults."""
 
 from ._config import (
+    PRESETS,
     ConfigError,
     GragConfig,
     OnlineConfig,
@@ -13,11 +14,13 @@ from ._config import (
     apply_overrides,
     default_config_path,
     load_config,
+    preset_path,
     to_dict,
     to_toml,
 )
 
 __all__ = [
+    "PRESETS",
     "ConfigError",
     "GragConfig",
     "OnlineConfig",
@@ -30,6 +33,7 @@ __all__ = [
     "apply_overrides",
     "default_config_path",
     "load_config",
+    "preset_path",
     "to_dict",
     "to_toml",
 ]

@@ -40,6 +40,10 @@ class WindowConfig:
     """A frame this far from both neighbours (which agree) is offered the candidates."""
 
 
+#: Learning-rate schedules of the AdamW window solve (`OptimizerConfig.lr_schedule`).
+LR_SCHEDULES = ("constant", "cosine")
+
+
 @dataclasses.dataclass(frozen=True)
 class OptimizerConfig:
     """Stage 3 optimiser (paper, Supp. "Optimizer settings")."""
@@ -52,6 +56,9 @@ class OptimizerConfig:
     """AdamW second-moment decay."""
     weight_decay: float = 0.0
     """AdamW decoupled weight decay."""
+    lr_schedule: str = "constant"
+    """"constant" (the paper's: every step at the full rate) or "cosine" (each rate falls from
+    its value to 0 at the last step; ours, for presets with few steps: README "Presets")."""
     lr_object_translation: float = 2.5e-3
     """Learning rate of the object translation (metres)."""
     lr_object_rotation: float = 8e-4
@@ -153,6 +160,11 @@ class TermsConfig:
     """SoG neighbours from the per-frame pixel table ("table", ours) or exact k-NN ("exact")."""
     frame_loop: str = "auto"
     """How a window's frames are evaluated: "auto", "map" or "vmap" (speed only)."""
+    frame_devices: int = 1
+    """Host devices a window's frames are spread over when windows are solved one at a time
+    (sequential mode on a CPU split into devices, `--cpu-devices`): 1 none (default: no gain
+    measured on 2 cores, README "CPU cores"), 0 ("auto") every device when the window length
+    divides evenly, N that many (speed only; ours)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,11 +252,25 @@ class GragConfig:
 
 def default_config_path() -> Path:
     """``configs/default.toml`` of the source tree, or the copy packaged with grag_jax."""
+    return preset_path("default")
+
+
+#: Named configurations shipped in ``configs/`` (``grag-jax track --preset NAME``):
+#: ``"default"``, the paper's values; ``"fast"`` (half the steps) and ``"fastest"`` (a quarter)
+#: at larger rates (README, "Presets").
+PRESETS = ("default", "fast", "fastest")
+
+
+def preset_path(name: str) -> Path:
+    """``configs/<name>.toml`` of the source tree, or the copy packaged with grag_jax."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}: expected one of {', '.join(PRESETS)}")
     here = Path(__file__).resolve()
-    for candidate in (here.parents[2] / "configs" / "default.toml", here.parent / "default.toml"):
+    filename = f"{name}.toml"
+    for candidate in (here.parents[2] / "configs" / filename, here.parent / filename):
         if candidate.is_file():
             return candidate
-    return here.parents[2] / "configs" / "default.toml"
+    return here.parents[2] / "configs" / filename
 
 
 def _field_types(cls: type) -> dict[str, Any]:
@@ -322,6 +348,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
     if isinstance(config, OptimizerConfig):
         if config.solver not in ("adamw", "bfgs", "nonlinear_cg"):
             problems.append(("solver", 'one of "adamw", "bfgs", "nonlinear_cg"'))
+        if config.lr_schedule not in LR_SCHEDULES:
+            problems.append(("lr_schedule", 'one of "constant", "cosine"'))
         for name in ("object_scale_clamp", "hand_scale_clamp"):
             low, high = getattr(config, name)
             if not 0 < low <= 1.0 <= high:
@@ -333,6 +361,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("image_units", 'one of "pixels", "normalised"'))
         if not config.depth_window >= 0:
             problems.append(("depth_window", "at least 0 (metres)"))
+        if config.frame_devices < 0:
+            problems.append(("frame_devices", "at least 0 (0: auto)"))
     if isinstance(config, SoGConfig):
         if config.normalisation not in ("none", "self", "count"):
             problems.append(("normalisation", 'one of "none", "self", "count"'))

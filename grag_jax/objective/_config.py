@@ -84,6 +84,11 @@ class ObjectiveConfig:
             (``"map"``, ``"vmap"``; ``"auto"``: one after another on a CPU,
             where it keeps each frame's working set in cache, batched elsewhere). Changes
             speed only.
+        frame_devices: host devices a window's frames are spread over (`_frames.split_frames`;
+            the window length must divide evenly). 0 or 1: one device. Changes speed only.
+            The tracker resolves ``terms.frame_devices = 0`` ("auto") to every host device
+            when it solves one window at a time (sequential mode on a CPU split into devices)
+            and to 1 where the devices already hold a window each (`tracker.frame_split`).
         depth_mode: see :data:`DEPTH_MODES`.
         depth_window: in the unbiased depth form, the residual of a shape is the median of
             its visible surface's residuals: those within this many metres of the lowest
@@ -126,6 +131,7 @@ class ObjectiveConfig:
     contact_fraction: float = 0.1
     exact_contact_distance: bool = False
     frame_loop: str = "auto"
+    frame_devices: int = 1
     depth_mode: str = "unbiased"
     depth_rotation: bool = True
     contact_moves_object: bool = False
@@ -152,6 +158,10 @@ class ObjectiveConfig:
         if self.frame_loop not in FRAME_LOOPS:
             raise ValueError(
                 f"ObjectiveConfig.frame_loop must be one of {FRAME_LOOPS}, got {self.frame_loop!r}"
+            )
+        if self.frame_devices < 0:
+            raise ValueError(
+                f"ObjectiveConfig.frame_devices must be >= 0, got {self.frame_devices}"
             )
         if not self.depth_window >= 0:
             raise ValueError(

@@ -84,24 +84,35 @@ def order_statistics(
 _DIGIT_BITS = 4
 
 
-@jax.jit  # one small program, also when called eagerly (the passes are unrolled)
+@jax.jit  # one small program, also when called eagerly
 def _select_ranks(values: Array, ranks: Array, mask: Array) -> Array:
     keys = _order_key(values)
     dtype = keys.dtype
     largest = np.array(np.iinfo(dtype).max, dtype)
     keys = jnp.where(mask, keys, largest)
     radix = 1 << _DIGIT_BITS
-    lo = jnp.zeros(ranks.shape, dtype)
-    for shift in range(8 * dtype.itemsize - _DIGIT_BITS, -1, -_DIGIT_BITS):
+    passes = 8 * dtype.itemsize // _DIGIT_BITS
+    digits = jnp.arange(1, radix, dtype=dtype)
+
+    def one_pass(k, lo):
         # The answer lies in [lo, lo + radix * width); find its digit at this shift: the
         # number of thresholds lo + d * width - 1 (d = 1 .. radix - 1) with at most `rank`
         # keys at or below them.
-        width = np.array(1 << shift, dtype)
-        steps = jnp.arange(1, radix, dtype=dtype) * width
-        thresholds = lo[:, None] + (steps - np.array(1, dtype))[None, :]  # [R, radix - 1]
+        shift = (passes - 1 - k) * _DIGIT_BITS
+        width = jnp.left_shift(np.array(1, dtype), shift.astype(dtype))
+        thresholds = lo[:, None] + (digits * width - np.array(1, dtype))[None, :]  # [R, radix-1]
         below = jnp.sum(keys[None, None, :] <= thresholds[..., None], axis=-1)
         digit = jnp.sum(below <= ranks[:, None], axis=-1).astype(dtype)
-        lo = lo + digit * width
+        return lo + digit * width
+
+    # A loop, not unrolled passes: the keys enter it as one materialised array. Unrolled,
+    # XLA's CPU backend fused the keys' producers (the depths, the masks and their pixel
+    # lookups) into every pass's comparisons and recomputed them for each of the 30
+    # thresholds: about five times slower inside the objective.
+    # The start derives from the keys and ranks so that, under `shard_map`, it varies over
+    # the mapped axes like the loop's result (a loop carry must keep its type).
+    start = (ranks * 0).astype(dtype) + (keys[0] & np.array(0, dtype))
+    lo = jax.lax.fori_loop(0, passes, one_pass, start)
     return jnp.argmax(keys[None, :] == lo[:, None], axis=1)
 
 

@@ -22,10 +22,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["FRAME_LOOPS", "map_frames", "resolve_frame_loop"]
+__all__ = ["FRAME_LOOPS", "map_frames", "resolve_frame_loop", "split_frames"]
 
 #: ``"map"``: frames one after another (``lax.map``: the cache-friendly order on a CPU);
 #: ``"vmap"``: all frames as one batched program (GPUs); ``"auto"``: ``"map"`` on the CPU
@@ -81,3 +84,41 @@ def map_frames(
     if resolve_frame_loop(loop) == "map":
         return jax.lax.map(lambda xs: one(xs[0], xs[1], shared), (variables, frame_data))
     return jax.vmap(one, in_axes=(0, 0, None))(variables, frame_data, shared)
+
+
+def split_frames(fn: Callable, frame_args: Any, shared: Any, *, devices: int = 1) -> Any:
+    """``fn(*frame_args, shared)`` with the frame axis spread over ``devices`` host devices.
+
+    The data terms of a window are a sum over its frames, so its frames can be evaluated on
+    several devices at once: the window's frames are split into ``devices`` equal blocks
+    (``shard_map`` over a ``"frames"`` axis), each device evaluates ``fn`` on its block and
+    every output leaf (which must have the frame axis first) is joined again. This is how a
+    window solved on its own (the paper's sequential order) uses every core of a CPU split
+    into devices (`grag_jax.runtime.use_cpu_devices`). ``devices <= 1`` calls ``fn`` as it
+    is. Only arrays cross the split; everything else in the arguments is closed over.
+    """
+    if devices <= 1:
+        return fn(*frame_args, shared)
+    available = jax.devices()
+    if devices > len(available):
+        raise ValueError(f"split_frames: {devices} devices asked for, {len(available)} present")
+    frames = int(jax.tree.leaves(frame_args)[0].shape[0])
+    if frames % devices:
+        raise ValueError(f"split_frames: {frames} frames do not split into {devices} devices")
+    arrays, static = eqx.partition((frame_args, shared), eqx.is_array)
+    mesh = Mesh(np.asarray(available[:devices]), ("frames",))
+    specs = (
+        jax.tree.map(lambda _: PartitionSpec("frames"), arrays[0]),
+        jax.tree.map(lambda _: PartitionSpec(), arrays[1]),
+    )
+
+    def block(arrs):
+        args, shared_block = eqx.combine(arrs, static)
+        return fn(*args, shared_block)
+
+    replicated = NamedSharding(mesh, PartitionSpec())
+    pin = lambda tree: jax.tree.map(lambda a: jax.lax.with_sharding_constraint(a, replicated), tree)
+    out = jax.shard_map(block, mesh=mesh, in_specs=(specs,), out_specs=PartitionSpec("frames"))(
+        pin(arrays)
+    )
+    return pin(out)

@@ -29,7 +29,7 @@ from ._config import LossWeights, ObjectiveConfig
 from ._contact import closest_mean, near_distance_sq, object_sdf_world, penetration
 from ._data import WindowData
 from ._depth import depth_frame_loss, depth_residual_frame_loss, rendered_median_depth
-from ._frames import map_frames, resolve_frame_loop
+from ._frames import map_frames, resolve_frame_loop, split_frames
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
@@ -258,16 +258,29 @@ def _window_pass(y: WindowVariables, args: ObjectiveArgs):
         joints = jnp.zeros((t, 21, 3), pts.dtype)
     variables = (rot, trans, jnp.broadcast_to(scale, d.valid.shape), pts, verts, joints)
     shared = (args.object_sog, args.object_shape, args.hand, w)
-    frame_loss = functools.partial(_frame_loss, cfg)
     img = d.image_sog
     planes = image_planes(img.means, img.sigmas, img.colors, img.valid)
-    neighbours = None
-    if cfg.use_sog and cfg.knn_mode == "table":
-        neighbours = _window_neighbours(cfg, d, planes, pts, args.object_sog.colors)
-    per_frame, weighted = map_frames(
-        frame_loss, variables, (d, planes, neighbours), shared, loop=cfg.frame_loop
+    per_frame, weighted = split_frames(
+        functools.partial(_frames_pass, cfg),
+        (variables, d, planes),
+        shared,
+        devices=cfg.frame_devices,
     )
     return per_frame, weighted, (y, rot, trans)
+
+
+def _frames_pass(cfg: ObjectiveConfig, variables, d: WindowData, planes, shared):
+    """The data terms of a block of frames: per-frame weighted loss and the weighted terms."""
+    neighbours = None
+    if cfg.use_sog and cfg.knn_mode == "table":
+        neighbours = _window_neighbours(cfg, d, planes, variables[3], shared[0].colors)
+    return map_frames(
+        functools.partial(_frame_loss, cfg),
+        variables,
+        (d, planes, neighbours),
+        shared,
+        loop=cfg.frame_loop,
+    )
 
 
 def stage3_objective_with_terms(

@@ -40,7 +40,7 @@ from ._output import (
     write_result,
 )
 from ._overlay import draw_tracking, overlay_montage, plot_errors
-from ._solve import WindowTask, solve_layout, solve_tasks, stack_tasks
+from ._solve import WindowTask, frame_split, solve_layout, solve_tasks, stack_tasks
 from ._track import (
     MODES,
     SequenceResult,
@@ -71,6 +71,7 @@ __all__ = [
     "consensus_frame",
     "draw_tracking",
     "fingerprint",
+    "frame_split",
     "input_digests",
     "learning_rates",
     "load_sequence_models",

@@ -62,6 +62,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         contact_fraction=terms.contact_fraction,
         exact_contact_distance=terms.exact_contact_distance,
         frame_loop=terms.frame_loop,
+        frame_devices=terms.frame_devices,
         depth_mode=terms.depth_mode,
         depth_rotation=terms.depth_rotation,
         contact_moves_object=terms.contact_moves_object,

@@ -116,8 +116,12 @@ def optimise_window(
     beta1: float = 0.9,
     beta2: float = 0.95,
     weight_decay: float | Array = 0.0,
+    lr_schedule: str = "constant",
 ) -> tuple[WindowVariables, Float[Array, " steps"]]:
     """Run ``steps`` AdamW steps from ``y0``; return the best variables and loss per step.
+
+    ``lr_schedule``: ``"constant"`` (the paper's) or ``"cosine"`` (step k at
+    ``(1 + cos(pi k / steps)) / 2`` of each rate: full at the first step, near 0 at the last).
 
     ``loss[k]`` is the objective at the variables before step k (so ``loss[0]`` is the
     initial value). The returned variables are those with the lowest finite loss among the
@@ -129,14 +133,23 @@ def optimise_window(
     optimiser = _adamw(beta1, beta2, jnp.asarray(weight_decay, y0.object_translation.dtype))
     value_and_grad = eqx.filter_value_and_grad(stage3_objective)
 
-    def step(carry, _):
+    if lr_schedule not in ("constant", "cosine"):
+        raise ValueError(f"unknown lr_schedule {lr_schedule!r}")
+    dtype = y0.object_translation.dtype
+    if lr_schedule == "cosine":
+        k = jnp.arange(steps, dtype=dtype)
+        factors = 0.5 * (1.0 + jnp.cos(jnp.pi * k / steps))
+    else:
+        factors = jnp.ones(steps, dtype)
+
+    def step(carry, factor):
         y, state, best_y, best_loss = carry
         loss, grads = value_and_grad(y, args)
         better = loss < best_loss  # False for NaN
         best_y = jax.tree.map(lambda a, b: jnp.where(better, a, b), y, best_y)
         best_loss = jnp.where(better, loss, best_loss)
         updates, state = optimiser.update(grads, state, y)
-        updates = jax.tree.map(lambda u, lr: -lr * u, updates, rates)
+        updates = jax.tree.map(lambda u, lr: -factor * lr * u, updates, rates)
         y = bounds.apply(optax.apply_updates(y, updates))
         return (y, state, best_y, best_loss), loss
 
@@ -144,7 +157,7 @@ def optimise_window(
     # like the loss it is compared with.
     inf = 0.0 * jnp.sum(y0.object_translation) + jnp.inf
     carry = (y0, optimiser.init(y0), y0, inf)
-    (_, _, best, _), history = jax.lax.scan(step, carry, None, length=steps)
+    (_, _, best, _), history = jax.lax.scan(step, carry, factors)
     return best, history
 
 

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ..config import GragConfig
+from ..config import ConfigError, GragConfig
 from ..hand import HandModel
 from ..objective import (
     LossWeights,
@@ -37,7 +37,14 @@ from ._candidates import choose_pose_candidates
 from ._models import pad_object_shape
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
 
-__all__ = ["WindowTask", "solve_layout", "solve_tasks", "stack_tasks", "take_rows"]
+__all__ = [
+    "WindowTask",
+    "frame_split",
+    "solve_layout",
+    "solve_tasks",
+    "stack_tasks",
+    "take_rows",
+]
 
 
 @eqx.filter_jit
@@ -122,6 +129,7 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
             beta1=opt["beta1"],
             beta2=opt["beta2"],
             weight_decay=opt["weight_decay"],
+            lr_schedule=opt["lr_schedule"],
         )
     return optimise_window_optimistix(
         y0, args, rates, task.bounds, solver=opt["solver"], max_steps=opt["max_steps"]
@@ -198,10 +206,35 @@ def solve_layout(batch: int) -> tuple[str, int]:
     return "loop", min(num_devices, batch)
 
 
-def _shard(tree, num_devices: int):
-    """Place the leading axis of every array leaf across all devices."""
+def frame_split(objective_config: ObjectiveConfig, frames: int, batch: int) -> ObjectiveConfig:
+    """``objective_config`` with ``frame_devices`` resolved for a batch of ``batch`` windows
+    of ``frames`` frames each.
+
+    A window's frames are spread over the host devices only where the CPU layout solves one
+    window per call (`solve_layout`: a batch of one, as in sequential mode); elsewhere the
+    devices already hold a window each. ``0`` ("auto") takes the most devices that divide the
+    window evenly; an explicit count must be available and divide it.
+    """
+    strategy, per_call = solve_layout(batch)
+    available = len(jax.devices())
+    asked = objective_config.frame_devices
+    if asked > 1 and (asked > available or frames % asked):
+        raise ConfigError(
+            f"terms.frame_devices = {asked}: needs that many host devices (there are "
+            f"{available}; --cpu-devices) and a window length it divides (window.size = {frames})"
+        )
+    if strategy != "loop" or per_call > 1:
+        return objective_config.replace(frame_devices=1)
+    if asked == 0:
+        asked = max(k for k in range(1, available + 1) if frames % k == 0)
+    return objective_config.replace(frame_devices=max(asked, 1))
+
+
+def _shard(tree, num_devices: int, *, replicated: bool = False):
+    """Place the leading axis of every array leaf across ``num_devices`` devices (or, with
+    ``replicated``, a copy of every leaf on each)."""
     mesh = Mesh(np.asarray(jax.devices()[:num_devices]), ("batch",))
-    sharding = NamedSharding(mesh, PartitionSpec("batch"))
+    sharding = NamedSharding(mesh, PartitionSpec() if replicated else PartitionSpec("batch"))
     return jax.tree.map(lambda a: jax.device_put(a, sharding) if eqx.is_array(a) else a, tree)
 
 
@@ -231,6 +264,7 @@ def solve_tasks(
         ("beta1", opt.beta1),
         ("beta2", opt.beta2),
         ("weight_decay", opt.weight_decay),
+        ("lr_schedule", opt.lr_schedule),
         ("max_steps", opt.max_steps_optimistix),
         ("pose_candidates", config.window.pose_candidates),
         ("candidate_margin", config.window.candidate_margin),
@@ -240,6 +274,7 @@ def solve_tasks(
     rates = learning_rates(opt, like, object_factors=object_lr_factors)
     batch = int(tasks.hand_betas.shape[0])
     devices = jax.devices()
+    objective_config = frame_split(objective_config, int(tasks.data.valid.shape[-1]), batch)
     strategy, per_call = solve_layout(batch)
     if strategy == "vmap":
         if per_call > 1:
@@ -254,6 +289,9 @@ def solve_tasks(
     for c in range(0, count, per_call):
         if per_call == 1:
             one = take_rows(tasks, np.asarray(c))
+            if objective_config.frame_devices > 1:
+                # Frames split over the devices: the program runs on all of them.
+                one = _shard(one, objective_config.frame_devices, replicated=True)
             outputs.append(_solve_single(one, hand, weights, rates, objective_config, opt_items))
         else:
             idx = np.minimum(np.arange(c, c + per_call), count - 1)

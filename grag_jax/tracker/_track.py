@@ -70,7 +70,7 @@ from ._models import (
 )
 from ._optimise import WINDOW_STATUSES, parallel_object_factors, window_status
 from ._output import remove_outputs, remove_temporaries
-from ._solve import WindowTask, scale_bounds, solve_tasks, stack_tasks, take_rows
+from ._solve import WindowTask, frame_split, scale_bounds, solve_tasks, stack_tasks, take_rows
 
 __all__ = [
     "MODES",
@@ -540,6 +540,8 @@ def track_sequences(
     hand = trackers[0].models.hand
     weights = loss_weights(config)
     ocfg = objective_config(config)
+    if ocfg.frame_devices > 1:
+        frame_split(ocfg, config.window.size, 1)  # an impossible count: one line, before work
     for t in trackers:
         t.resume()
     total = sum(t.num_windows for t in trackers)

@@ -56,6 +56,7 @@ def test_objective_config_defaults_equal_the_default_file():
         "terms.contact_fraction": ("contact_fraction", "1.0"),
         "terms.exact_contact_distance": ("exact_contact_distance", "true"),
         "terms.frame_loop": ("frame_loop", "vmap"),
+        "terms.frame_devices": ("frame_devices", "0"),
         "terms.depth_mode": ("depth_mode", "paper"),
         "terms.depth_rotation": ("depth_rotation", "false"),
         "terms.contact_moves_object": ("contact_moves_object", "true"),
@@ -122,6 +123,8 @@ def test_overrides_are_typed():
         ("optimizer.parallel_object_lr_factor=0", "'optimizer.parallel_object_lr_factor' must"),
         ("online.object_lr_factor=-1", "'online.object_lr_factor' must be a positive"),
         ("terms.depth_window=-0.01", "'terms.depth_window' must be at least 0"),
+        ("terms.frame_devices=-1", "'terms.frame_devices' must be at least 0"),
+        ("optimizer.lr_schedule=step", "'optimizer.lr_schedule' must be one of"),
         ("window.steps", "expected key=value"),
     ],
 )
@@ -153,3 +156,20 @@ def test_partial_file_keeps_defaults_and_toml_round_trips(tmp_path):
     dumped = tmp_path / "dumped.toml"
     dumped.write_text(to_toml(config))
     assert load_config(dumped) == config
+
+
+def test_presets_are_valid_partial_configs():
+    """Every shipped preset loads (a file that sets a subset of keys; the rest keep the
+    paper's defaults), ``default`` is the paper's config, ``fast`` takes half of its steps and
+    ``fastest`` a quarter; an unknown name is one line."""
+    from grag_jax.config import PRESETS, preset_path
+
+    assert load_config(preset_path("default")) == GragConfig()
+    fast = load_config(preset_path("fast"))
+    assert fast.window.steps * 2 == GragConfig().window.steps
+    assert load_config(preset_path("fastest")).window.steps * 4 == GragConfig().window.steps
+    assert fast.optimizer.lr_object_rotation > GragConfig().optimizer.lr_object_rotation
+    assert fast.weights == GragConfig().weights and fast.terms == GragConfig().terms
+    assert set(PRESETS) == {p.stem for p in preset_path("default").parent.glob("*.toml")}
+    with pytest.raises(ConfigError, match="unknown preset 'quick'"):
+        preset_path("quick")

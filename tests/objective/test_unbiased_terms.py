@@ -105,6 +105,31 @@ def test_optimiser_never_ends_worse_and_never_returns_nan(window):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+def test_cosine_schedule_takes_the_first_step_at_the_full_rate_then_less(window):
+    """``lr_schedule="cosine"``: step 0 at the full rate (the same first move as the paper's
+    constant rates), later steps smaller (another path); an unknown name is refused."""
+    from grag_jax.config import OptimizerConfig
+    from grag_jax.tracker import ScaleBounds, learning_rates, optimise_window
+
+    y, args, _ = window
+    bounds = ScaleBounds.around(y.object_scale, y.hand_scale, OptimizerConfig())
+    rates = learning_rates(OptimizerConfig(), y)
+    histories = {
+        name: np.asarray(
+            jax.jit(
+                lambda y0, a, r, name=name: optimise_window(
+                    y0, a, r, bounds, steps=4, lr_schedule=name
+                )[1]
+            )(y, args, rates)
+        )
+        for name in ("constant", "cosine")
+    }
+    np.testing.assert_allclose(histories["cosine"][:2], histories["constant"][:2], rtol=1e-12)
+    assert not np.allclose(histories["cosine"][2:], histories["constant"][2:], rtol=1e-9)
+    with pytest.raises(ValueError, match="unknown lr_schedule 'linear'"):
+        optimise_window(y, args, rates, bounds, steps=2, lr_schedule="linear")
+
+
 def test_window_status_reads_the_history():
     from grag_jax.tracker import window_status
 

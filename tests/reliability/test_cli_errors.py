@@ -41,6 +41,9 @@ def test_out_not_writable(example_sequence, tmp_path, cli):
         (["--cpu-devices", "0"], "--cpu-devices must be at least 1"),
         (["--set", "window.nope=3"], "window.nope"),
         (["--config", "missing.toml"], "missing.toml"),
+        (["--preset", "quick"], "unknown preset 'quick': expected one of default, fast, fastest"),
+        (["--preset", "fast", "--config", "x.toml"], "--preset and --config name two configs"),
+        (["--preset", "fast", "--set", "terms.frame_devices=3"], "terms.frame_devices = 3"),
     ],
 )
 def test_track_usage_errors(example_sequence, tmp_path, cli, args, expect):

@@ -247,9 +247,16 @@ from grag_jax.tracker import solve_layout
 config = load_config(overrides=json.loads(sys.argv[1]))
 trackers = [SequenceTracker(s, None, config) for s in sys.argv[2:4]]
 results = track_sequences(trackers)
-np.savez(sys.argv[4], *[r.state.object_t for r in results])
+# One sequence alone: a batch of one window per call, its frames split over the devices.
+from grag_jax.tracker import frame_split, objective_config, track_sequence
+auto = config.replace(**{"terms.frame_devices": 0})
+alone = track_sequence(sys.argv[2], None, auto)
+np.savez(sys.argv[4], *[r.state.object_t for r in results], alone.state.object_t)
 strategy, per_call = solve_layout(len(trackers))
-print(json.dumps({"devices": len(jax.devices()), "strategy": strategy, "per_call": per_call}))
+split = [frame_split(objective_config(auto), config.window.size, b).frame_devices
+         for b in (1, 2)]
+print(json.dumps({"devices": len(jax.devices()), "strategy": strategy, "per_call": per_call,
+                  "frame_devices": split}))
 """
 
 
@@ -259,7 +266,8 @@ print(json.dumps({"devices": len(jax.devices()), "strategy": strategy, "per_call
 def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
     """Two sequences on two CPU (host) devices, sharded along the batch axis: each device
     solves its own sequence (one window per device per call), with the results of
-    single-sequence runs."""
+    single-sequence runs. One sequence alone, with ``terms.frame_devices = 0`` (auto), spreads
+    each window's frames over both devices, with the same result."""
     import json
     import os
     import subprocess
@@ -283,12 +291,29 @@ def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
         check=True,
     )
     layout = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert layout == {"devices": 2, "strategy": "loop", "per_call": 2}
+    # A window alone: its frames over both devices; two windows: one per device, unsplit.
+    assert layout == {"devices": 2, "strategy": "loop", "per_call": 2, "frame_devices": [2, 1]}
     sharded = np.load(out)
     for i, seq in enumerate(sequences):
         single = track_sequence(seq, None, config).state.object_t
         np.testing.assert_allclose(sharded[f"arr_{i}"][:8], single[:8], atol=1e-6)
         np.testing.assert_allclose(sharded[f"arr_{i}"], single, atol=5e-3)
+        if i == 0:
+            split = sharded["arr_2"]
+            np.testing.assert_allclose(split[:8], single[:8], atol=1e-6)
+            np.testing.assert_allclose(split, single, atol=5e-3)
+
+
+def test_frame_split_follows_the_layout_and_refuses_what_cannot_run(sequences, config):
+    """On one device nothing is split; an explicit count needs the devices and a window
+    length it divides, and is refused in one line before any window is solved."""
+    from grag_jax.config import ConfigError
+    from grag_jax.tracker import frame_split, objective_config
+
+    auto = objective_config(config.replace(**{"terms.frame_devices": 0}))
+    assert frame_split(auto, 8, 1).frame_devices == 1  # one host device here
+    with pytest.raises(ConfigError, match="terms.frame_devices = 2: needs that many host"):
+        track_sequence(sequences[0], None, config.replace(**{"terms.frame_devices": 2}))
 
 
 def test_cpu_devices_must_be_chosen_before_jax_runs():
