@@ -85,8 +85,8 @@ def main() -> None:
         )
         write_s = time.perf_counter() - start
         if args.track:
-            command = [sys.executable, "-c", _TRACK, str(root), str(Path(tmp) / "out")]
-            command.append(str(args.steps))
+            out_dir = str(Path(tmp) / "out")
+            command = [sys.executable, "-c", _TRACK, str(root), out_dir, str(args.steps)]
         else:
             command = [sys.executable, "-c", _ITERATE, str(root)]
         out = subprocess.run(command, check=True, capture_output=True, text=True)

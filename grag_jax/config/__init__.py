@@ -1,6 +1,7 @@
 """Typed, frozen configuration with the paper's Stage 3 hyperparameters as defaults."""
 
 from ._config import (
+    LR_SCHEDULES,
     PRESETS,
     ConfigError,
     GragConfig,
@@ -20,6 +21,7 @@ from ._config import (
 )
 
 __all__ = [
+    "LR_SCHEDULES",
     "PRESETS",
     "ConfigError",
     "GragConfig",

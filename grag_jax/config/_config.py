@@ -349,7 +349,7 @@ def _check(config: Any, prefix: str, source: str) -> None:
         if config.solver not in ("adamw", "bfgs", "nonlinear_cg"):
             problems.append(("solver", 'one of "adamw", "bfgs", "nonlinear_cg"'))
         if config.lr_schedule not in LR_SCHEDULES:
-            problems.append(("lr_schedule", 'one of "constant", "cosine"'))
+            problems.append(("lr_schedule", "one of " + ", ".join(f'"{s}"' for s in LR_SCHEDULES)))
         for name in ("object_scale_clamp", "hand_scale_clamp"):
             low, high = getattr(config, name)
             if not 0 < low <= 1.0 <= high:

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import optax
 from jaxtyping import Array, Float
 
-from ..config import OptimizerConfig
+from ..config import LR_SCHEDULES, OptimizerConfig
 from ..objective import ObjectiveArgs, WindowVariables, stage3_objective
 
 __all__ = [
@@ -130,12 +130,11 @@ def optimise_window(
     false) is simply not taken. :func:`window_status` reads from the history what happened.
     ``steps``, ``beta1`` and ``beta2`` are static (Python numbers); the rest is traced.
     """
-    optimiser = _adamw(beta1, beta2, jnp.asarray(weight_decay, y0.object_translation.dtype))
-    value_and_grad = eqx.filter_value_and_grad(stage3_objective)
-
-    if lr_schedule not in ("constant", "cosine"):
-        raise ValueError(f"unknown lr_schedule {lr_schedule!r}")
+    if lr_schedule not in LR_SCHEDULES:
+        raise ValueError(f"unknown lr_schedule {lr_schedule!r} (one of {LR_SCHEDULES})")
     dtype = y0.object_translation.dtype
+    optimiser = _adamw(beta1, beta2, jnp.asarray(weight_decay, dtype))
+    value_and_grad = eqx.filter_value_and_grad(stage3_objective)
     if lr_schedule == "cosine":
         k = jnp.arange(steps, dtype=dtype)
         factors = 0.5 * (1.0 + jnp.cos(jnp.pi * k / steps))
