@@ -8,7 +8,12 @@ Prints one JSON object: compile time and the minimum / median steady-state time 
 value-and-gradient evaluation (seconds and milliseconds), for the default isotropic
 objective and, for comparison, the anisotropic variant.
 
+With ``--frame-devices N`` the CPU is split into N host devices and the window's frames are
+spread over them (``terms.frame_devices``; the inputs are placed on every device first, as
+the tracker does), to compare against the same command without it.
+
     python benchmarks/bench_objective.py [--repeats 30] [--frames 8] [--terms]
+        [--frame-devices N]
 """
 
 from __future__ import annotations
@@ -155,8 +160,23 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--terms", action="store_true", help="also time each data term alone (others off)"
     )
+    parser.add_argument(
+        "--frame-devices", type=int, default=1, help="spread the frames over N host devices"
+    )
     ns = parser.parse_args(argv)
+    if ns.frame_devices > 1:
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        from grag_jax.runtime import use_cpu_devices
+
+        use_cpu_devices(ns.frame_devices)  # before build_window's first computation
     y, args = build_window(frames=ns.frames)
+    if ns.frame_devices > 1:
+        mesh = Mesh(np.asarray(jax.devices()[: ns.frame_devices]), ("frames",))
+        on_all = NamedSharding(mesh, PartitionSpec())
+        place = lambda a: jax.device_put(a, on_all) if eqx.is_array(a) else a
+        y, args = jax.tree.map(place, (y, args))
+        args = args.replace(config=args.config.replace(frame_devices=ns.frame_devices))
     result = {
         "benchmark": "stage3_objective value_and_grad, one window",
         "units": {"compile_s": "s", "step_min_ms": "ms", "step_median_ms": "ms"},
@@ -171,6 +191,7 @@ def main(argv=None) -> int:
         "cpu_count": os.cpu_count(),
         "machine": platform.machine(),
         "repeats": ns.repeats,
+        "frame_devices": ns.frame_devices,
         "isotropic": time_value_and_grad(y, args, ns.repeats),
     }
     if ns.terms:
