@@ -41,6 +41,18 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
         "the hand's depth over its visible surface (1 cm window)",
         ["terms.depth_window=0.01"],
     ),
+    "self_occlusion": (
+        "depth without points hidden by their own shape",
+        ["terms.self_occlusion=true"],
+    ),
+    "no_self_occlusion": (
+        "depth over every front-facing point",
+        ["terms.self_occlusion=false"],
+    ),
+    "depth_holds_hand_pose": (
+        "depth term moves the hand's translation only",
+        ["terms.depth_articulation=false"],
+    ),
     "no_contour_offset": (
         "silhouette on the contour Gaussians (no outline offset)",
         ["terms.contour_offset=false"],

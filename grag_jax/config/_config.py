@@ -135,6 +135,10 @@ class TermsConfig:
     depth_rotation: bool = True
     """Whether the depth term's gradient reaches the object rotation (the paper's: it does;
     false holds the rotation in that term only, docs/OBJECTIVE.md)."""
+    depth_articulation: bool = True
+    """Whether the depth term's gradient reaches the hand's articulation, orientation and
+    scale (the paper's: it does; false: the term moves the hand's translation only, ours,
+    docs/OBJECTIVE.md)."""
     exact_contact_distance: bool = False
     """L_near as the exact nearest-Gaussian distance instead of the SDF grid (ours: the grid)."""
     contour_grid: int = 48
@@ -144,6 +148,12 @@ class TermsConfig:
     surface, the residuals within this many metres of their lowest cluster (ours; 0, the
     default: the plain median, which the hand's own hidden front faces bias in a grasp;
     0.01 helps heavy occlusion and hurts light occlusion, docs/OBJECTIVE.md)."""
+    self_occlusion: bool = True
+    """The depth medians leave out points (hand vertices, object Gaussians) that a nearer
+    part of their own shape covers, judged by geometry (ours; docs/OBJECTIVE.md, "Depth")."""
+    occlusion_margin: float = 0.01
+    """How much nearer (metres) a covering point must be: more than a finger's radius, so a
+    surface slanting away does not hide itself (ours)."""
     contour_offset: bool = True
     """Compare the footprint's outline, not each contour Gaussian, with the mask boundary:
     each contour point's depth inside the outline is added to its SDT value (ours; false:
@@ -361,6 +371,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("image_units", 'one of "pixels", "normalised"'))
         if not config.depth_window >= 0:
             problems.append(("depth_window", "at least 0 (metres)"))
+        if not config.occlusion_margin >= 0:
+            problems.append(("occlusion_margin", "at least 0 (metres)"))
         if config.frame_devices < 0:
             problems.append(("frame_devices", "at least 0 (0: auto)"))
     if isinstance(config, SoGConfig):

@@ -1,4 +1,5 @@
-"""Geometry in JAX: SO(3), rigid transforms, pinhole cameras (OpenCV convention), mesh normals."""
+"""Geometry in JAX: SO(3), rigid transforms, pinhole cameras (OpenCV convention), meshes,
+self-occlusion of point sets."""
 
 from ._camera import (
     MIN_DEPTH,
@@ -9,7 +10,7 @@ from ._camera import (
     project_points,
     projected_radius,
 )
-from ._mesh import vertex_normals
+from ._mesh import mean_edge_length, vertex_normals
 from ._rigid import compose_rigid, invert_rigid, to_homogeneous, transform_points
 from ._so3 import (
     axis_angle_to_quat,
@@ -25,6 +26,7 @@ from ._so3 import (
     so3_exp,
     so3_log,
 )
+from ._visibility import occluded_by_nearer
 
 __all__ = [
     "MIN_DEPTH",
@@ -34,8 +36,10 @@ __all__ = [
     "invert_rigid",
     "make_intrinsics",
     "matrix_to_quat",
+    "mean_edge_length",
     "matrix_to_rotation_6d",
     "mean_focal",
+    "occluded_by_nearer",
     "project_camera_points",
     "project_points",
     "projected_radius",

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float, Int
 
-__all__ = ["vertex_normals"]
+__all__ = ["mean_edge_length", "vertex_normals"]
 
 
 def vertex_normals(
@@ -38,3 +38,23 @@ def vertex_normals(
         np.add.at(summed, f[:, k], face_normals)
     norm = np.linalg.norm(summed, axis=1, keepdims=True)
     return np.where(norm > 0, summed / np.maximum(norm, 1e-300), 0.0)
+
+
+def mean_edge_length(
+    vertices: Float[ArrayLike, "*batch V 3"], faces: Int[ArrayLike, "F 3"]
+) -> Float[ArrayLike, "*batch"]:
+    """Mean length of the faces' edges (each interior edge counted once per face using it).
+
+    The sample spacing of a mesh: the image footprint of a vertex seen from the camera is
+    about this length times the focal length over its depth. JAX in, JAX out (no gradient
+    is needed by its users, but it is differentiable); NumPy in, float64 NumPy out.
+    """
+    xp = jnp if isinstance(vertices, jax.Array) else np
+    v = vertices if xp is jnp else np.asarray(vertices, np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    a, b, c = v[..., f[:, 0], :], v[..., f[:, 1], :], v[..., f[:, 2], :]
+    edges = xp.stack([b - a, c - b, a - c], axis=-2)
+    sq = xp.sum(edges * edges, axis=-1)
+    # Safe square root: a degenerate face (zero edge) has a finite gradient.
+    safe = xp.where(sq > 0, sq, 1.0)
+    return xp.mean(xp.where(sq > 0, xp.sqrt(safe), 0.0), axis=(-2, -1))

@@ -94,11 +94,25 @@ class ObjectiveConfig:
             its visible surface's residuals: those within this many metres of the lowest
             cluster (`surface_residual_median`), which leaves out front-facing points hidden
             behind another part of the same shape (0: the plain median; docs/OBJECTIVE.md).
+        self_occlusion: the depth medians leave out points that a nearer part of their own
+            shape covers (`grag_jax.geometry.occluded_by_nearer`: a point of the same shape
+            nearer by more than ``occlusion_margin`` metres in the 3x3 cells around it, cells
+            of half the sample spacing seen from the camera: the hand mesh's mean edge
+            length, the object Gaussians' mean radius). In a grasp most of the hand's
+            front-facing vertices inside its mask lie behind other fingers, and a mug's far
+            inner wall behind its near wall; the depth map shows the nearer part there. A test
+            by geometry: it does not look at the depth values (unlike ``depth_window``).
+        occlusion_margin: see ``self_occlusion`` (metres).
         depth_rotation: whether the depth term's gradient reaches the object rotation. Its
             residual is a median over points: the gradient flows through one point, whose
             lever arm about the centre turns the object by the depth error, a signal about
             translation, not orientation (docs/OBJECTIVE.md). ``False`` holds the rotation in
             the depth term only; translation and scale keep its full gradient.
+        depth_articulation: whether the depth term's gradient reaches the hand's
+            articulation, orientation and scale. The hand's residual is a median over
+            vertices: its gradient flows through one vertex, whose finger it bends by the
+            depth error. ``False`` leaves the hand's translation as the only variable the
+            term moves (unbiased form; the paper form keeps its full gradient).
         contact_moves_object: whether the contact term's gradient reaches the object pose
             and scale. The paper pulls both; the object is observed over its whole visible
             surface (SoG, silhouette, depth) while the touching fingers are the least observed
@@ -127,6 +141,8 @@ class ObjectiveConfig:
     contour_grid: int = 48
     contour_offset: bool = True
     depth_window: float = 0.0
+    self_occlusion: bool = True
+    occlusion_margin: float = 0.01
     hand_contour_grid: int = 24
     contact_fraction: float = 0.1
     exact_contact_distance: bool = False
@@ -134,6 +150,7 @@ class ObjectiveConfig:
     frame_devices: int = 1
     depth_mode: str = "unbiased"
     depth_rotation: bool = True
+    depth_articulation: bool = True
     contact_moves_object: bool = False
 
     def __post_init__(self):
@@ -166,6 +183,10 @@ class ObjectiveConfig:
         if not self.depth_window >= 0:
             raise ValueError(
                 f"ObjectiveConfig.depth_window must be >= 0 metres, got {self.depth_window}"
+            )
+        if not self.occlusion_margin >= 0:
+            raise ValueError(
+                f"ObjectiveConfig.occlusion_margin must be >= 0 metres, got {self.occlusion_margin}"
             )
         if self.num_neighbours < 1:
             raise ValueError(

@@ -22,7 +22,15 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..geometry import project_points, transform_points, vertex_normals
+from ..geometry import (
+    MIN_DEPTH,
+    mean_edge_length,
+    mean_focal,
+    occluded_by_nearer,
+    project_points,
+    transform_points,
+    vertex_normals,
+)
 from ..hand import HandModel, HandOutput, hand_capsules, hand_sdf, silhouette_weights
 from ..sog import ObjectSoG
 from ._config import LossWeights, ObjectiveConfig
@@ -77,9 +85,17 @@ class ObjectiveArgs(eqx.Module):
         return dataclasses.replace(self, **changes)
 
 
+def _mean_depth(z: Array, mask: Array) -> Array:
+    """Mean camera depth of the masked points (the spacing of a shallow shape in pixels),
+    no gradient, at least ``MIN_DEPTH``."""
+    z = jax.lax.stop_gradient(z)
+    count = jnp.maximum(jnp.sum(mask), 1).astype(z.dtype)
+    return jnp.maximum(jnp.sum(jnp.where(mask, z, 0.0)) / count, MIN_DEPTH)
+
+
 def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[str, Array]:
     """Unweighted values of one frame's data terms (a dict of scalars)."""
-    rot, trans, scale, pts, verts, joints = variables
+    rot, trans, scale, pts, verts, joints, verts_depth = variables
     d, planes, neighbours = frame_data
     sog, shape, hand, weights = shared
     height, width = d.object_sdt.shape
@@ -152,6 +168,31 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         nh = vertex_normals(jax.lax.stop_gradient(verts), hand.faces) @ d.rotation_wc.T
         facingh = jnp.sum(nh * camh, axis=-1) < 0
         hand_in_mask = insideh & (pixel_lookup(d.hand_sdt, uvh) < 0)
+        hand_seen = fronth & facingh & hand_in_mask
+        object_seen = gate & facing & obj_in_mask
+        if cfg.self_occlusion:
+            # A point under a nearer part of its own shape (a finger behind a finger, a mug's
+            # far inner wall) reads that part's depth in the map: leave it out.
+            focal = mean_focal(d.intrinsics)
+            hand_spacing = mean_edge_length(jax.lax.stop_gradient(verts), hand.faces)
+            hidden = occluded_by_nearer(
+                uvh,
+                zh,
+                fronth,
+                focal * hand_spacing / _mean_depth(zh, fronth),
+                cfg.occlusion_margin,
+            )
+            hand_seen = hand_seen & ~hidden
+            # The object's Gaussians overlap their neighbours: their radius is the spacing.
+            object_spacing = jax.lax.stop_gradient(scale * jnp.mean(sog.radii))
+            hidden = occluded_by_nearer(
+                uv,
+                z,
+                in_front,
+                focal * object_spacing / _mean_depth(z, in_front),
+                cfg.occlusion_margin,
+            )
+            object_seen = object_seen & ~hidden
         z_depth = z
         if not cfg.depth_rotation:
             # The same depths with the rotation held: the term moves the object along the
@@ -165,13 +206,18 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 z_o, has_o, z_h, has_h, d.depth_median, d.depth_valid, d.contact
             )
         else:
+            uvh_depth, zh_depth = uvh, zh
+            if not cfg.depth_articulation:
+                uvh_depth, zh_depth, _ = project_points(
+                    d.intrinsics, d.rotation_wc, d.translation_wc, verts_depth
+                )
             out["depth"] = depth_residual_frame_loss(
                 z_depth,
                 pixel_lookup(d.depth_map, uv),
-                gate & facing & obj_in_mask,
-                zh,
-                pixel_lookup(d.depth_map, uvh),
-                fronth & facingh & hand_in_mask,
+                object_seen,
+                zh_depth,
+                pixel_lookup(d.depth_map, uvh_depth),
+                hand_seen,
                 d.contact,
                 cfg.depth_window,
             )
@@ -256,7 +302,21 @@ def _window_pass(y: WindowVariables, args: ObjectiveArgs):
         t = d.valid.shape[0]
         verts = jnp.zeros((t, 1, 3), pts.dtype)
         joints = jnp.zeros((t, 21, 3), pts.dtype)
-    variables = (rot, trans, jnp.broadcast_to(scale, d.valid.shape), pts, verts, joints)
+    verts_depth = verts
+    if need_hand and not cfg.depth_articulation:
+        # The same vertices with only the hand's translation free: the depth term moves the
+        # hand along the ray, but the finger that holds its median does not bend.
+        shift = y.hand_translation - jax.lax.stop_gradient(y.hand_translation)
+        verts_depth = jax.lax.stop_gradient(verts) + shift[:, None, :]
+    variables = (
+        rot,
+        trans,
+        jnp.broadcast_to(scale, d.valid.shape),
+        pts,
+        verts,
+        joints,
+        verts_depth,
+    )
     shared = (args.object_sog, args.object_shape, args.hand, w)
     img = d.image_sog
     planes = image_planes(img.means, img.sigmas, img.colors, img.valid)

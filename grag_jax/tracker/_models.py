@@ -58,6 +58,8 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         contour_grid=terms.contour_grid,
         contour_offset=terms.contour_offset,
         depth_window=terms.depth_window,
+        self_occlusion=terms.self_occlusion,
+        occlusion_margin=terms.occlusion_margin,
         hand_contour_grid=terms.hand_contour_grid,
         contact_fraction=terms.contact_fraction,
         exact_contact_distance=terms.exact_contact_distance,
@@ -65,6 +67,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         frame_devices=terms.frame_devices,
         depth_mode=terms.depth_mode,
         depth_rotation=terms.depth_rotation,
+        depth_articulation=terms.depth_articulation,
         contact_moves_object=terms.contact_moves_object,
     )
 

@@ -212,7 +212,8 @@ class SequenceTracker:
     def _warm_start(self, k: int) -> None:
         """Sequential mode: move the new frames of window k by window k-1's correction.
 
-        The hand's correction is the shared frame's. The object's is that of the latest frame
+        The hand's translation and orientation corrections are the shared frame's; its
+        articulation starts from the initialisation. The object's is that of the latest frame
         of window k-1 whose correction agrees with most of that window's: a shared frame whose
         initial pose was a flip or a jump (which the pose candidates replaced) has a
         correction of up to 180 degrees that says nothing about the frames after it, and
@@ -231,9 +232,10 @@ class SequenceTracker:
         est["hand_transl"][new] = init.hand_transl[new] + (
             est["hand_transl"][anchor] - init.hand_transl[anchor]
         )
-        est["hand_pose"][new] = init.hand_pose[new] + (
-            est["hand_pose"][anchor] - init.hand_pose[anchor]
-        )
+        # The articulation is not carried: a finger's correction in one frame says little
+        # about the frames after it, and carried over every window's small pull at the
+        # truth added up (exact inputs: the articulation drifted 0.03 rad per window).
+        est["hand_pose"][new] = init.hand_pose[new]
         est["hand_global_orient"][new] = np.asarray(
             _carry_orientation(
                 est["hand_global_orient"][anchor],

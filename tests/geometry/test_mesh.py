@@ -7,7 +7,7 @@ import pytest
 import trimesh
 from jax.test_util import check_grads
 
-from grag_jax.geometry import vertex_normals
+from grag_jax.geometry import mean_edge_length, vertex_normals
 
 
 @pytest.fixture(scope="module")
@@ -68,3 +68,28 @@ def test_float32_follows_float64(box):
     g32 = jax.grad(f)(jnp.asarray(v64, jnp.float32), jnp.asarray(weights, jnp.float32))
     assert g32.dtype == jnp.float32 and np.all(np.isfinite(np.asarray(g32)))
     np.testing.assert_allclose(np.asarray(g32), np.asarray(g64), rtol=1e-3, atol=1e-4)
+
+
+def test_mean_edge_length_host_jax_gradient_and_degenerate_face():
+    # Unit right triangle: edges 1, 1, sqrt(2); a degenerate face (three equal vertices) adds
+    # three zero edges, which must keep the gradient finite.
+    vertices = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 2.0, 2.0]])
+    faces = np.array([[0, 1, 2], [3, 3, 3]])
+    host = mean_edge_length(vertices, faces)
+    np.testing.assert_allclose(host, (2.0 + np.sqrt(2.0)) / 6.0, rtol=1e-12)
+    v = jnp.asarray(vertices)
+    np.testing.assert_allclose(
+        float(jax.jit(lambda x: mean_edge_length(x, faces))(v)), host, rtol=1e-12
+    )
+    np.testing.assert_allclose(float(mean_edge_length(v, faces)), host, rtol=1e-12)
+    stack = jnp.stack([v, 2.0 * v])
+    np.testing.assert_allclose(np.asarray(mean_edge_length(stack, faces)), [host, 2 * host])
+    g = jax.grad(mean_edge_length)(v, faces)
+    assert np.all(np.isfinite(np.asarray(g)))
+    np.testing.assert_array_equal(np.asarray(g[3]), 0.0)
+    rng = np.random.default_rng(3)
+    moved = jnp.asarray(vertices[:3] + 0.1 * rng.normal(size=(3, 3)))
+    check_grads(lambda x: mean_edge_length(x, faces[:1]), (moved,), order=1, eps=1e-6)
+    g32 = jax.grad(mean_edge_length)(moved.astype(jnp.float32), faces[:1])
+    g64 = jax.grad(mean_edge_length)(moved, faces[:1])
+    np.testing.assert_allclose(np.asarray(g32), np.asarray(g64), rtol=1e-4, atol=1e-5)

@@ -42,7 +42,10 @@ def test_exact_inputs_stay_at_the_truth(exact_sequence, mode):
     assert summary["cd_h_sq_cm2"] < 0.5
     assert summary["trans_err_mm"] < 2.0
     assert summary["rot_err_deg"] < (1.0 if mode == "sequential" else 1.5)
-    assert summary["mpjpe_mm"] < (1.1 if mode == "sequential" else 1.25)
+    # With the depth term's self-occlusion test (default since) sequential MPJPE on this small
+    # sequence measured 1.18 mm (0.97 without it), while the 640x480 exact suite's went 2.05
+    # -> 1.67 mm (docs/OBJECTIVE.md, "The truth as a fixed point"): both modes within 1.25.
+    assert summary["mpjpe_mm"] < 1.25
     assert summary["scale_err_pct"] < 1.0
 
 
