@@ -68,7 +68,8 @@ def replay(sequence, config):
 
 
 def _warm_start(prev: dict, prev_up: dict, up: dict) -> dict:
-    """The offline sequential warm start, written out independently of the online code."""
+    """The online warm start (the offline sequential one, plus the articulation offset),
+    written out independently of the online code."""
     d_rot = prev["object_R"] @ prev_up["object_R"].T
     r = lambda v: np.asarray(so3_exp(np.asarray(v)))
     d_hand = r(prev["hand_global_orient"]) @ r(prev_up["hand_global_orient"]).T
