@@ -85,17 +85,18 @@ class ObjectiveArgs(eqx.Module):
         return dataclasses.replace(self, **changes)
 
 
-def _mean_depth(z: Array, mask: Array) -> Array:
-    """Mean camera depth of the masked points (the spacing of a shallow shape in pixels),
-    no gradient, at least ``MIN_DEPTH``."""
-    z = jax.lax.stop_gradient(z)
-    count = jnp.maximum(jnp.sum(mask), 1).astype(z.dtype)
-    return jnp.maximum(jnp.sum(jnp.where(mask, z, 0.0)) / count, MIN_DEPTH)
+def _covered_by_own_shape(uv, z, in_front, spacing, focal, margin: float) -> Array:
+    """The points a nearer part of their own shape covers (`occluded_by_nearer`), with the
+    sample ``spacing`` (metres) seen in pixels at the shape's mean depth (a shallow shape)."""
+    z_held = jax.lax.stop_gradient(z)
+    count = jnp.maximum(jnp.sum(in_front), 1).astype(z.dtype)
+    mean_z = jnp.maximum(jnp.sum(jnp.where(in_front, z_held, 0.0)) / count, MIN_DEPTH)
+    return occluded_by_nearer(uv, z, in_front, focal * spacing / mean_z, margin)
 
 
 def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[str, Array]:
     """Unweighted values of one frame's data terms (a dict of scalars)."""
-    rot, trans, scale, pts, verts, joints, verts_depth = variables
+    rot, trans, scale, pts, verts, joints, hand_shift = variables
     d, planes, neighbours = frame_data
     sog, shape, hand, weights = shared
     height, width = d.object_sdt.shape
@@ -175,24 +176,14 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             # far inner wall) reads that part's depth in the map: leave it out.
             focal = mean_focal(d.intrinsics)
             hand_spacing = mean_edge_length(jax.lax.stop_gradient(verts), hand.faces)
-            hidden = occluded_by_nearer(
-                uvh,
-                zh,
-                fronth,
-                focal * hand_spacing / _mean_depth(zh, fronth),
-                cfg.occlusion_margin,
+            hand_seen = hand_seen & ~_covered_by_own_shape(
+                uvh, zh, fronth, hand_spacing, focal, cfg.occlusion_margin
             )
-            hand_seen = hand_seen & ~hidden
             # The object's Gaussians overlap their neighbours: their radius is the spacing.
             object_spacing = jax.lax.stop_gradient(scale * jnp.mean(sog.radii))
-            hidden = occluded_by_nearer(
-                uv,
-                z,
-                in_front,
-                focal * object_spacing / _mean_depth(z, in_front),
-                cfg.occlusion_margin,
+            object_seen = object_seen & ~_covered_by_own_shape(
+                uv, z, in_front, object_spacing, focal, cfg.occlusion_margin
             )
-            object_seen = object_seen & ~hidden
         z_depth = z
         if not cfg.depth_rotation:
             # The same depths with the rotation held: the term moves the object along the
@@ -208,8 +199,11 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         else:
             uvh_depth, zh_depth = uvh, zh
             if not cfg.depth_articulation:
+                # The same vertices, moved only by the translation: the term moves the hand
+                # along the ray, but the finger holding its median vertex does not bend.
+                held = jax.lax.stop_gradient(verts) + hand_shift
                 uvh_depth, zh_depth, _ = project_points(
-                    d.intrinsics, d.rotation_wc, d.translation_wc, verts_depth
+                    d.intrinsics, d.rotation_wc, d.translation_wc, held
                 )
             out["depth"] = depth_residual_frame_loss(
                 z_depth,
@@ -302,12 +296,10 @@ def _window_pass(y: WindowVariables, args: ObjectiveArgs):
         t = d.valid.shape[0]
         verts = jnp.zeros((t, 1, 3), pts.dtype)
         joints = jnp.zeros((t, 21, 3), pts.dtype)
-    verts_depth = verts
+    # Held form of the depth term: only the hand's translation carries a derivative there.
+    hand_shift = None
     if need_hand and not cfg.depth_articulation:
-        # The same vertices with only the hand's translation free: the depth term moves the
-        # hand along the ray, but the finger that holds its median does not bend.
-        shift = y.hand_translation - jax.lax.stop_gradient(y.hand_translation)
-        verts_depth = jax.lax.stop_gradient(verts) + shift[:, None, :]
+        hand_shift = y.hand_translation - jax.lax.stop_gradient(y.hand_translation)
     variables = (
         rot,
         trans,
@@ -315,7 +307,7 @@ def _window_pass(y: WindowVariables, args: ObjectiveArgs):
         pts,
         verts,
         joints,
-        verts_depth,
+        hand_shift,
     )
     shared = (args.object_sog, args.object_shape, args.hand, w)
     img = d.image_sog

@@ -184,6 +184,21 @@ def test_depth_can_hold_the_rotation(window):
     _assert_same(g_held, g_free, ("object_translation", "object_scale"))
 
 
+def test_depth_can_hold_the_hand_pose(window):
+    """``depth_articulation=False``: the depth term's value and its hand-translation gradient
+    are unchanged; its articulation, orientation and scale gradients are zero (not zero by
+    default)."""
+    (v_free, g_free), (v_held, g_held), _ = _held_and_free(
+        window, "depth", "depth_articulation", True
+    )
+    assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
+    assert float(jnp.max(jnp.abs(g_free.hand_pose))) > 1e-8
+    for name in ("hand_pose", "hand_orient", "hand_scale"):
+        np.testing.assert_array_equal(np.asarray(getattr(g_held, name)), 0.0)
+    _assert_same(g_held, g_free, ("hand_translation", *_OBJECT))
+    assert float(jnp.max(jnp.abs(g_held.hand_translation))) > 1e-8
+
+
 def test_contact_can_hold_the_object(window):
     """``contact_moves_object=False`` (default): the contact term's value and its hand
     gradients are those of the paper's joint form; its object gradients are zero (and not
