@@ -10,7 +10,7 @@ from ._camera import (
     project_points,
     projected_radius,
 )
-from ._mesh import mean_edge_length, vertex_normals
+from ._mesh import mean_edge_length, surface_samples, vertex_normals
 from ._rigid import compose_rigid, invert_rigid, to_homogeneous, transform_points
 from ._so3 import (
     axis_angle_to_quat,
@@ -26,7 +26,7 @@ from ._so3 import (
     so3_exp,
     so3_log,
 )
-from ._visibility import occluded_by_nearer
+from ._visibility import occluded_by, occluded_by_nearer
 
 __all__ = [
     "MIN_DEPTH",
@@ -39,6 +39,7 @@ __all__ = [
     "matrix_to_rotation_6d",
     "mean_edge_length",
     "mean_focal",
+    "occluded_by",
     "occluded_by_nearer",
     "project_camera_points",
     "project_points",
@@ -52,6 +53,7 @@ __all__ = [
     "skew",
     "so3_exp",
     "so3_log",
+    "surface_samples",
     "to_homogeneous",
     "transform_points",
     "vertex_normals",

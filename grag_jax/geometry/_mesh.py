@@ -1,4 +1,5 @@
-"""Triangle meshes: area-weighted vertex normals, on the host or inside a traced program."""
+"""Triangle meshes: area-weighted vertex normals, edge lengths and evenly spread surface
+samples, on the host or inside a traced program."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float, Int
 
-__all__ = ["mean_edge_length", "vertex_normals"]
+__all__ = ["mean_edge_length", "surface_samples", "vertex_normals"]
 
 
 def vertex_normals(
@@ -58,3 +59,37 @@ def mean_edge_length(
     # Safe square root: a degenerate face (zero edge) has a finite gradient.
     safe = xp.where(sq > 0, sq, 1.0)
     return xp.mean(xp.where(sq > 0, xp.sqrt(safe), 0.0), axis=(-2, -1))
+
+
+def surface_samples(
+    faces: Int[ArrayLike, "F 3"], level: int
+) -> tuple[Int[np.ndarray, "S 3"], Float[np.ndarray, "S 3"]]:
+    """Host topology of points spread evenly over a triangle mesh, each stored once.
+
+    The samples are the nodes of every face's barycentric grid with ``level`` steps per edge:
+    each vertex, ``level - 1`` points along each edge (shared by its faces) and the grid's
+    interior points of each face, so their spacing is about the mean edge length over
+    ``level``. Returns ``(indices, weights)``, int32 and float64 ``[S, 3]``: sample ``s`` is
+    ``sum_k weights[s, k] * vertices[indices[s, k]]`` (linear in the vertices, so it can be
+    evaluated on posed vertices inside a traced program). ``level = 1`` gives the vertices
+    of the faces. Why: a point z-buffer of the vertices alone must spread each vertex over
+    about an edge to leave no holes, and so covers more than the surface does.
+    """
+    if int(level) != level or level < 1:
+        raise ValueError(f"surface_samples: level must be a positive integer, got {level!r}")
+    level = int(level)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    used = np.unique(f)
+    indices = [np.repeat(used[:, None], 3, axis=1)]
+    weights = [np.tile([1.0, 0.0, 0.0], (used.size, 1))]
+    if level > 1 and f.size:
+        edges = np.unique(np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+        t = np.arange(1, level) / level
+        indices.append(np.repeat(np.c_[edges, edges[:, :1]], t.size, axis=0))
+        weights.append(np.tile(np.c_[1.0 - t, t, np.zeros_like(t)], (len(edges), 1)))
+        inner = [(i, j, level - i - j) for i in range(1, level) for j in range(1, level - i)]
+        if inner:
+            bary = np.asarray(inner, np.float64) / level
+            indices.append(np.repeat(f, len(bary), axis=0))
+            weights.append(np.tile(bary, (len(f), 1)))
+    return np.concatenate(indices).astype(np.int32), np.concatenate(weights)

@@ -7,7 +7,8 @@ the dynamic weights (:class:`ObjectiveArgs`). See docs/OBJECTIVE.md.
 The public face:
 
 - The objective: `stage3_objective` (the scalar), `stage3_objective_with_terms` (and each
-  weighted term, named as in `TERM_NAMES`), `stage3_frame_losses` (per frame).
+  weighted term, named as in `TERM_NAMES`), `stage3_frame_losses` (the data terms per
+  frame) and `stage3_frame_smoothness` (the smoothness terms each frame takes part in).
 - Its arguments: `ObjectiveArgs`; `ObjectiveConfig` (static switches) and `LossWeights`
   (dynamic weights); `WindowVariables` (what is optimised) and `window_parameters` (them,
   from a window's initial estimates).
@@ -37,6 +38,7 @@ from ._objective import (
     TERM_NAMES,
     ObjectiveArgs,
     stage3_frame_losses,
+    stage3_frame_smoothness,
     stage3_objective,
     stage3_objective_with_terms,
 )
@@ -63,6 +65,7 @@ __all__ = [
     "signed_distance_transform",
     "sog_energy",
     "stage3_frame_losses",
+    "stage3_frame_smoothness",
     "stage3_objective",
     "stage3_objective_with_terms",
     "window_parameters",

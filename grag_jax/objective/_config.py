@@ -95,13 +95,14 @@ class ObjectiveConfig:
             cluster (`surface_residual_median`), which leaves out front-facing points hidden
             behind another part of the same shape (0: the plain median; docs/OBJECTIVE.md).
         self_occlusion: the depth medians leave out points that a nearer part of their own
-            shape covers (`grag_jax.geometry.occluded_by_nearer`: a point of the same shape
-            nearer by more than ``occlusion_margin`` metres in the 3x3 cells around it, cells
-            of half the sample spacing seen from the camera: the hand mesh's mean edge
-            length, the object Gaussians' mean radius). In a grasp most of the hand's
-            front-facing vertices inside its mask lie behind other fingers, and a mug's far
-            inner wall behind its near wall; the depth map shows the nearer part there. A test
-            by geometry: it does not look at the depth values (unlike ``depth_window``).
+            shape covers (`grag_jax.geometry.occluded_by`: a sample of the same shape nearer
+            by more than ``occlusion_margin`` metres in the 3x3 cells around it, cells of
+            half the sample spacing seen from the camera: the hand's surface sampled at a
+            third of its mean edge, the object Gaussians at their mean radius). In a grasp
+            most of the hand's front-facing vertices inside its mask lie behind other
+            fingers, and a mug's far inner wall behind its near wall; the depth map shows the
+            nearer part there. A test by geometry: it does not look at the depth values
+            (unlike ``depth_window``).
         occlusion_margin: see ``self_occlusion`` (metres).
         depth_rotation: whether the depth term's gradient reaches the object rotation. Its
             residual is a median over points: the gradient flows through one point, whose

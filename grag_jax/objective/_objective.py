@@ -26,8 +26,9 @@ from ..geometry import (
     MIN_DEPTH,
     mean_edge_length,
     mean_focal,
-    occluded_by_nearer,
+    occluded_by,
     project_points,
+    surface_samples,
     transform_points,
     vertex_normals,
 )
@@ -42,7 +43,7 @@ from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
 from ._silhouette import boundary_mean_abs, contour_and_depth, object_contour
-from ._smoothness import smoothness_loss
+from ._smoothness import smoothness_by_frame, smoothness_loss
 from ._sog_term import (
     image_planes,
     project_object_gaussians,
@@ -61,6 +62,7 @@ __all__ = [
     "TERM_NAMES",
     "ObjectiveArgs",
     "stage3_frame_losses",
+    "stage3_frame_smoothness",
     "stage3_objective",
     "stage3_objective_with_terms",
 ]
@@ -85,13 +87,38 @@ class ObjectiveArgs(eqx.Module):
         return dataclasses.replace(self, **changes)
 
 
-def _covered_by_own_shape(uv, z, in_front, spacing, focal, margin: float) -> Array:
-    """The points a nearer part of their own shape covers (`occluded_by_nearer`), with the
-    sample ``spacing`` (metres) seen in pixels at the shape's mean depth (a shallow shape)."""
-    z_held = jax.lax.stop_gradient(z)
-    count = jnp.maximum(jnp.sum(in_front), 1).astype(z.dtype)
-    mean_z = jnp.maximum(jnp.sum(jnp.where(in_front, z_held, 0.0)) / count, MIN_DEPTH)
-    return occluded_by_nearer(uv, z, in_front, focal * spacing / mean_z, margin)
+#: Steps per edge of the hand's occluding samples (`surface_samples`): their spacing is a
+#: third of an edge, so the z-buffer spreads a finger by about 1/3 of an edge past its
+#: outline, not a whole edge (which hid about two thirds of the hand's front-facing vertices
+#: at the truth, most of them seen, and left the depth median to the outline's pixels).
+HAND_OCCLUSION_LEVEL = 3
+
+
+def _covered_by_own_shape(uv, z, occ_uv, occ_z, occ_ok, spacing, focal, margin: float) -> Array:
+    """The points a nearer part of their own shape covers (`occluded_by`), with the
+    occluders' sample ``spacing`` (metres) seen in pixels at their mean depth (a shallow
+    shape)."""
+    z_held = jax.lax.stop_gradient(occ_z)
+    count = jnp.maximum(jnp.sum(occ_ok), 1).astype(z.dtype)
+    mean_z = jnp.maximum(jnp.sum(jnp.where(occ_ok, z_held, 0.0)) / count, MIN_DEPTH)
+    return occluded_by(uv, z, occ_uv, occ_z, occ_ok, focal * spacing / mean_z, margin)
+
+
+@functools.lru_cache(maxsize=8)
+def _hand_sample_topology(faces_frozen) -> tuple:
+    """`surface_samples` of a hand model's static faces, built once per model."""
+    return surface_samples(faces_frozen.array, HAND_OCCLUSION_LEVEL)
+
+
+def _hand_occluders(verts, hand: HandModel, d) -> tuple[Array, Array, Array, Array]:
+    """The posed hand's surface samples seen from the camera (no gradient): pixels, depths,
+    in front of the camera, and their spacing in metres."""
+    held = jax.lax.stop_gradient(verts)
+    idx, w = _hand_sample_topology(hand.faces_frozen)
+    samples = jnp.einsum("sk,skd->sd", jnp.asarray(w, held.dtype), held[jnp.asarray(idx)])
+    uv, z, in_front = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, samples)
+    spacing = mean_edge_length(held, hand.faces) / HAND_OCCLUSION_LEVEL
+    return uv, z, in_front, spacing
 
 
 def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[str, Array]:
@@ -175,14 +202,13 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             # A point under a nearer part of its own shape (a finger behind a finger, a mug's
             # far inner wall) reads that part's depth in the map: leave it out.
             focal = mean_focal(d.intrinsics)
-            hand_spacing = mean_edge_length(jax.lax.stop_gradient(verts), hand.faces)
             hand_seen = hand_seen & ~_covered_by_own_shape(
-                uvh, zh, fronth, hand_spacing, focal, cfg.occlusion_margin
+                uvh, zh, *_hand_occluders(verts, hand, d), focal, cfg.occlusion_margin
             )
             # The object's Gaussians overlap their neighbours: their radius is the spacing.
             object_spacing = jax.lax.stop_gradient(scale * jnp.mean(sog.radii))
             object_seen = object_seen & ~_covered_by_own_shape(
-                uv, z, in_front, object_spacing, focal, cfg.occlusion_margin
+                uv, z, uv, z, in_front, object_spacing, focal, cfg.occlusion_margin
             )
         z_depth = z
         if not cfg.depth_rotation:
@@ -368,6 +394,25 @@ def stage3_frame_losses(y: WindowVariables, args: ObjectiveArgs) -> Float[Array,
     are judged by the objective itself (``tracker``'s pose candidates). 0 for invalid frames.
     """
     return _window_pass(y, args)[0]
+
+
+def stage3_frame_smoothness(y: WindowVariables, args: ObjectiveArgs) -> Float[Array, " T"]:
+    """Per frame, the weighted smoothness terms it takes part in (`smoothness_by_frame`;
+    zeros with the term off).
+
+    With `stage3_frame_losses` it is what changing one frame's pose alone changes in the
+    objective (the second differences around it): a single frame's candidate poses are
+    judged by both, so a flip that the image terms cannot tell apart pays for its turn away
+    from the neighbours as the solve would.
+    """
+    cfg, d, w = args.config, args.data, args.weights
+    if not cfg.use_smoothness:
+        return jnp.zeros(d.valid.shape, jnp.result_type(float))
+    y = freeze_frames(y, d.frozen)
+    rot, trans, _ = object_pose(y, d.object_rotation_ref)
+    return w.smoothness * smoothness_by_frame(
+        y.hand_translation, trans, rot, d.valid, w.rotation_smoothness
+    )
 
 
 def stage3_objective(y: WindowVariables, args: ObjectiveArgs) -> Float[Array, ""]:

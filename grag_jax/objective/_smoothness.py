@@ -16,11 +16,24 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..geometry import so3_log
 
-__all__ = ["smoothness_loss"]
+__all__ = ["smoothness_by_frame", "smoothness_loss"]
 
 
 def _second_difference(x: Array) -> Array:
     return x[2:] - 2.0 * x[1:-1] + x[:-2]
+
+
+def _differences(hand_translation, object_translation, object_rotation, valid, lambda_r):
+    """[T-2] terms of L_smooth, one per second difference (0 where a frame is invalid)."""
+    valid = jnp.asarray(valid, bool)
+    ok = valid[2:] & valid[1:-1] & valid[:-2]
+    th = _second_difference(jnp.asarray(hand_translation))
+    to = _second_difference(jnp.asarray(object_translation))
+    rot = jnp.asarray(object_rotation)
+    omega = so3_log(rot[1:] @ jnp.swapaxes(rot[:-1], -1, -2))
+    domega = omega[1:] - omega[:-1]
+    per = jnp.sum(th**2, -1) + jnp.sum(to**2, -1) + lambda_r * jnp.sum(domega**2, -1)
+    return jnp.where(ok, per, 0.0)
 
 
 def smoothness_loss(
@@ -31,14 +44,31 @@ def smoothness_loss(
     lambda_r,
 ) -> Float[Array, ""]:
     """L_smooth of one window (0 for fewer than 3 frames)."""
-    valid = jnp.asarray(valid, bool)
-    if valid.shape[0] < 3:
+    if jnp.shape(valid)[0] < 3:
         return jnp.zeros((), jnp.result_type(float))
-    ok = valid[2:] & valid[1:-1] & valid[:-2]
-    th = _second_difference(jnp.asarray(hand_translation))
-    to = _second_difference(jnp.asarray(object_translation))
-    rot = jnp.asarray(object_rotation)
-    omega = so3_log(rot[1:] @ jnp.swapaxes(rot[:-1], -1, -2))
-    domega = omega[1:] - omega[:-1]
-    per = jnp.sum(th**2, -1) + jnp.sum(to**2, -1) + lambda_r * jnp.sum(domega**2, -1)
-    return jnp.sum(jnp.where(ok, per, 0.0))
+    return jnp.sum(
+        _differences(hand_translation, object_translation, object_rotation, valid, lambda_r)
+    )
+
+
+def smoothness_by_frame(
+    hand_translation: Float[ArrayLike, "T 3"],
+    object_translation: Float[ArrayLike, "T 3"],
+    object_rotation: Float[ArrayLike, "T 3 3"],
+    valid: Bool[ArrayLike, " T"],
+    lambda_r,
+) -> Float[Array, " T"]:
+    """Per frame, the sum of the L_smooth terms it takes part in (each second difference
+    spans three frames, so the entries add up to three times `smoothness_loss`).
+
+    What changing one frame's pose alone changes in L_smooth, up to the terms that do not
+    involve it: the pose candidates weigh a frame's alternatives by it.
+    """
+    n = jnp.shape(valid)[0]
+    if n < 3:
+        return jnp.zeros(n, jnp.result_type(float))
+    per = _differences(hand_translation, object_translation, object_rotation, valid, lambda_r)
+    pad = jnp.zeros(2, per.dtype)
+    # Frame t takes part in the differences centred on t-1, t and t+1: per[t-2..t].
+    padded = jnp.concatenate([pad, per, pad])
+    return padded[2:] + padded[1:-1] + padded[:-2]

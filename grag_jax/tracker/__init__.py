@@ -2,6 +2,7 @@
 
 from ._candidates import (
     NUM_POSE_CANDIDATES,
+    agreeing_estimate,
     choose_pose_candidates,
     consensus_frame,
     principal_flips,
@@ -66,6 +67,7 @@ __all__ = [
     "SequenceResult",
     "WindowDivergedError",
     "WindowTask",
+    "agreeing_estimate",
     "check_finite_result",
     "choose_pose_candidates",
     "consensus_frame",

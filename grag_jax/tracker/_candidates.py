@@ -15,12 +15,17 @@ turns smoothly, a few degrees per frame) is offered a few alternatives:
 
 each with the translation that keeps the asset centre where the frame's own pose puts it (a
 flip or a jump is an orientation error; the centre is what the masks and depth pin down). The
-per-frame data loss of the objective (``stage3_frame_losses``: SoG, silhouette, depth, joints,
-contact; the frames are independent in these) judges every candidate in one batched
-evaluation, and a frame moves to the best alternative only when that lowers its loss by more
+objective judges every candidate in one batched evaluation: the frame's data terms
+(``stage3_frame_losses``: SoG, silhouette, depth, joints, contact; the frames are independent
+in these) plus the smoothness terms it takes part in (``stage3_frame_smoothness``, its
+neighbours at their own poses), which is the part of the objective that changing the frame
+alone changes. A frame moves to the best alternative only when that lowers its score by more
 than ``margin`` (objective units), and only to a candidate within ``2 threshold`` of a
-neighbour. Frames that agree with their neighbours and frozen frames (shared with the
-previous window) keep their pose: the image terms alone cannot be trusted to tell a symmetric
+neighbour. Without the smoothness part a flip that the image terms cannot tell apart (a
+bottle seen end-on, with the hand still off at the initialisation) could stay: the
+smoothness terms charge it for its half turn away from both neighbours as the solve would.
+Frames that agree with their neighbours and frozen frames (shared with the previous window)
+keep their pose: the image terms alone cannot be trusted to tell a symmetric
 object's flips apart (measured: letting every frame choose flipped good frames of a bottle
 and of an occluded box, and letting a frame next to an outlier choose flipped it too). Static
 shapes: ``1 + 3 + 2`` candidates for every frame, in the same compiled program as the solve.
@@ -35,10 +40,16 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..geometry import so3_exp, so3_log
-from ..objective import ObjectiveArgs, WindowVariables, stage3_frame_losses
+from ..objective import (
+    ObjectiveArgs,
+    WindowVariables,
+    stage3_frame_losses,
+    stage3_frame_smoothness,
+)
 
 __all__ = [
     "NUM_POSE_CANDIDATES",
+    "agreeing_estimate",
     "consensus_frame",
     "choose_pose_candidates",
     "principal_flips",
@@ -82,11 +93,14 @@ def temporal_outliers(rotations: Float[Array, "T 3 3"], valid, threshold) -> Arr
     Inside the window, frame t is an outlier when t-1 and t+1 are within ``2 threshold`` of
     each other (two frames of smooth motion) and t is farther than ``threshold`` plus half
     their difference from each (so fast but smooth motion is no outlier); at the first (last)
-    valid frame the same with the next (previous) two frames. A lone flipped or jumped Stage 2
-    frame is an outlier; a frame next to one is not, since its neighbours disagree. Two
-    consecutive frames t, t+1 are outliers together when t-1 and t+2 are within ``3
-    threshold`` of each other and both frames are farther than ``threshold`` plus half that
-    difference from each of them (Stage 2 repeating a flip for a frame).
+    valid frame when the next (previous) two frames are within ``2 threshold`` of each other
+    and t is farther than ``threshold`` plus that step from the nearer one (one step at the
+    edge may be as large as two inside: Stage 2's jitter alone reached 19 degrees between
+    two frames of a handheld bottle, and the flip next to them stayed). A lone flipped or
+    jumped Stage 2 frame is an outlier; a frame next to one is not, since its neighbours
+    disagree. Two consecutive frames t, t+1 are outliers together when t-1 and t+2 are
+    within ``3 threshold`` of each other and both frames are farther than ``threshold`` plus
+    half that difference from each of them (Stage 2 repeating a flip for a frame).
     """
     rot = jax.lax.stop_gradient(jnp.asarray(rotations))
     valid = jnp.asarray(valid, bool)
@@ -105,14 +119,14 @@ def temporal_outliers(rotations: Float[Array, "T 3 3"], valid, threshold) -> Arr
         ~has_prev
         & has_next
         & has_next2
-        & (step_next < threshold)
+        & (step_next < 2.0 * threshold)
         & (to_next > threshold + step_next)
     )
     last = (
         has_prev
         & ~has_next
         & has_prev2
-        & (step_prev < threshold)
+        & (step_prev < 2.0 * threshold)
         & (to_prev > threshold + step_prev)
     )
     # Pairs: frame t with t+1, judged by t-1 and t+2 (three steps of motion apart).
@@ -190,7 +204,24 @@ def _judge_candidates(y0, args, margin, threshold, own, base, movable):
             lambda v: (v.object_rotation, v.object_translation), y0, (delta, translation)
         )
 
-    losses = jax.lax.map(lambda c: stage3_frame_losses(with_pose(*c), args), (deltas, trans))
+    # Only the movable frames take a candidate; their neighbours keep their own pose, so the
+    # smoothness terms around a frame price its turn away from them.
+    deltas = jnp.where(movable[None, :, None], deltas, y0.object_rotation[None])
+    trans = jnp.where(movable[None, :, None], trans, y0.object_translation[None])
+    frames = jnp.arange(own.shape[0])
+
+    def smoothness_of(y, t):
+        # Frame t's smoothness terms, counting only differences whose other frames keep
+        # their pose: next to another outlier (a pair of flips) both would otherwise be
+        # judged against each other's candidate.
+        alone = data.valid & (~movable | (frames == t))
+        return stage3_frame_smoothness(y, eqx.tree_at(lambda a: a.data.valid, args, alone))[t]
+
+    def score(candidate):
+        y = with_pose(*candidate)
+        return stage3_frame_losses(y, args) + jax.vmap(lambda t: smoothness_of(y, t))(frames)
+
+    losses = jax.lax.map(score, (deltas, trans))
     # Only candidates that agree with a neighbour may replace an outlier's own pose: the
     # image terms alone cannot be trusted to tell a symmetric object's flips apart.
     eligible = (to_neighbour < 2.0 * threshold).at[0].set(True)
@@ -200,7 +231,6 @@ def _judge_candidates(y0, args, margin, threshold, own, base, movable):
     gain = own_loss - jnp.min(losses, axis=0)
     better = movable & jnp.isfinite(gain) & (gain > margin)
     choice = jnp.where(better, best, 0).astype(jnp.int32)
-    frames = jnp.arange(own.shape[0])
     chosen = with_pose(deltas[choice, frames], trans[choice, frames])
     return chosen, choice
 
@@ -224,3 +254,25 @@ def consensus_frame(refined, initial, threshold_deg: float) -> int:
     support = np.sum(cos >= np.cos(np.radians(threshold_deg)), axis=1)
     # argmax takes the first maximum: search from the latest frame backwards.
     return len(support) - 1 - int(np.argmax(support[::-1]))
+
+
+def agreeing_estimate(estimates, neighbours, threshold_deg: float) -> int:
+    """Index of the rotation among ``estimates`` [M,3,3] that agrees with the most of
+    ``neighbours`` [K,3,3] (within ``2 threshold_deg``: up to two frames of motion), ties
+    going to the smaller median angle (host).
+
+    Parallel mode solves each window on its own, so a frame two windows share can come back
+    as a flip from one and its undoing from the other (a window's edge sees one side of the
+    frame only); their average is neither. The frame's neighbours in the reconciled sequence
+    say which one fits.
+    """
+    estimates = np.asarray(estimates, np.float64)
+    neighbours = np.asarray(neighbours, np.float64)
+    if len(neighbours) == 0:
+        return 0
+    relative = estimates[:, None] @ np.swapaxes(neighbours[None], -1, -2)
+    cos = np.clip((np.trace(relative, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.degrees(np.arccos(cos))
+    support = np.sum(angle <= 2.0 * threshold_deg, axis=1)
+    # lexsort: the last key is the primary one.
+    return int(np.lexsort((np.median(angle, axis=1), -support))[0])

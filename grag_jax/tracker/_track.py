@@ -11,7 +11,9 @@ k-1 found at the shared frame (rotation left-multiplied, translations added), an
 scales are carried over. *Parallel*: every window starts from the initialisation at once
 (vmapped in chunks), and the results are reconciled: the shared scales become the median of
 the windows' scales, and each overlapping frame the average of its two estimates
-(quaternion average for rotations).
+(quaternion average for rotations), unless they disagree on the object's rotation by more
+than ``window.jump_threshold_deg``: then the frame takes the object pose of the estimate its
+neighbours agree with (a flip one window undid and the other kept).
 
 Finished windows are checkpointed (see `CheckpointStore`); an interrupted run resumes and
 produces the same result as an uninterrupted one. A tracker with an output folder holds that
@@ -51,7 +53,7 @@ from ..formats import (
 )
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
 from ..objective import WindowVariables, preprocess_window, window_parameters
-from ._candidates import consensus_frame
+from ._candidates import agreeing_estimate, consensus_frame
 from ._checkpoint import (
     CheckpointError,
     CheckpointMismatchError,
@@ -476,6 +478,37 @@ class SequenceTracker:
         )
         self.estimate["object_R"] = np.asarray(rot)
         self.estimate["hand_global_orient"] = np.asarray(orient)
+        self._settle_disputed_overlaps(results, ok, covered)
+
+    def _settle_disputed_overlaps(self, results, ok, covered) -> None:
+        """A shared frame whose windows disagree on the object's rotation by more than
+        ``window.jump_threshold_deg`` (a flip one window undid and the other kept: measured
+        on mustard's frame 112, 10 -> 76 cm² averaged) takes the pose of the window whose
+        estimate agrees with most of its reconciled neighbours, two on each side
+        (`agreeing_estimate`), instead of the average of the two."""
+        threshold = self.config.window.jump_threshold_deg
+        n = self.reader.num_frames
+        members: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+        for k in sorted(results):
+            sl = self.window_slice(k)
+            for i, f in enumerate(range(sl.start, sl.stop)):
+                if ok[k] or not covered[f]:  # the frames the averages above used
+                    members[f].append((k, i))
+        reconciled = self.estimate["object_R"]
+        settled = reconciled.copy()
+        for f, sources in enumerate(members):
+            if len(sources) < 2:
+                continue
+            rotations = np.stack([results[k]["object_R"][i] for k, i in sources])
+            relative = rotations[:, None] @ np.swapaxes(rotations[None], -1, -2)
+            cos = (np.trace(relative, axis1=-2, axis2=-1) - 1.0) / 2.0
+            if np.min(cos) >= np.cos(np.radians(threshold)):
+                continue
+            around = [g for g in range(f - 2, f + 3) if g != f and 0 <= g < n]
+            k, i = sources[agreeing_estimate(rotations, reconciled[around], threshold)]
+            settled[f] = results[k]["object_R"][i]
+            self.estimate["object_t"][f] = results[k]["object_t"][i]
+        self.estimate["object_R"] = settled
 
     def result(self, timings: dict) -> SequenceResult:
         """The whole sequence's result, with 3D joints from the hand model."""

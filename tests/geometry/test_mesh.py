@@ -1,4 +1,5 @@
-"""Vertex normals: direction on a known mesh, host and JAX agree, gradients, singular points."""
+"""Vertex normals, mean edge length and surface samples: known meshes, host and JAX agree,
+gradients, singular points."""
 
 import jax
 import jax.numpy as jnp
@@ -7,7 +8,7 @@ import pytest
 import trimesh
 from jax.test_util import check_grads
 
-from grag_jax.geometry import mean_edge_length, vertex_normals
+from grag_jax.geometry import mean_edge_length, surface_samples, vertex_normals
 
 
 @pytest.fixture(scope="module")
@@ -93,3 +94,37 @@ def test_mean_edge_length_host_jax_gradient_and_degenerate_face():
     g32 = jax.grad(mean_edge_length)(moved.astype(jnp.float32), faces[:1])
     g64 = jax.grad(mean_edge_length)(moved, faces[:1])
     np.testing.assert_allclose(np.asarray(g32), np.asarray(g64), rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("level", [1, 2, 3, 4])
+def test_surface_samples_cover_each_face_once(box, level):
+    vertices, faces = box
+    idx, w = surface_samples(faces, level)
+    assert idx.dtype == np.int32 and w.dtype == np.float64 and idx.shape == w.shape
+    num_edges = len(np.unique(np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0))
+    inner = (level - 1) * (level - 2) // 2
+    assert len(idx) == 8 + (level - 1) * num_edges + inner * len(faces)  # the unused vertex: none
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, rtol=1e-12)
+    assert np.all(w >= 0)
+    points = np.einsum("sk,skd->sd", w, vertices[idx])
+    # Stored once (no two samples coincide) and on the surface of the 2x2x2 cube.
+    assert len(np.unique(np.round(points, 9), axis=0)) == len(points)
+    np.testing.assert_allclose(np.max(np.abs(points), axis=1), 1.0, rtol=1e-12)
+    # The samples of one face are its barycentric grid: the nearest neighbour of a sample is
+    # at most an edge over ``level`` away (the cube's edges are 2 and 2 sqrt 2).
+    gaps = np.linalg.norm(points[:, None] - points[None], axis=-1) + np.eye(len(points)) * 9
+    assert gaps.min(axis=1).max() <= 2.0 / level + 1e-9
+    # Linear in the vertices: evaluated on JAX arrays it is differentiable, gradient = weights.
+    f = lambda v: jnp.einsum("sk,skd->sd", jnp.asarray(w), v[jnp.asarray(idx)]).sum()
+    g = jax.grad(f)(jnp.asarray(vertices))
+    counts = np.zeros(len(vertices))
+    np.add.at(counts, idx.ravel(), w.ravel())
+    np.testing.assert_allclose(np.asarray(g), np.repeat(counts[:, None], 3, axis=1), rtol=1e-12)
+
+
+def test_surface_samples_refuse_a_bad_level_and_take_no_faces():
+    for bad in (0, -1, 1.5):
+        with pytest.raises(ValueError, match="level must be a positive integer"):
+            surface_samples(np.array([[0, 1, 2]]), bad)
+    idx, w = surface_samples(np.zeros((0, 3), int), 3)
+    assert idx.shape == (0, 3) and w.shape == (0, 3)

@@ -1,10 +1,11 @@
-"""Self-occlusion by geometry: a sheet behind a sheet, margins, spacing, batching, singularities."""
+"""Occlusion by geometry: a sheet behind a sheet, margins, spacing, a separate occluder set,
+dense surface samples against vertices, batching, singularities."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from grag_jax.geometry import occluded_by_nearer
+from grag_jax.geometry import occluded_by, occluded_by_nearer, surface_samples
 
 
 def _two_sheets(spacing_px=4.0, gap=0.05, offset=0.5):
@@ -81,3 +82,68 @@ def test_singular_inputs_stay_defined():
     uv = np.array([[0.0, 0.0], [1e12, 1e12], [np.nan, 0.0]])
     far = np.asarray(occluded_by_nearer(uv, np.array([0.1, 1.0, 1.0]), np.ones(3, bool), 1.0, 0))
     np.testing.assert_array_equal(far, [False, False, False])
+
+
+def _sheet_mesh(n=5, step=0.01):
+    """A flat square sheet of ``n x n`` vertices ``step`` metres apart, two triangles a cell."""
+    x, y = np.meshgrid(np.arange(n) * step, np.arange(n) * step)
+    vertices = np.stack([x.ravel(), y.ravel(), np.zeros(n * n)], axis=-1)
+    corner = np.asarray([r * n + c for r in range(n - 1) for c in range(n - 1)])
+    lower = np.stack([corner, corner + 1, corner + n], axis=-1)
+    upper = np.stack([corner + 1, corner + n + 1, corner + n], axis=-1)
+    return vertices, np.concatenate([lower, upper])
+
+
+def test_separate_occluders_and_dense_samples_hug_the_outline():
+    # A near sheet (edges of 1 cm, 10 px in the image) over a wide far plane of test points
+    # every 2 px. Seen through its vertices (spacing one edge) the z-buffer spreads the sheet
+    # about an edge past its outline; through surface samples (a third of an edge) only a
+    # third as far, and every far point under the sheet is hidden either way.
+    vertices, faces = _sheet_mesh()
+    idx, w = surface_samples(faces, 3)
+    samples = np.einsum("sk,skd->sd", w, vertices[idx])
+    px = lambda p: 100.0 + 1000.0 * p[:, :2]  # 10 px per centimetre, sheet at 100..140 px
+    u, v = np.meshgrid(np.arange(70.0, 171.0, 2.0), np.arange(70.0, 171.0, 2.0))
+    far_uv = np.stack([u.ravel(), v.ravel()], axis=-1)
+    far_depth = np.full(len(far_uv), 0.6)
+    # Outside the sheet's outline, how far (pixels) from its edge.
+    outside = np.max(np.maximum(100.0 - far_uv, far_uv - 140.0), axis=-1)
+    under = outside < 0
+    near = np.full(25, 0.5)
+    coarse = np.asarray(
+        occluded_by(far_uv, far_depth, px(vertices), near, np.ones(25, bool), 10.0, 0.01)
+    )
+    dense = np.asarray(
+        occluded_by(
+            far_uv,
+            far_depth,
+            px(samples),
+            np.full(len(samples), 0.5),
+            np.ones(len(samples), bool),
+            10.0 / 3,
+            0.01,
+        )
+    )
+    assert coarse[under].all() and dense[under].all()
+    reach = lambda hidden: outside[hidden].max()  # farthest hidden point past the outline
+    assert reach(dense) <= 10.0 / 3
+    assert reach(coarse) >= 2 * 10.0 / 3
+    # The same call with the points as their own occluders is `occluded_by_nearer`.
+    uv, depth = _two_sheets()
+    np.testing.assert_array_equal(
+        np.asarray(occluded_by(uv, depth, uv, depth, np.ones(200, bool), 4.0, 0.01)),
+        np.asarray(occluded_by_nearer(uv, depth, np.ones(200, bool), 4.0, 0.01)),
+    )
+
+
+def test_a_shape_wider_than_the_grid_is_tested_everywhere():
+    # 40 x 40 spacings would need 80 cells a side at half a spacing: on a 32-cell grid the
+    # cells grow instead of the far points beyond the 32nd cell counting as seen.
+    uv, depth = _two_sheets(spacing_px=4.0)
+    big = np.concatenate([uv[:100] * 4.0, uv[100:] * 4.0])
+    hidden = np.asarray(occluded_by_nearer(big, depth, np.ones(200, bool), 16.0, 0.01, grid=32))
+    assert not hidden[:100].any()
+    assert hidden[100:][_inner(big)].all()
+    # No valid occluder at all: nothing is covered, and nothing is NaN.
+    none = occluded_by(uv, depth, uv, depth, np.zeros(200, bool), 4.0, 0.01)
+    assert not np.asarray(none).any()

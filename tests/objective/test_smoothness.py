@@ -51,3 +51,27 @@ def test_rotation_term_and_gradients_including_identical_rotations():
     v1 = float(smoothness_loss(zero, zero, so3_exp(w), valid, 1.0))
     v2 = float(smoothness_loss(zero, zero, so3_exp(w), valid, 2.0))
     assert v1 > 0 and abs(v2 - 2 * v1) < 1e-12
+
+
+def test_by_frame_is_what_one_frame_changes():
+    from grag_jax.objective._smoothness import smoothness_by_frame
+
+    rng = np.random.default_rng(1)
+    th, to = (jnp.asarray(rng.normal(size=(7, 3))) * 0.01 for _ in range(2))
+    w = jnp.asarray(rng.normal(size=(7, 3))) * 0.1
+    valid = jnp.ones(7, bool).at[6].set(False)
+    per = smoothness_by_frame(th, to, so3_exp(w), valid, 0.3)
+    total = smoothness_loss(th, to, so3_exp(w), valid, 0.3)
+    assert per.shape == (7,)
+    # Each second difference spans three frames.
+    np.testing.assert_allclose(float(jnp.sum(per)), 3.0 * float(total), rtol=1e-12)
+    # Turning one frame changes the loss by the change of that frame's entry.
+    for t in range(7):
+        w2 = w.at[t].add(jnp.array([0.3, -0.2, 0.1]))
+        changed = smoothness_loss(th, to, so3_exp(w2), valid, 0.3) - total
+        moved = smoothness_by_frame(th, to, so3_exp(w2), valid, 0.3)[t] - per[t]
+        np.testing.assert_allclose(float(changed), float(moved), rtol=1e-10, atol=1e-14)
+    # Fewer than three frames: zeros; and the gradient (float64 FD check).
+    short = smoothness_by_frame(th[:2], to[:2], so3_exp(w[:2]), valid[:2], 1.0)
+    assert np.all(np.asarray(short) == 0)
+    fd_check(lambda v: jnp.sum(smoothness_by_frame(th, v, so3_exp(w), valid, 0.3) ** 2), to)

@@ -62,19 +62,26 @@ def corrupted(exact_sequence, tmp_path_factory):
     return _corrupted(exact_sequence, tmp_path_factory.mktemp("cand") / "box", flip_axis=0)
 
 
-def test_candidates_undo_a_flip_and_a_jump_and_leave_other_frames(exact_sequence, corrupted):
+def _window_choice(exact_sequence, corrupted):
+    """The truth, the corrupted sequence's window WINDOW (task and objective arguments) and
+    a jitted `choose_pose_candidates`."""
     import equinox as eqx
     from tracker_helpers import task_args
 
-    from grag_jax.objective import object_pose
     from grag_jax.tracker import choose_pose_candidates
 
     gt = np.load(exact_sequence / "gt" / "gt.npz", allow_pickle=True)["object_R"]
     config = load_config()
     tracker = SequenceTracker(corrupted, None, config, mode="parallel")
     task = tracker.task(WINDOW, from_init=True)
-    args = task_args(tracker, task, config)
-    choose = eqx.filter_jit(choose_pose_candidates)
+    return gt, task, task_args(tracker, task, config), eqx.filter_jit(choose_pose_candidates)
+
+
+def test_candidates_undo_a_flip_and_a_jump_and_leave_other_frames(exact_sequence, corrupted):
+    from grag_jax.objective import object_pose
+
+    gt, task, args, choose = _window_choice(exact_sequence, corrupted)
+    config = load_config()
     y, choice = choose(task.y0, args, 0.1, np.radians(15.0))
     rot = np.asarray(object_pose(y, args.data.object_rotation_ref)[0], np.float64)
     before = np.asarray(args.data.object_rotation_ref, np.float64)
@@ -106,6 +113,30 @@ def test_candidates_undo_a_flip_and_a_jump_and_leave_other_frames(exact_sequence
         np.testing.assert_array_equal(a, b)
 
 
+def test_the_smoothness_terms_judge_when_the_data_terms_cannot(exact_sequence, corrupted):
+    # With every data term silent the candidates' data losses tie, and a frame would keep
+    # its flip (no gain above the margin); the smoothness terms around it (the neighbours at
+    # their own poses) charge the flip for its half turn, as the solve would.
+    import equinox as eqx
+
+    from grag_jax.objective import TERM_NAMES, object_pose
+
+    gt, task, args, choose = _window_choice(exact_sequence, corrupted)
+    silent = eqx.tree_at(
+        lambda w: tuple(getattr(w, t) for t in TERM_NAMES),
+        args.weights,
+        tuple(getattr(args.weights, t) * (t == "smoothness") for t in TERM_NAMES),
+    )
+    flipped = FLIPPED - START
+    y, choice = choose(task.y0, args.replace(weights=silent), 0.1, np.radians(15.0))
+    rot = np.asarray(object_pose(y, args.data.object_rotation_ref)[0], np.float64)
+    assert int(choice[flipped]) != 0
+    assert _angle_deg(rot[flipped], gt[FLIPPED]) < 35.0  # at most a neighbour's turn away
+    no_terms = args.replace(weights=silent, config=args.config.replace(use_smoothness=False))
+    _, kept = choose(task.y0, no_terms, 0.1, np.radians(15.0))
+    assert int(kept[flipped]) == 0
+
+
 @pytest.mark.slow  # two tracking runs (about 2 minutes); the choice itself is tested above
 def test_tracking_ends_near_the_truth_on_flipped_and_jumped_frames(exact_sequence, corrupted):
     gt = np.load(exact_sequence / "gt" / "gt.npz", allow_pickle=True)["object_R"]
@@ -130,6 +161,16 @@ def test_temporal_outliers_need_agreeing_neighbours():
     first = base.copy()
     first[0] = jumped[4] @ base[4].T @ base[0]
     assert bool(temporal_outliers(first, valid, np.radians(15.0))[0])
+    # ... also when those two are a full threshold apart (Stage 2's jitter at the edge).
+    jitter = first.copy()
+    jitter[1] = np.asarray(so3_exp(np.radians([0.0, 0.0, 20.0]))) @ base[1]
+    assert bool(temporal_outliers(jitter, valid, np.radians(15.0))[0])
+    last = base.copy()
+    last[7] = np.asarray(so3_exp(np.radians([180.0, 0.0, 0.0]))) @ base[7]
+    last[6] = np.asarray(so3_exp(np.radians([0.0, 0.0, 20.0]))) @ base[6]
+    np.testing.assert_array_equal(
+        np.asarray(temporal_outliers(last, valid, np.radians(15.0))), np.arange(8) == 7
+    )
     # Fast but smooth motion (12 deg per frame) is no outlier anywhere.
     fast = np.asarray(so3_exp(np.radians(np.outer(np.arange(8), [0.0, 12.0, 0.0]))))
     assert not np.any(np.asarray(temporal_outliers(fast, valid, np.radians(15.0))))
@@ -201,3 +242,44 @@ def test_sequential_warm_start_does_not_carry_a_flip(exact_sequence):
     later = slice(anchor + 1, new.stop)
     np.testing.assert_allclose(tracker.estimate["object_R"][later], bias @ init_r[later], atol=1e-9)
     np.testing.assert_allclose(tracker.estimate["object_t"][later], init_t[later] + offset)
+
+
+def test_agreeing_estimate_follows_the_neighbours():
+    from grag_jax.tracker import agreeing_estimate
+
+    neighbours = np.stack([_turn([0.0, 0.05 * k, 0.0]) for k in (-2, -1, 1, 2)])
+    good, flipped = _turn([0.0, 0.0, 0.0]), _turn([np.pi, 0.0, 0.0])
+    assert agreeing_estimate(np.stack([flipped, good]), neighbours, 15.0) == 1
+    assert agreeing_estimate(np.stack([good, flipped]), neighbours, 15.0) == 0
+    # Equal support: the nearer one; no neighbours: the first.
+    near, far = _turn([0.0, 0.0, 0.1]), _turn([0.0, 0.0, 0.3])
+    assert agreeing_estimate(np.stack([far, near]), neighbours, 15.0) == 1
+    assert agreeing_estimate(np.stack([far, near]), neighbours[:0], 15.0) == 0
+
+
+def test_parallel_reconciliation_does_not_average_a_flip_with_its_undoing(exact_sequence):
+    # Frame 7 is the last of window 0 and the first of window 1. One window returns it
+    # flipped, the other as it was: the frame takes the estimate its neighbours agree with,
+    # where the quaternion average of the two would be 90 degrees off both.
+    gt = np.load(exact_sequence / "gt" / "gt.npz", allow_pickle=True)["object_R"]
+    flip = _turn([np.pi, 0.0, 0.0])
+    for bad_window in (0, 1):
+        tracker = SequenceTracker(exact_sequence, None, load_config(), mode="parallel")
+        assert tracker.starts[1] == START
+        for k in range(tracker.num_windows):
+            sl = tracker.window_slice(k)
+            arrays = {key: np.array(tracker.estimate[key][sl]) for key in tracker.estimate}
+            arrays["object_scale"], arrays["hand_scale"] = 1.0, 1.0
+            if k == bad_window:
+                i = START - sl.start
+                arrays["object_R"][i] = arrays["object_R"][i] @ flip
+                arrays["object_t"][i] += 0.05
+            tracker._parallel_results[k] = arrays
+            tracker.statuses[k] = "improved"
+        tracker.reconcile()
+        assert _angle_deg(tracker.estimate["object_R"][START], gt[START]) < 1e-6
+        kept = tracker.init.object_t[START]
+        np.testing.assert_allclose(tracker.estimate["object_t"][START], kept)
+        # Frames the windows agree on are averaged as before (here: equal, so unchanged).
+        shared = tracker.starts[2]
+        assert _angle_deg(tracker.estimate["object_R"][shared], gt[shared]) < 1e-6
