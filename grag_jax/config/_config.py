@@ -93,8 +93,8 @@ class WeightsConfig:
     """lambda_sil, signed-distance silhouette term."""
     depth: float = 1000.0
     """lambda_depth, median-depth term."""
-    joints2d: float = 0.5
-    """lambda_j2d, 2D joint reprojection term."""
+    joints2d: float = 50.0
+    """lambda_j2d, 2D joint reprojection term (in normalised image units; docs/OBJECTIVE.md)."""
     contact: float = 1000.0
     """lambda_contact, contact attraction plus penetration."""
     smoothness: float = 100.0

@@ -214,8 +214,11 @@ def _scalar(value) -> Array:
 class LossWeights(eqx.Module):
     """Dynamic weights (every leaf a scalar array; new values never recompile).
 
-    Defaults are the paper's: lambda_sog 0.05, sil 100, depth 1000, j2d 0.5, contact 1000,
-    smooth 100, lambda_pen 5, sigma_c 0.15. ``rotation_smoothness`` (lambda_R) is ours: the
+    Defaults are the paper's: lambda_sog 0.05, sil 100, depth 1000, contact 1000, smooth 100,
+    lambda_pen 5, sigma_c 0.15, except lambda_j2d: 50, not 0.5, because the joint residual is
+    in normalised image units (px^2 / W^2), where 0.5 gave the term 0.1 % of the hand's
+    gradient and left the articulation to terms that do not observe it (docs/OBJECTIVE.md,
+    "2D joints"). ``rotation_smoothness`` (lambda_R) is ours: the
     paper names it without a value. We use 0.01 m^2/rad^2, which weighs an angular
     acceleration like the linear acceleration of a point 10 cm from the object centre (the
     size of a hand-held object), so rotation and translation jitter count alike.
@@ -224,7 +227,7 @@ class LossWeights(eqx.Module):
     sog: Float[Array, ""] = eqx.field(default=0.05, converter=_scalar)
     silhouette: Float[Array, ""] = eqx.field(default=100.0, converter=_scalar)
     depth: Float[Array, ""] = eqx.field(default=1000.0, converter=_scalar)
-    joints2d: Float[Array, ""] = eqx.field(default=0.5, converter=_scalar)
+    joints2d: Float[Array, ""] = eqx.field(default=50.0, converter=_scalar)
     contact: Float[Array, ""] = eqx.field(default=1000.0, converter=_scalar)
     smoothness: Float[Array, ""] = eqx.field(default=100.0, converter=_scalar)
     penetration: Float[Array, ""] = eqx.field(default=5.0, converter=_scalar)

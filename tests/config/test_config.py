@@ -18,7 +18,7 @@ def test_default_file_equals_dataclass_defaults():
     w = config.weights
     assert (w.sog, w.joints2d, w.depth, w.silhouette, w.contact, w.smoothness, w.penetration) == (
         0.05,
-        0.5,
+        50.0,
         1000.0,
         100.0,
         1000.0,

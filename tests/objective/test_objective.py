@@ -84,7 +84,8 @@ def test_weights_scale_terms_and_switches_remove_them(window):
     y, args, _ = window
     yp = _perturbed(y)
     _, base = _terms(yp, args)
-    doubled = args.replace(weights=LossWeights(silhouette=200.0, joints2d=1.0))
+    joints_doubled = 2 * LossWeights().joints2d
+    doubled = args.replace(weights=LossWeights(silhouette=200.0, joints2d=joints_doubled))
     _, t2 = _terms(yp, doubled)
     np.testing.assert_allclose(float(t2["silhouette"]), 2 * float(base["silhouette"]), rtol=1e-12)
     np.testing.assert_allclose(float(t2["joints2d"]), 2 * float(base["joints2d"]), rtol=1e-12)
