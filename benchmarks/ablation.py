@@ -31,6 +31,8 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "no_silhouette": ("w/o silhouette", ["terms.silhouette=false"]),
     "no_depth": ("w/o depth", ["terms.depth=false"]),
     "no_contact": ("w/o contact", ["terms.contact=false"]),
+    "no_joints2d": ("w/o 2D joints", ["terms.joints2d=false"]),
+    "paper_joints2d": ("the paper's 2D joint weight (0.5)", ["weights.joints2d=0.5"]),
     "paper_contact": (
         "contact pulls the object too (the paper's joint form)",
         ["terms.contact_moves_object=true"],

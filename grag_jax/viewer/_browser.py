@@ -10,7 +10,9 @@ from __future__ import annotations
 import base64
 import io
 import json
+import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -66,6 +68,10 @@ class HeadlessChromium:
             [exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", url],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
+            # Its own process group: Chromium's helpers (crash handler, renderers) outlive
+            # the main process for a moment and keep writing to the profile; close() ends
+            # the whole group before removing it.
+            start_new_session=True,
         )
         self.ws = None
         port_file = profile / "DevToolsActivePort"
@@ -136,13 +142,18 @@ class HeadlessChromium:
         if self.ws is not None:
             self.ws.close()
             self.ws = None
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        _signal_group(self.proc.pid, signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+        # Helpers that ignored SIGTERM, or are still exiting, would recreate files in the
+        # profile while it is being removed.
+        _signal_group(self.proc.pid, signal.SIGKILL)
+        self.proc.wait()
+        deadline = time.monotonic() + 5.0
+        while _group_alive(self.proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
         self._profile.cleanup()
 
     def __enter__(self) -> HeadlessChromium:
@@ -150,6 +161,22 @@ class HeadlessChromium:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _signal_group(pgid: int, sig: int) -> None:
+    try:
+        os.killpg(pgid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass  # the group has already exited
+
+
+def _group_alive(pgid: int) -> bool:
+    """Whether any process of the group is left (zombies of other parents count)."""
+    try:
+        os.killpg(pgid, 0)
+    except (ProcessLookupError, PermissionError):
+        return False
+    return True
 
 
 def changed_pixels(a: np.ndarray, b: np.ndarray, threshold: int = 40) -> np.ndarray:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import socket
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -105,3 +106,16 @@ def test_overlay_video_plays_in_chromium(small_result, tmp_path):
     assert not error and ready >= 2, state  # decoded frames are available
     assert (width, height) == (2 * meta.width, meta.height)
     assert duration == pytest.approx(meta.num_frames / meta.fps, abs=0.11)
+
+
+def test_closing_removes_the_profile_after_the_helpers_exit():
+    """Chromium's helper processes outlive its main process for a moment and keep writing to
+    the profile; closing ends the whole process group first, so the removal never races them
+    (it did: "Directory not empty" under load)."""
+    for _ in range(3):
+        with HeadlessChromium("about:blank") as browser:
+            profile = Path(browser._profile.name)
+            assert profile.is_dir()
+            browser.call("Runtime.evaluate", expression="1 + 1")
+        assert not profile.exists()
+        assert browser.proc.poll() is not None
