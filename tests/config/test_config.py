@@ -177,3 +177,16 @@ def test_presets_are_valid_partial_configs():
     assert set(PRESETS) == {p.stem for p in preset_path("default").parent.glob("*.toml")}
     with pytest.raises(ConfigError, match="unknown preset 'quick'"):
         preset_path("quick")
+
+
+def test_objective_weight_defaults_equal_the_file():
+    """`LossWeights()` (what the objective's own callers get) and the weights the tracker
+    builds from configs/default.toml must not drift apart when a default changes."""
+    from grag_jax.objective import LossWeights
+    from grag_jax.tracker import loss_weights
+
+    from_file, defaults = loss_weights(load_config()), LossWeights()
+    names = [f.name for f in dataclasses.fields(LossWeights)]
+    assert "joints2d" in names and "sigma_color" in names
+    for name in names:
+        assert float(getattr(from_file, name)) == float(getattr(defaults, name)), name
