@@ -38,6 +38,14 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
         ["terms.contact_moves_object=true"],
     ),
     "no_penetration": ("contact without penetration", ["weights.penetration=0"]),
+    "no_contact_filter": (
+        "contact flags as given (no 3-frame median)",
+        ["terms.contact_filter=1"],
+    ),
+    "contact_margin": (
+        "contact pulls only beyond 5 mm from the surface",
+        ["terms.contact_margin=0.005"],
+    ),
     "no_smoothness": ("w/o smoothness", ["terms.smoothness=false"]),
     "hand_depth_window": (
         "the hand's depth over its visible surface (1 cm window)",

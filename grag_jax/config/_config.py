@@ -162,6 +162,13 @@ class TermsConfig:
     """The same for the hand's silhouette vertices (ours)."""
     contact_fraction: float = 0.1
     """L_near averages the closest fraction of the contact zone (ours; 1 = the paper's mean)."""
+    contact_filter: int = 3
+    """Running-median width (frames, odd) applied to the per-frame contact flags before
+    tracking: a flag that disagrees with both neighbours is taken as a flicker (ours; 1:
+    the flags as given; offline modes only, docs/OBJECTIVE.md "Contact")."""
+    contact_margin: float = 0.0
+    """Distance (metres) a contact vertex may keep from the object surface before L_near
+    pulls it (0: the paper's pull onto the surface; dynamic, changing it never recompiles)."""
     contact_moves_object: bool = False
     """Whether the contact term's gradient reaches the object pose and scale (true: the
     paper's joint pull; false, ours: contact and penetration move the hand only, which the
@@ -375,6 +382,10 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("occlusion_margin", "at least 0 (metres)"))
         if config.frame_devices < 0:
             problems.append(("frame_devices", "at least 0 (0: auto)"))
+        if config.contact_filter < 1 or config.contact_filter % 2 == 0:
+            problems.append(("contact_filter", "an odd number of frames, at least 1"))
+        if not config.contact_margin >= 0:
+            problems.append(("contact_margin", "at least 0 (metres)"))
     if isinstance(config, SoGConfig):
         if config.normalisation not in ("none", "self", "count"):
             problems.append(("normalisation", 'one of "none", "self", "count"'))

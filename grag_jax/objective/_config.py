@@ -232,4 +232,5 @@ class LossWeights(eqx.Module):
     smoothness: Float[Array, ""] = eqx.field(default=100.0, converter=_scalar)
     penetration: Float[Array, ""] = eqx.field(default=5.0, converter=_scalar)
     sigma_color: Float[Array, ""] = eqx.field(default=0.15, converter=_scalar)
+    contact_margin: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
     rotation_smoothness: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)

@@ -1,6 +1,7 @@
 """Contact term: contact-zone attraction and two-sided penetration, gated by the contact flag.
 
-    L_near = sum_t c_t mean_{v in C_t} min_y |v - y|^2     (C_t: the closest fraction of the zone)
+    L_near = sum_t c_t mean_{v in C_t} max(0, min_y |v - y| - m)^2
+             (C_t: the closest fraction of the zone; m: the contact margin, 0 in the paper)
     L_pen  = sum_t c_t ( mean_{v in V(H_t)} max(0, -phi_O(v))^2
                          + mean_{y in V(O_t)} max(0, -phi_H(y))^2 )
     L_contact = L_near + lambda_pen L_pen                              (metres^2)
@@ -20,7 +21,13 @@ from jaxtyping import Array, ArrayLike, Float
 
 from ._object_shape import ObjectShape, object_sdf
 
-__all__ = ["closest_mean", "near_distance_sq", "object_sdf_world", "penetration"]
+__all__ = [
+    "beyond_margin_sq",
+    "closest_mean",
+    "near_distance_sq",
+    "object_sdf_world",
+    "penetration",
+]
 
 
 def object_sdf_world(
@@ -52,6 +59,24 @@ def near_distance_sq(
     nearest = jnp.argmin(d2, axis=-1)
     diff = v - y[nearest]
     return jnp.sum(diff * diff, axis=-1)
+
+
+def beyond_margin_sq(d2: Float[ArrayLike, " C"], margin) -> Float[Array, " C"]:
+    """``max(0, sqrt(d2) - margin)^2``: squared distances with the first ``margin`` free.
+
+    A hand that truly holds an object does not lie on the surface of its reconstruction: the
+    asset's surface is a few millimetres off (scan and reconstruction error), the rigid
+    skin model cannot flatten against it, and contact estimates hold for fingers that are a
+    few millimetres away. Pulling every contact vertex onto the surface is a bias there; with
+    a margin, contact pulls only a hand that is clearly apart from the object. ``margin`` is
+    dynamic (0: the paper's plain squared distance). Finite with a finite gradient at
+    ``d2 = 0`` (the square root is taken of a safe input).
+    """
+    d2 = jnp.asarray(d2)
+    margin = jnp.asarray(margin, d2.dtype)
+    outside = d2 > margin * margin
+    distance = jnp.sqrt(jnp.where(outside, d2, 1.0))
+    return jnp.where(outside, (distance - margin) ** 2, 0.0)
 
 
 def closest_mean(d2: Float[ArrayLike, " C"], fraction: float) -> Float[Array, ""]:

@@ -35,7 +35,13 @@ from ..geometry import (
 from ..hand import HandModel, HandOutput, hand_capsules, hand_sdf, silhouette_weights
 from ..sog import ObjectSoG
 from ._config import LossWeights, ObjectiveConfig
-from ._contact import closest_mean, near_distance_sq, object_sdf_world, penetration
+from ._contact import (
+    beyond_margin_sq,
+    closest_mean,
+    near_distance_sq,
+    object_sdf_world,
+    penetration,
+)
 from ._data import WindowData
 from ._depth import depth_frame_loss, depth_residual_frame_loss, rendered_median_depth
 from ._frames import map_frames, resolve_frame_loop, split_frames
@@ -264,7 +270,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 d2 = near_distance_sq(zone, pts, trans)
             else:
                 d2 = object_sdf_world(shape, rot, trans, scale, zone) ** 2
-            near = closest_mean(d2, cfg.contact_fraction)
+            near = closest_mean(beyond_margin_sq(d2, weights.contact_margin), cfg.contact_fraction)
         pen_hand = penetration(object_sdf_world(shape, rot, trans, scale, verts))
         caps = hand_capsules(hand, HandOutput(vertices=verts, joints=joints))
         pen_obj = penetration(hand_sdf(caps, pts))

@@ -3,7 +3,8 @@
 * `select_keyframes` (Stage 1): saddle-balanced greedy selection on per-frame descriptors,
   with `color_histogram_descriptors` as a model-free descriptor.
 * `contact_from_intervals` / `contact_from_masks`: the per-frame contact flag c_t from a VLM's
-  time intervals, or the mask-proximity fallback.
+  time intervals, or the mask-proximity fallback; `filter_contact` removes single-frame
+  flickers (a running median).
 * `fix_orientation_flips` (Stage 2): the quaternion consistency check that undoes half-turn
   flips in a per-frame object trajectory.
 * `temporal_guidance`, `sample_flow`, `sample_sequence` (Stage 2): the temporal spring on the
@@ -17,6 +18,7 @@ from ._contact import (
     contact_from_intervals,
     contact_from_masks,
     dilate_mask,
+    filter_contact,
     load_contact_intervals,
     parse_contact_intervals,
 )
@@ -45,6 +47,7 @@ __all__ = [
     "contact_from_intervals",
     "contact_from_masks",
     "dilate_mask",
+    "filter_contact",
     "fix_orientation_flips",
     "fix_quaternion_flips",
     "guided_velocity",

@@ -216,6 +216,40 @@ def contact_from_masks(
     return (overlap >= min_overlap_pixels).astype(jnp.float32)
 
 
+def filter_contact(flags: ArrayLike, width: int) -> np.ndarray:
+    """Per-frame contact flags with short flickers removed: a running median.
+
+    A grasp starts and ends once per contact, and it lasts many frames; a per-frame
+    classifier (a VLM asked frame by frame, the mask-proximity fallback under a mask error)
+    flickers around that, and an isolated wrong flag pulls the hand onto the object in a
+    frame where it does not touch it (or lets it float in one where it does). The median over
+    ``width`` frames (odd; 1 leaves the flags as given) removes every run shorter than
+    ``(width + 1) / 2`` frames that has frames on both sides.
+
+    At the ends a short run is seen from one side only, and the two errors do not cost the
+    same: a false contact pulls a hand that may be centimetres away onto the object, a missed
+    one only drops the attraction for a frame that the other terms still place. The ends are
+    mirrored (the end frame not repeated, so the first frame is judged by the frames after
+    it), and there the median may remove contact but never add it: a one-frame contact at an
+    end is removed, a release at the last frame (or a grasp that starts at the second) stays
+    as given. Exact flags of a grasp therefore come out as they went in unless the grasp
+    lasts one frame at an end. A host function on the whole sequence's flags (one float per
+    frame).
+    """
+    flags = np.asarray(flags, dtype=np.float32).reshape(-1)
+    if width < 1 or width % 2 == 0:
+        raise ValueError(f"the contact filter width must be odd and positive, got {width}")
+    half = min(width // 2, flags.size - 1)
+    if half <= 0:
+        return flags.copy()
+    padded = np.pad(flags, half, mode="reflect")  # mirrored, the end frame not repeated
+    median = np.median(np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1), -1)
+    # Where the window reaches past an end, the median may remove contact, never add it.
+    ends = np.zeros(flags.size, bool)
+    ends[:half] = ends[-half:] = True
+    return np.where(ends, np.minimum(median, flags), median).astype(np.float32)
+
+
 def binary_scores(prediction: ArrayLike, target: ArrayLike) -> dict[str, float]:
     """Scores of binary per-frame predictions against ground truth (positive = contact).
 

@@ -11,7 +11,8 @@ turns smoothly, a few degrees per frame) is offered a few alternatives:
 
 * its own pose (candidate 0, kept on ties),
 * the 180-degree turns about the asset's three principal axes through its centre,
-* the rotation of the previous and of the next frame (a frame that jumped),
+* the rotation of the nearest earlier and later frame that is not itself an outlier (a
+  frame that jumped),
 
 each with the translation that keeps the asset centre where the frame's own pose puts it (a
 flip or a jump is an orientation error; the centre is what the masks and depth pin down). The
@@ -100,7 +101,11 @@ def temporal_outliers(rotations: Float[Array, "T 3 3"], valid, threshold) -> Arr
     jumped Stage 2 frame is an outlier; a frame next to one is not, since its neighbours
     disagree. Two consecutive frames t, t+1 are outliers together when t-1 and t+2 are
     within ``3 threshold`` of each other and both frames are farther than ``threshold`` plus
-    half that difference from each of them (Stage 2 repeating a flip for a frame).
+    half that difference from each of them (Stage 2 repeating a flip for a frame); at the
+    window's first (last) two frames when both are farther than ``2 threshold`` from frame 2
+    (n-3) and that frame agrees with more of the window than the edge frame does (the rest
+    of the window outvotes the pair; twice the threshold, since one large jitter step at an
+    edge is no outlier).
     """
     rot = jax.lax.stop_gradient(jnp.asarray(rotations))
     valid = jnp.asarray(valid, bool)
@@ -140,16 +145,78 @@ def temporal_outliers(rotations: Float[Array, "T 3 3"], valid, threshold) -> Arr
         & (jnp.minimum(to_prev, _angle(rot, next2)) > far)
         & (jnp.minimum(_angle(nxt, prev), _angle(nxt, next2)) > far)
     )
-    pair = pair_first | jnp.concatenate([jnp.zeros(1, bool), pair_first[:-1]])
+    # Pairs at the window's edges (frames 0 and 1; the same at the end): in parallel mode a
+    # window starts from Stage 2's poses, so a repeated flip on its first two frames has no
+    # earlier frame to be judged by. The rest of the window judges them: they are outliers
+    # when both are far from frame 2 and frame 2 agrees with more of the window's frames
+    # than frame 0 does (agreement allows for the window's own motion, below).
+    support = _support(rot, valid, threshold)
+    edge_first = _edge_pair(rot, valid, threshold, support, 1)
+    edge_last = _edge_pair(rot, valid, threshold, support, -1)
+    after = lambda flags: jnp.concatenate([jnp.zeros(1, bool), flags[:-1]])
+    before = lambda flags: jnp.concatenate([flags[1:], jnp.zeros(1, bool)])
+    pair = pair_first | after(pair_first) | edge_first | after(edge_first)
+    pair = pair | edge_last | before(edge_last)
     return valid & (interior | first | last | pair)
 
 
-def _candidate_rotations(own: Float[Array, "T 3 3"], flips, valid) -> tuple[Array, Array]:
-    """[C, T, 3, 3] candidates (own, own x each flip, previous and next frame's rotation)
-    and [C, T] each candidate's angle to the nearer valid neighbour."""
-    valid = jnp.asarray(valid, bool)
+def _edge_pair(rot: Array, valid: Array, threshold, support: Array, k: int) -> Array:
+    """The frame that opens (``k`` 1) or closes (-1) the window, when it and the frame after
+    (before) it are a pair that the rest of the window outvotes (see `temporal_outliers`)."""
+    (near, has_near), (judge, has_judge) = _shifted(rot, valid, k), _shifted(rot, valid, 2 * k)
+    return (
+        ~_shifted(rot, valid, -k)[1]
+        & has_near
+        & has_judge
+        & _shifted(rot, valid, 3 * k)[1]
+        & (_angle(rot, judge) > 2.0 * threshold)
+        & (_angle(near, judge) > 2.0 * threshold)
+        & (jnp.roll(support, -2 * k) > support)
+    )
+
+
+def _support(rot: Array, valid: Array, threshold) -> Array:
+    """How many valid frames of the window agree with each frame: within ``2 threshold``
+    plus the window's typical per-frame turn (the median step between consecutive valid
+    frames, which a flip or two does not move) times their distance in frames."""
+    n = rot.shape[0]
+    angles = jax.vmap(lambda r: _angle(jnp.broadcast_to(r, rot.shape), rot))(rot)
+    steps = jnp.diagonal(angles, offset=1)
+    pairs_ok = valid[1:] & valid[:-1]
+    rate = jnp.nanmedian(jnp.where(pairs_ok, steps, jnp.nan))
+    rate = jnp.where(jnp.isfinite(rate), rate, 0.0)
+    gap = jnp.abs(jnp.arange(n)[:, None] - jnp.arange(n)[None, :])
+    agree = (angles < 2.0 * threshold + rate * gap) & valid[None, :] & valid[:, None]
+    return jnp.sum(agree, axis=1)
+
+
+def _nearest_anchor(rot: Array, anchor: Array, direction: int) -> tuple[Array, Array]:
+    """For every frame, the rotation of the nearest anchor frame before it (``direction``
+    -1) or after it (+1), and whether there is one."""
+    n = rot.shape[0]
+    idx = jnp.arange(n)
+    if direction > 0:
+        found = jax.lax.cummin(jnp.where(anchor, idx, n)[::-1])[::-1]
+        found = jnp.concatenate([found[1:], jnp.full(1, n, found.dtype)])
+        ok = found < n
+    else:
+        found = jax.lax.cummax(jnp.where(anchor, idx, -1))
+        found = jnp.concatenate([jnp.full(1, -1, found.dtype), found[:-1]])
+        ok = found >= 0
+    return rot[jnp.clip(found, 0, n - 1)], ok
+
+
+def _candidate_rotations(own: Float[Array, "T 3 3"], flips, valid, movable) -> tuple[Array, Array]:
+    """[C, T, 3, 3] candidates (own, own x each flip, the nearest earlier and later anchor
+    frame's rotation) and [C, T] each candidate's angle to the nearer anchor. Anchors are
+    the valid frames that are not themselves movable: a frame of a flipped pair is judged
+    against the good frame beyond its partner, not against its partner's flip."""
+    anchor = jnp.asarray(valid, bool) & ~jnp.asarray(movable, bool)
     flipped = jnp.einsum("tij,kjl->ktil", own, flips)
-    (prev, has_prev), (nxt, has_next) = _shifted(own, valid, -1), _shifted(own, valid, 1)
+    (prev, has_prev), (nxt, has_next) = (
+        _nearest_anchor(own, anchor, -1),
+        _nearest_anchor(own, anchor, 1),
+    )
     rots = jnp.concatenate([own[None], flipped, prev[None], nxt[None]], axis=0)
     to_neighbour = jnp.minimum(
         jnp.where(has_prev, jax.vmap(lambda r: _angle(r, prev))(rots), jnp.inf),
@@ -193,7 +260,7 @@ def _judge_candidates(y0, args, margin, threshold, own, base, movable):
     """`choose_pose_candidates` for a window with at least one movable outlier."""
     data = args.data
     flips, centre = principal_flips(args.object_sog.means)
-    rots, to_neighbour = _candidate_rotations(own, flips, data.valid)
+    rots, to_neighbour = _candidate_rotations(own, flips, data.valid, movable)
     deltas = so3_log(jnp.einsum("ctij,tkj->ctik", rots, base))
     # Keep the asset centre in place: s R c + t = s R' c + t'.
     shift = y0.object_scale * jnp.einsum("ctij,j->cti", own[None] - rots, centre)

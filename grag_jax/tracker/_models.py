@@ -96,6 +96,7 @@ def loss_weights(config: GragConfig) -> LossWeights:
         smoothness=w.smoothness,
         penetration=w.penetration,
         sigma_color=config.sog.sigma_color,
+        contact_margin=config.terms.contact_margin,
         rotation_smoothness=w.rotation_smoothness,
     )
 

@@ -53,6 +53,7 @@ from ..formats import (
 )
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
 from ..objective import WindowVariables, preprocess_window, window_parameters
+from ..stages import filter_contact
 from ._candidates import agreeing_estimate, consensus_frame
 from ._checkpoint import (
     CheckpointError,
@@ -164,6 +165,7 @@ class SequenceTracker:
     def _setup(self, config, mode, restart, models) -> None:
         self.models = models or load_sequence_models(self.reader, config)
         self.init = self.reader.init()
+        self.contact = filter_contact(self.reader.contact, config.terms.contact_filter)
         n = self.reader.num_frames
         self.starts = window_starts(n, config.window.size, config.window.stride)
         self.estimate = {k: np.array(getattr(self.init, k), np.float64) for k in _PER_FRAME_KEYS}
@@ -260,7 +262,9 @@ class SequenceTracker:
         sl = self.window_slice(k)
         t = sl.stop - sl.start
         frozen = None if from_init or k == 0 else np.arange(t) == 0
-        frames = self.reader.frames(sl.start, t)
+        frames = dataclasses.replace(
+            self.reader.frames(sl.start, t), contact=self.contact[sl.start : sl.start + t]
+        )
         return preprocess_window(
             frames,
             np.asarray(self.init.object_R, np.float64)[sl],

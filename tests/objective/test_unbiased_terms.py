@@ -8,7 +8,7 @@ from jax.test_util import check_grads
 from objective_synth import make_window, objective_value
 
 from grag_jax.objective import TERM_NAMES
-from grag_jax.objective._contact import closest_mean
+from grag_jax.objective._contact import beyond_margin_sq, closest_mean
 from grag_jax.objective._depth import depth_frame_loss, depth_residual_frame_loss
 
 
@@ -23,6 +23,35 @@ def test_closest_mean_is_the_mean_of_the_smallest_values():
             np.testing.assert_allclose(float(got), expected, rtol=1e-6)
     d2 = jnp.asarray(rng.uniform(size=40))
     check_grads(lambda x: closest_mean(x, 0.25), (d2,), order=1, modes=("fwd", "rev"))
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_contact_margin_frees_the_first_millimetres_and_is_smooth_beyond(dtype):
+    d = np.array([0.0, 0.001, 0.0029, 0.0031, 0.004, 0.02])
+    d2 = jnp.asarray(d * d, dtype)
+    got = np.asarray(jax.jit(beyond_margin_sq)(d2, 0.003))
+    np.testing.assert_allclose(got, np.maximum(d - 0.003, 0.0) ** 2, rtol=1e-4, atol=1e-12)
+    # Margin 0 is the paper's squared distance, also at the surface itself (d2 = 0).
+    np.testing.assert_allclose(np.asarray(beyond_margin_sq(d2, 0.0)), d * d, rtol=1e-5)
+    # Eager and jit agree, vmap over margins equals the loop.
+    margins = jnp.asarray([0.0, 0.002, 0.01], dtype)
+    stacked = jax.vmap(beyond_margin_sq, in_axes=(None, 0))(d2, margins)
+    for row, m in zip(stacked, margins, strict=True):
+        np.testing.assert_allclose(np.asarray(row), np.asarray(beyond_margin_sq(d2, m)))
+    # Finite gradients at the surface and inside the margin, where the value is flat.
+    for margin in (0.0, 0.003):
+        g = jax.grad(lambda x, m: jnp.sum(beyond_margin_sq(x, m)))(d2, margin)
+        assert np.all(np.isfinite(np.asarray(g)))
+    g = np.asarray(jax.grad(lambda x: jnp.sum(beyond_margin_sq(x, 0.003)))(d2))
+    assert np.all(g[:3] == 0.0) and np.all(g[3:] > 0.0)
+    # Finite differences in metres away from the kink, in the dtype under test (the margin's
+    # derivative too: the pull shrinks as the margin grows).
+    eps, rtol, atol = (1e-4, 1e-2, 1e-6) if dtype == jnp.float32 else (1e-7, 1e-6, 1e-12)
+    away = jnp.asarray([0.004, 0.006, 0.02], dtype)
+    f = lambda x, m: jnp.sum(beyond_margin_sq(x * x, m))
+    check_grads(
+        f, (away, jnp.asarray(0.003, dtype)), order=1, modes=("rev",), eps=eps, rtol=rtol, atol=atol
+    )
 
 
 def test_unbiased_depth_is_zero_at_the_truth_where_the_paper_form_is_not():

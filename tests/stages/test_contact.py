@@ -15,6 +15,7 @@ from grag_jax.stages import (
     contact_from_intervals,
     contact_from_masks,
     dilate_mask,
+    filter_contact,
     load_contact_intervals,
     parse_contact_intervals,
 )
@@ -148,3 +149,50 @@ def test_binary_scores():
     always = binary_scores(np.ones(100), np.r_[np.ones(97), np.zeros(3)])
     assert always["accuracy"] == pytest.approx(0.97)
     assert always["balanced_accuracy"] == pytest.approx(0.5)
+
+
+def _flags(text: str) -> np.ndarray:
+    return np.array([int(c) for c in text], np.float32)
+
+
+def test_contact_filter_removes_single_frame_flickers_and_keeps_runs():
+    # A one-frame dropout inside the grasp and a one-frame false contact after the release
+    # are removed; the grasp's run stays.
+    noisy = _flags("0000000011111011111110001000")
+    clean = _flags("0000000011111111111110000000")
+    np.testing.assert_array_equal(filter_contact(noisy, 3), clean)
+    # At the ends, a lone contact is removed (a false contact pulls a far hand onto the
+    # object), a lone no-contact is kept (a release at the last frame stays a release).
+    for given, expected in (
+        ("1000", "0000"),
+        ("0001", "0000"),
+        ("1100", "1100"),
+        ("0111", "0111"),
+        ("1110", "1110"),
+        ("10", "00"),
+        ("01", "00"),
+    ):
+        np.testing.assert_array_equal(filter_contact(_flags(given), 3), _flags(expected))
+    np.testing.assert_array_equal(filter_contact(_flags("1000000011"), 3), _flags("0000000011"))
+    # Width 5 removes inner runs of up to two frames and keeps runs of three.
+    np.testing.assert_array_equal(
+        filter_contact(_flags("0001100000111000"), 5), _flags("0000000000111000")
+    )
+    # Width 5 at the ends: a one-frame contact there is removed, a two-frame one kept (the
+    # mirror counts its second frame twice), a dropout there is not filled.
+    np.testing.assert_array_equal(filter_contact(_flags("1000000"), 5), _flags("0000000"))
+    np.testing.assert_array_equal(filter_contact(_flags("1100000"), 5), _flags("1100000"))
+    np.testing.assert_array_equal(filter_contact(_flags("1011111"), 5), _flags("1011111"))
+    # Width 1 is the identity, and so is any width on one frame.
+    np.testing.assert_array_equal(filter_contact(noisy, 1), noisy)
+    np.testing.assert_array_equal(filter_contact(_flags("1"), 5), _flags("1"))
+    # Exact flags of a grasp (what a VLM's intervals give, or the ground truth, here one that
+    # releases at the last frame) are a fixed point.
+    for exact in (clean, _flags("000111110")):
+        np.testing.assert_array_equal(filter_contact(exact, 3), exact)
+
+
+@pytest.mark.parametrize("width", [0, 2, -1])
+def test_contact_filter_refuses_an_even_or_empty_width(width):
+    with pytest.raises(ValueError, match="odd and positive"):
+        filter_contact(_flags("0110"), width)

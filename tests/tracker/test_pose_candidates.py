@@ -183,6 +183,20 @@ def test_temporal_outliers_need_agreeing_neighbours():
     triple = base.copy()
     triple[3:6] = double[3] @ base[3].T @ base[3:6]
     assert not np.any(np.asarray(temporal_outliers(triple, valid, np.radians(15.0)))[2:7])
+    # A repeated flip on a window's first two frames (parallel mode: no earlier frame),
+    # outvoted by the three agreeing frames after it; the same at the window's end.
+    start_pair = base.copy()
+    start_pair[:2] = double[3] @ base[3].T @ base[:2]
+    flagged = np.asarray(temporal_outliers(start_pair, valid, np.radians(15.0)))
+    np.testing.assert_array_equal(flagged, np.arange(8) < 2)
+    end_pair = base.copy()
+    end_pair[6:] = double[3] @ base[3].T @ base[6:]
+    flagged = np.asarray(temporal_outliers(end_pair, valid, np.radians(15.0)))
+    np.testing.assert_array_equal(flagged, np.arange(8) >= 6)
+    # ... not when the frames after it do not agree among themselves (no majority to follow).
+    split = start_pair.copy()
+    split[4:] = np.asarray(so3_exp(np.radians([0.0, 0.0, 90.0]))) @ base[4:]
+    assert not np.any(np.asarray(temporal_outliers(split, valid, np.radians(15.0)))[:2])
     # Padding frames are neither outliers nor neighbours.
     pad = jumped.copy()
     pad[5:] = jumped[4]
@@ -190,6 +204,31 @@ def test_temporal_outliers_need_agreeing_neighbours():
     flagged = np.asarray(temporal_outliers(pad, mask, np.radians(15.0)))
     assert not np.any(flagged[5:])
     assert bool(flagged[4])
+
+
+def test_a_flipped_pair_is_judged_against_the_frames_beyond_it():
+    """The candidates of each frame of a flipped pair at a window's start: its flip agrees
+    with the first good frame (the anchor beyond its partner), and the anchor rotations are
+    offered as the jump candidates."""
+    from grag_jax.tracker._candidates import _candidate_rotations
+
+    base = np.asarray(so3_exp(np.radians(np.outer(np.arange(8), [0.0, 3.0, 0.0]))))
+    half = np.asarray(so3_exp(np.radians([180.0, 0.0, 0.0])))
+    own = base.copy()
+    own[:2] = base[:2] @ half  # a half turn about the object's own x axis
+    valid = np.ones(8, bool)
+    movable = np.asarray(temporal_outliers(own, valid, np.radians(15.0)))
+    flips = np.stack([half, np.eye(3), np.eye(3)])  # the object's flips (body frame)
+    rots, to_neighbour = _candidate_rotations(own, flips, valid, movable)
+    rots, to_neighbour = np.asarray(rots), np.degrees(np.asarray(to_neighbour))
+    for t in (0, 1):
+        assert _angle_deg(rots[1, t], base[t]) < 1e-4  # the flip undoes it
+        assert to_neighbour[1, t] < 10.0  # and agrees with frame 2, the first anchor
+        assert to_neighbour[0, t] > 170.0  # its own pose agrees with no anchor
+        assert _angle_deg(rots[5, t], base[2]) < 1e-6  # the later anchor's rotation
+    # A frame between two anchors is offered both; one without an earlier anchor gets no
+    # eligible earlier candidate (the angle is to the nearer anchor that exists).
+    assert _angle_deg(rots[4, 3], base[2]) < 1e-6 and _angle_deg(rots[5, 3], base[4]) < 1e-6
 
 
 def test_principal_flips_are_half_turns_about_the_principal_axes():

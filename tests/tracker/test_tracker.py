@@ -348,3 +348,30 @@ def test_parallel_windows_take_larger_object_rates():
     # The online window scales all three of the object's rates.
     online = learning_rates(opt, like, object_factors=(3.0, 3.0, 3.0))
     assert float(online.object_translation) == 3.0 * opt.lr_object_translation
+
+
+def test_windows_see_the_filtered_contact_flags(tmp_path, config):
+    """One-frame contact flickers in contact.json reach no window with the default filter
+    (a 3-frame running median) and every window with ``terms.contact_filter = 1``."""
+    import json
+
+    from grag_jax.stages import filter_contact
+
+    seq = write_example_sequence(tmp_path / "flicker", num_frames=17, width=64, height=48, seed=0)
+    raw = np.zeros(17, np.float32)
+    raw[2] = 1.0  # an isolated false contact
+    raw[5:14] = 1.0  # the grasp
+    raw[9] = 0.0  # a one-frame dropout inside it
+    (seq / "contact.json").write_text(json.dumps({"flags": raw.tolist()}))
+    expected = {1: raw, 3: filter_contact(raw, 3)}
+    assert expected[3][2] == 0.0 and expected[3][9] == 1.0
+    for width, flags in expected.items():
+        cfg = config.replace(**{"terms.contact_filter": width})
+        tracker = SequenceTracker(seq, None, cfg, mode="parallel")
+        try:
+            for k in range(tracker.num_windows):
+                sl = tracker.window_slice(k)
+                got = np.asarray(tracker.task(k, from_init=True).data.contact)[: sl.stop - sl.start]
+                np.testing.assert_array_equal(got, flags[sl])
+        finally:
+            tracker.release()
