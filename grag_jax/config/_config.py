@@ -164,8 +164,10 @@ class TermsConfig:
     """L_near averages the closest fraction of the contact zone (ours; 1 = the paper's mean)."""
     contact_filter: int = 3
     """Running-median width (frames, odd) applied to the per-frame contact flags before
-    tracking: a flag that disagrees with both neighbours is taken as a flicker (ours; 1:
-    the flags as given; offline modes only, docs/OBJECTIVE.md "Contact")."""
+    tracking: inside the sequence a flag that disagrees with both neighbours is taken as a
+    flicker; at its ends the median may remove contact, never add it (ours; 1: the flags as
+    given; offline modes only; `grag_jax.stages.filter_contact`, docs/OBJECTIVE.md
+    "Contact")."""
     contact_margin: float = 0.0
     """Distance (metres) a contact vertex may keep from the object surface before L_near
     pulls it (0: the paper's pull onto the surface; dynamic, changing it never recompiles)."""

@@ -262,9 +262,7 @@ class SequenceTracker:
         sl = self.window_slice(k)
         t = sl.stop - sl.start
         frozen = None if from_init or k == 0 else np.arange(t) == 0
-        frames = dataclasses.replace(
-            self.reader.frames(sl.start, t), contact=self.contact[sl.start : sl.start + t]
-        )
+        frames = dataclasses.replace(self.reader.frames(sl.start, t), contact=self.contact[sl])
         return preprocess_window(
             frames,
             np.asarray(self.init.object_R, np.float64)[sl],
