@@ -46,6 +46,14 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
         "contact pulls only beyond 5 mm from the surface",
         ["terms.contact_margin=0.005"],
     ),
+    "metric_depth": (
+        "the depth map read as metric (no depth-scale variable, the paper's reading)",
+        ["optimizer.lr_depth_scale=0"],
+    ),
+    "paper_hand_scale": (
+        "the hand scale optimised too (the paper's rate 2e-4)",
+        ["optimizer.lr_hand_scale=2e-4"],
+    ),
     "no_smoothness": ("w/o smoothness", ["terms.smoothness=false"]),
     "hand_depth_window": (
         "the hand's depth over its visible surface (1 cm window)",

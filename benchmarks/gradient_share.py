@@ -34,6 +34,7 @@ GROUPS = (
     ("hand_orient", "hand_orient"),
     ("hand_trans", "hand_translation"),
     ("hand_scale", "hand_scale"),
+    ("depth_scale", "depth_scale"),
 )
 
 
@@ -109,6 +110,17 @@ def _tasks(seq: Path, config, result_path: Path | None):
             tracker.init, object_scale=float(res.object_scale), hand_scale=float(res.hand_scale)
         )
     tasks = [tracker.task(k, from_init=True) for k in range(tracker.num_windows)]
+    summary = None if result_path is None else result_path / "result.json"
+    if summary is not None and summary.is_file():
+        # The tracked point reads the depth map with the scale the tracker estimated.
+        import equinox as eqx
+        import jax.numpy as jnp
+
+        scale = float(json.loads(summary.read_text()).get("depth_scale", 1.0))
+        tasks = [
+            eqx.tree_at(lambda t: t.y0.depth_scale, t, jnp.asarray(scale, t.y0.depth_scale.dtype))
+            for t in tasks
+        ]
     return tasks, tracker.models
 
 

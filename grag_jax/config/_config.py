@@ -71,14 +71,21 @@ class OptimizerConfig:
     """Learning rate of the hand translation (metres)."""
     lr_hand_orientation: float = 5e-4
     """Learning rate of the hand global orientation (tangent-space radians)."""
-    lr_hand_scale: float = 2e-4
-    """Learning rate of the shared hand scale."""
+    lr_hand_scale: float = 0.0
+    """Learning rate of the shared hand scale (the paper's 2e-4; held by default, as the
+    depth map's scale is estimated: the image terms cannot tell a larger hand from a farther
+    one, and the hand's known size is what fixes the map's scale; docs/OBJECTIVE.md)."""
+    lr_depth_scale: float = 1e-3
+    """Learning rate of the depth map's scale (0: the map is metric, as the paper takes it;
+    docs/OBJECTIVE.md "The depth map's scale")."""
     parallel_object_lr_factor: float = 3.0
     """Parallel mode: object rotation and scale learning rates times this (README, "Modes")."""
     object_scale_clamp: tuple[float, float] = (0.75, 2.0)
     """Object scale is clamped to this range times its initial value after every step."""
     hand_scale_clamp: tuple[float, float] = (0.98, 1.04)
     """Hand scale is clamped to this range times its initial value after every step."""
+    depth_scale_clamp: tuple[float, float] = (0.8, 1.25)
+    """The depth map's scale is clamped to this range after every step."""
     max_steps_optimistix: int = 100
     """Step budget of an optimistix solver (when solver is not "adamw")."""
 
@@ -369,7 +376,9 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("solver", 'one of "adamw", "bfgs", "nonlinear_cg"'))
         if config.lr_schedule not in LR_SCHEDULES:
             problems.append(("lr_schedule", "one of " + ", ".join(f'"{s}"' for s in LR_SCHEDULES)))
-        for name in ("object_scale_clamp", "hand_scale_clamp"):
+        if not config.lr_depth_scale >= 0:
+            problems.append(("lr_depth_scale", "at least 0 (0: a metric depth map)"))
+        for name in ("object_scale_clamp", "hand_scale_clamp", "depth_scale_clamp"):
             low, high = getattr(config, name)
             if not 0 < low <= 1.0 <= high:
                 problems.append((name, "[low, high] with 0 < low <= 1 <= high"))

@@ -23,6 +23,10 @@ depth difference with the pointmap's:
 
 Both forms are 0 at the truth with exact depth only in the unbiased one.
 
+Both read the depth map as ``depth_scale * D`` (``WindowVariables.depth_scale``; 1 and
+fixed in the paper): monocular metric depth is right up to a global factor, which the hand's
+image size can judge but a metric reading would pass on to every depth.
+
 Rendered depth without a rasteriser: the median of the camera z of the visible surface points
 of each shape that project into its own mask, which is what the median of a rendered depth
 map over the mask measures. Visible surface points are the object Gaussians (hand vertices)
@@ -152,9 +156,11 @@ def depth_frame_loss(
     pm_median: Float[ArrayLike, " 2"],
     pm_valid: Bool[ArrayLike, " 2"],
     contact,
+    depth_scale=1.0,
 ) -> Float[Array, ""]:
-    """One frame's L_depth given rendered medians (object, hand) and pointmap medians."""
-    pm_median = jnp.asarray(pm_median)
+    """One frame's L_depth given rendered medians (object, hand) and pointmap medians (read
+    as ``depth_scale`` times their values)."""
+    pm_median = depth_scale * jax.lax.stop_gradient(jnp.asarray(pm_median))
     pm_valid = jnp.asarray(pm_valid, bool)
     obj = jnp.where(has_object & pm_valid[0], (z_object - pm_median[0]) ** 2, 0.0)
     hand = jnp.where(has_hand & pm_valid[1], (z_hand - pm_median[1]) ** 2, 0.0)
@@ -203,24 +209,26 @@ def depth_residual_frame_loss(
     visible_hand,
     contact,
     window: float = 0.0,
+    depth_scale=1.0,
 ) -> Float[Array, ""]:
     """One frame's unbiased L_depth (see the module docstring).
 
     ``z_*`` are the camera depths of the points, ``d_*`` the observed depth at their pixels
-    (0 = invalid), ``visible_*`` which points are visible and inside their own mask;
-    ``window`` as in `surface_residual_median`, for the hand (0: plain medians).
+    (0 = invalid; no derivative flows into them, nor through their pixel lookup),
+    ``visible_*`` which points are visible and inside their own mask; ``window`` as in
+    `surface_residual_median`, for the hand (0: plain medians); the depth map is read as
+    ``depth_scale * d``.
     """
-    d_object, d_hand = jnp.asarray(d_object), jnp.asarray(d_hand)
+    d_object = jax.lax.stop_gradient(jnp.asarray(d_object))
+    d_hand = jax.lax.stop_gradient(jnp.asarray(d_hand))
     sel_o = jnp.asarray(visible_object, bool) & (d_object > 0)
     sel_h = jnp.asarray(visible_hand, bool) & (d_hand > 0)
     # The object's front-facing Gaussians are rarely hidden by the object itself (a median
     # residual of 0.0 mm at the truth of a curved banana), and away from the truth its
     # residuals spread with the pose error, so a window would select by that error: the
     # object keeps the plain median.
-    r_o, has_o = masked_median(jnp.asarray(z_object) - jax.lax.stop_gradient(d_object), sel_o)
-    r_h, has_h = surface_residual_median(
-        jnp.asarray(z_hand) - jax.lax.stop_gradient(d_hand), sel_h, window
-    )
+    r_o, has_o = masked_median(jnp.asarray(z_object) - depth_scale * d_object, sel_o)
+    r_h, has_h = surface_residual_median(jnp.asarray(z_hand) - depth_scale * d_hand, sel_h, window)
     obj = jnp.where(has_o, r_o * r_o, 0.0)
     hand = jnp.where(has_h, r_h * r_h, 0.0)
     couple = jnp.where(has_o & has_h, contact * (r_o - r_h) ** 2, 0.0)

@@ -129,7 +129,7 @@ def _hand_occluders(verts, hand: HandModel, d) -> tuple[Array, Array, Array, Arr
 
 def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[str, Array]:
     """Unweighted values of one frame's data terms (a dict of scalars)."""
-    rot, trans, scale, pts, verts, joints, hand_shift = variables
+    rot, trans, scale, pts, verts, joints, hand_shift, depth_scale = variables
     d, planes, neighbours = frame_data
     sog, shape, hand, weights = shared
     height, width = d.object_sdt.shape
@@ -226,7 +226,14 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             z_o, has_o = rendered_median_depth(z_depth, gate & facing, obj_in_mask)
             z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
             out["depth"] = depth_frame_loss(
-                z_o, has_o, z_h, has_h, d.depth_median, d.depth_valid, d.contact
+                z_o,
+                has_o,
+                z_h,
+                has_h,
+                d.depth_median,
+                d.depth_valid,
+                d.contact,
+                depth_scale,
             )
         else:
             uvh_depth, zh_depth = uvh, zh
@@ -246,6 +253,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 hand_seen,
                 d.contact,
                 cfg.depth_window,
+                depth_scale,
             )
     if cfg.use_joints2d:
         out["joints2d"] = joints2d_frame_loss(
@@ -340,6 +348,7 @@ def _window_pass(y: WindowVariables, args: ObjectiveArgs):
         verts,
         joints,
         hand_shift,
+        jnp.broadcast_to(y.depth_scale, d.valid.shape),
     )
     shared = (args.object_sog, args.object_shape, args.hand, w)
     img = d.image_sog

@@ -12,8 +12,15 @@ wrist (MANO rotates about its root joint), so the exported MANO parameters are
 Frames marked ``frozen`` in the data (the frame a window shares with the previous one) keep
 their values: their per-frame entries pass through ``stop_gradient``, so their gradient is
 exactly zero and AdamW (weight decay 0) leaves them where the previous window put them, while
-the smoothness term still ties the new frames to them. The two scales are shared by the whole
-window (and, carried from window to window, by the sequence).
+the smoothness term still ties the new frames to them. The three scales are shared by the
+whole window (and, carried from window to window, by the sequence).
+
+The third scale is the depth map's: monocular metric depth (Depth Anything and its kind) is
+right up to a global factor of a few to twenty percent, and a depth term that trusts it
+moves the hand and the object along their rays by that factor. The depth terms read the map
+as ``depth_scale * D``; what fixes the factor is the hand's image size, the one metric
+anchor in the inputs (its shape is known). At ``depth_scale = 1`` with its learning rate 0
+the terms are the paper's, which takes the map as metric.
 """
 
 from __future__ import annotations
@@ -47,6 +54,7 @@ class WindowVariables(eqx.Module):
     hand_orient: Float[Array, "T 3"]  # tangent delta around WindowData.hand_orient_ref
     hand_translation: Float[Array, "T 3"]
     hand_scale: Float[Array, ""]
+    depth_scale: Float[Array, ""]  # the factor the depth map is read with (1: metric)
 
     @classmethod
     def initial(
@@ -57,6 +65,7 @@ class WindowVariables(eqx.Module):
         hand_translation: Float[ArrayLike, "T 3"],
         hand_scale,
         dtype=None,
+        depth_scale=1.0,
     ) -> WindowVariables:
         """Variables at the reference pose (zero rotation deltas)."""
         dtype = dtype or jnp.result_type(float)
@@ -79,6 +88,7 @@ class WindowVariables(eqx.Module):
             hand_orient=jnp.zeros((t, 3), dtype),
             hand_translation=jnp.asarray(hand_translation, dtype),
             hand_scale=jnp.asarray(hand_scale, dtype),
+            depth_scale=jnp.asarray(depth_scale, dtype),
         )
 
 
@@ -132,7 +142,8 @@ def window_parameters(y: WindowVariables, rotation_ref, orient_ref) -> dict[str,
     """Absolute per-frame parameters in the sequence-format conventions (host NumPy).
 
     ``object_R`` [T,3,3], ``object_t`` [T,3], ``object_scale``, ``hand_pose`` [T,45],
-    ``hand_global_orient`` [T,3] (axis-angle), ``hand_transl`` [T,3], ``hand_scale``.
+    ``hand_global_orient`` [T,3] (axis-angle), ``hand_transl`` [T,3], ``hand_scale``,
+    ``depth_scale``.
     """
     rot, orient = _absolute_rotations(y, rotation_ref, orient_ref)
     return {
@@ -143,6 +154,7 @@ def window_parameters(y: WindowVariables, rotation_ref, orient_ref) -> dict[str,
         "hand_global_orient": np.asarray(orient),
         "hand_transl": np.asarray(y.hand_translation),
         "hand_scale": float(y.hand_scale),
+        "depth_scale": float(y.depth_scale),
     }
 
 

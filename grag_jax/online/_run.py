@@ -100,14 +100,26 @@ def track_online(
     state = tracker.state()
     write_result(
         out,
-        SequenceResult(state, tracker.loss_history, tracker.window_starts, summary["timings"]),
+        SequenceResult(
+            state,
+            tracker.loss_history,
+            tracker.window_starts,
+            summary["timings"],
+            depth_scale=tracker.depth_scale,
+        ),
         config,
         extra=extra,
     )
     causal = tracker.state(causal=True)
     write_result(
         out / "causal",
-        SequenceResult(causal, tracker.loss_history, tracker.window_starts, summary["timings"]),
+        SequenceResult(
+            causal,
+            tracker.loss_history,
+            tracker.window_starts,
+            summary["timings"],
+            depth_scale=tracker.depth_scale,
+        ),
         config,
         extra={**extra, "estimate": "causal"},
     )

@@ -163,7 +163,7 @@ def _read_out(y: WindowVariables, data: WindowData, hand, betas):
         "hand_global_orient": orient,
         "hand_transl": y.hand_translation,
     }
-    return params, joints.joints, jnp.stack([scale, y.hand_scale])
+    return params, joints.joints, jnp.stack([scale, y.hand_scale, y.depth_scale])
 
 
 @eqx.filter_jit
@@ -190,6 +190,7 @@ def _assemble(frames: tuple[WindowData, ...], flags, estimate: dict, scales):
         hand_orient=zeros,
         hand_translation=estimate["hand_transl"],
         hand_scale=scales[1],
+        depth_scale=scales[2],
     )
     return jax.tree.map(lambda a: a[None], (y0, data))
 
@@ -250,7 +251,10 @@ class OnlineTracker:
         self.hand_betas = jnp.asarray(betas, dtype)
         self.object_scale = float(object_scale)
         self.hand_scale = float(hand_scale)
-        self._initial_scales = (self.object_scale, self.hand_scale)
+        # The depth map's scale starts metric and is carried from push to push, as the
+        # sequential tracker carries it from window to window.
+        self.depth_scale = 1.0
+        self._initial_scales = (self.object_scale, self.hand_scale, self.depth_scale)
         self.bounds = ScaleBounds.around(
             jnp.asarray(object_scale, dtype), jnp.asarray(hand_scale, dtype), config.optimizer
         )
@@ -281,7 +285,7 @@ class OnlineTracker:
         self._histories.clear()
         self._starts.clear()
         self._causal.clear()
-        self.object_scale, self.hand_scale = self._initial_scales
+        self.object_scale, self.hand_scale, self.depth_scale = self._initial_scales
         self.last_task = None
 
     def warm_up(self) -> float:
@@ -425,7 +429,7 @@ class OnlineTracker:
             tuple(slots[i].prepared.data for i in order),
             flags,
             {k: cast(v) for k, v in est.items()},
-            cast([self.object_scale, self.hand_scale]),
+            cast([self.object_scale, self.hand_scale, self.depth_scale]),
         )
         sog, shape, betas, bounds = self._constants
         return WindowTask(
@@ -459,7 +463,7 @@ class OnlineTracker:
         )
         solve_s = time.perf_counter() - t_solve
         params, joints, scales = jax.device_get(_read_out(y, task.data, self.hand, self.hand_betas))
-        self.object_scale, self.hand_scale = (float(v) for v in scales)
+        self.object_scale, self.hand_scale, self.depth_scale = (float(v) for v in scales)
         n = len(self._slots)
         for i, slot in enumerate(self._slots):
             slot.estimate = {k: np.array(params[k][i], np.float64) for k in _PER_FRAME}

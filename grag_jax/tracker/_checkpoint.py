@@ -45,6 +45,7 @@ CHECKPOINT_KEYS = (
     "hand_transl",
     "object_scale",
     "hand_scale",
+    "depth_scale",
     "loss_history",
     "start",
 )

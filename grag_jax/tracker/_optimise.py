@@ -33,29 +33,42 @@ __all__ = [
 
 
 class ScaleBounds(eqx.Module):
-    """Clamp ranges of the shared scales (absolute values, computed from the initial ones)."""
+    """Clamp ranges of the shared scales (absolute values; the object's and the hand's
+    computed from their initial values, the depth map's around 1, its metric reading)."""
 
     object_low: Float[Array, ""]
     object_high: Float[Array, ""]
     hand_low: Float[Array, ""]
     hand_high: Float[Array, ""]
+    depth_low: Float[Array, ""]
+    depth_high: Float[Array, ""]
 
     @classmethod
     def around(cls, object_scale, hand_scale, config: OptimizerConfig) -> ScaleBounds:
         """``[low, high] x initial`` for each scale, as the paper clamps them."""
         ol, oh = config.object_scale_clamp
         hl, hh = config.hand_scale_clamp
+        dl, dh = config.depth_scale_clamp
         object_scale = jnp.asarray(object_scale)
         hand_scale = jnp.asarray(hand_scale)
-        return cls(ol * object_scale, oh * object_scale, hl * hand_scale, hh * hand_scale)
+        one = jnp.ones_like(object_scale)
+        return cls(
+            ol * object_scale,
+            oh * object_scale,
+            hl * hand_scale,
+            hh * hand_scale,
+            dl * one,
+            dh * one,
+        )
 
     def apply(self, y: WindowVariables) -> WindowVariables:
         return eqx.tree_at(
-            lambda v: (v.object_scale, v.hand_scale),
+            lambda v: (v.object_scale, v.hand_scale, v.depth_scale),
             y,
             (
                 jnp.clip(y.object_scale, self.object_low, self.object_high),
                 jnp.clip(y.hand_scale, self.hand_low, self.hand_high),
+                jnp.clip(y.depth_scale, self.depth_low, self.depth_high),
             ),
         )
 
@@ -65,6 +78,7 @@ def learning_rates(
     like: WindowVariables,
     *,
     object_factors: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    depth_factor: float = 1.0,
 ) -> WindowVariables:
     """A pytree shaped like the variables holding each variable's learning rate (scalars).
 
@@ -75,6 +89,8 @@ def learning_rates(
     one rate per step (100 steps at the paper's rotation rate are 4.6 degrees). Parallel
     windows start from the initialisation (`parallel_object_factors`), and an online frame
     gets a few pushes' steps (`OnlineConfig.object_lr_factor`); both measured in README.
+    ``depth_factor`` multiplies the depth map's scale rate, for the same reason (a parallel
+    window estimates it afresh, as it does the object's scale).
     """
     dtype = like.object_translation.dtype
     lr = lambda value: jnp.asarray(value, dtype)
@@ -87,6 +103,7 @@ def learning_rates(
         hand_orient=lr(config.lr_hand_orientation),
         hand_translation=lr(config.lr_hand_translation),
         hand_scale=lr(config.lr_hand_scale),
+        depth_scale=lr(depth_factor * config.lr_depth_scale),
     )
 
 

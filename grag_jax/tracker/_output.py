@@ -102,6 +102,7 @@ def _write_result_files(folder: Path, result, config: GragConfig, extra: dict | 
         "steps_per_window": int(history.shape[1]) if history.ndim == 2 else 0,
         "object_scale": float(result.state.object_scale),
         "hand_scale": float(result.state.hand_scale),
+        "depth_scale": float(result.depth_scale),
         "loss_first_step_mean": float(history[:, 0].mean()),
         "loss_last_step_mean": float(history[:, -1].mean()),
         # What each window's solve did (never worse than its start; see window_status).

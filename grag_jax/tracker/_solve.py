@@ -251,7 +251,9 @@ def solve_tasks(
     """Solve a stacked batch of tasks; returns stacked variables and loss histories.
 
     ``object_lr_factors``: the object's (rotation, translation, scale) rates times these
-    (`learning_rates`; values, so another choice does not compile again).
+    (`learning_rates`; values, so another choice does not compile again); the depth map's
+    scale takes the object scale's factor (both are window-wide scales a window may have to
+    correct from its start).
 
     ``count``: how many leading tasks are real (the rest pad the batch to a static size, as
     `stack_tasks` does); on the CPU only those are solved. On accelerators the batch is
@@ -271,7 +273,9 @@ def solve_tasks(
         ("jump_threshold_deg", config.window.jump_threshold_deg),
     )
     like = take_rows(tasks.y0, np.asarray(0))
-    rates = learning_rates(opt, like, object_factors=object_lr_factors)
+    rates = learning_rates(
+        opt, like, object_factors=object_lr_factors, depth_factor=object_lr_factors[2]
+    )
     batch = int(tasks.hand_betas.shape[0])
     devices = jax.devices()
     objective_config = frame_split(objective_config, int(tasks.data.valid.shape[-1]), batch)

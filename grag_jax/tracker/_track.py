@@ -102,6 +102,9 @@ class SequenceResult:
     window_status: list[str] | None = None
     """What each window's solve did (``WINDOW_STATUSES``): improved, kept its initialisation,
     or diverged and kept its best finite iterate."""
+    depth_scale: float = 1.0
+    """The factor the depth map was read with (the tracked depths over the map's; 1: taken as
+    metric). Sequential mode: the last window's; parallel mode: the median over windows."""
 
 
 class WindowDivergedError(RuntimeError):
@@ -171,6 +174,8 @@ class SequenceTracker:
         self.estimate = {k: np.array(getattr(self.init, k), np.float64) for k in _PER_FRAME_KEYS}
         self.object_scale = float(self.init.object_scale)
         self.hand_scale = float(self.init.hand_scale)
+        # The depth map's scale (WindowVariables.depth_scale): metric until a window says.
+        self.depth_scale = 1.0
         self.bounds = scale_bounds(config, self.init.object_scale, self.init.hand_scale)
         self.histories: dict[int, np.ndarray] = {}
         self.statuses: dict[int, str] = {}
@@ -300,11 +305,13 @@ class SequenceTracker:
         if from_init:
             src = {key: np.asarray(getattr(self.init, key), np.float64) for key in _PER_FRAME_KEYS}
             object_scale, hand_scale = float(self.init.object_scale), float(self.init.hand_scale)
+            depth_scale = 1.0
         else:
             if k > 0:
                 self._warm_start(k)
             src = self.estimate
             object_scale, hand_scale = self.object_scale, self.hand_scale
+            depth_scale = self.depth_scale
         pad = lambda a: np.concatenate([a, np.repeat(a[-1:], size - t, axis=0)]) if t < size else a
         if not from_init:
             # The rotation variables are deltas around the warm-started estimate.
@@ -323,6 +330,7 @@ class SequenceTracker:
             pad(src["hand_pose"][sl]),
             pad(src["hand_transl"][sl]),
             hand_scale,
+            depth_scale=depth_scale,
         )
         return WindowTask(
             y0=y0,
@@ -342,6 +350,7 @@ class SequenceTracker:
         out = {key: np.asarray(params[key])[:t] for key in _PER_FRAME_KEYS}
         out["object_scale"] = np.asarray(params["object_scale"])
         out["hand_scale"] = np.asarray(params["hand_scale"])
+        out["depth_scale"] = np.asarray(params["depth_scale"])
         history = np.asarray(history, np.float64)
         status = window_status(history)
         out["status"] = np.asarray(WINDOW_STATUSES.index(status), np.int64)
@@ -374,6 +383,7 @@ class SequenceTracker:
                 self.estimate[key][sl] = arrays[key]
             self.object_scale = float(arrays["object_scale"])
             self.hand_scale = float(arrays["hand_scale"])
+            self.depth_scale = float(arrays["depth_scale"])
         self.histories[k] = arrays["loss_history"]
         if "status" in arrays:
             self.statuses[k] = WINDOW_STATUSES[int(arrays["status"])]
@@ -449,6 +459,7 @@ class SequenceTracker:
         voters = [k for k in results if ok[k]] or list(results)
         self.object_scale = float(np.median([results[k]["object_scale"] for k in voters]))
         self.hand_scale = float(np.median([results[k]["hand_scale"] for k in voters]))
+        self.depth_scale = float(np.median([results[k]["depth_scale"] for k in voters]))
         covered = np.zeros(self.reader.num_frames, bool)
         for k in results:
             if ok[k]:
@@ -550,6 +561,7 @@ class SequenceTracker:
             window_starts=np.asarray(self.starts),
             timings=timings,
             window_status=[self.status_of(k) for k in range(self.num_windows)],
+            depth_scale=self.depth_scale,
         )
 
 

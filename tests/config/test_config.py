@@ -13,7 +13,9 @@ def test_default_file_equals_dataclass_defaults():
     assert (config.window.size, config.window.stride, config.window.steps) == (8, 7, 100)
     opt = config.optimizer
     assert (opt.beta1, opt.beta2, opt.weight_decay) == (0.9, 0.95, 0.0)
-    assert opt.lr_object_translation == 2.5e-3 and opt.lr_hand_scale == 2e-4
+    # The hand scale is held (ours: the depth map's scale is estimated instead).
+    assert opt.lr_object_translation == 2.5e-3 and opt.lr_hand_scale == 0.0
+    assert opt.lr_depth_scale == 1e-3 and opt.depth_scale_clamp == (0.8, 1.25)
     assert opt.object_scale_clamp == (0.75, 2.0) and opt.hand_scale_clamp == (0.98, 1.04)
     w = config.weights
     assert (w.sog, w.joints2d, w.depth, w.silhouette, w.contact, w.smoothness, w.penetration) == (

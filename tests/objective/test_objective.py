@@ -59,6 +59,7 @@ def _perturbed(y, scale=1.0, seed=0):
         hand_orient=noise(y.hand_orient, 0.03),
         hand_translation=noise(y.hand_translation, 0.003),
         hand_scale=y.hand_scale - 0.01 * scale,
+        depth_scale=y.depth_scale + 0.03 * scale,
     )
 
 

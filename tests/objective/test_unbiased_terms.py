@@ -107,6 +107,57 @@ def test_unbiased_depth_gradients_and_invalid_pixels():
     assert np.all(np.isfinite(np.asarray(g)))
 
 
+def test_depth_scale_reads_the_map_scaled_and_has_its_derivative():
+    """Both depth forms read the map as ``depth_scale * D``: a map 8 % too near, read with
+    1 / 0.92, gives the true map's value; the scale's derivative matches finite differences
+    (float64 and float32) and the map itself receives none."""
+    rng = np.random.default_rng(3)
+    z_o = 0.6 + rng.uniform(-0.02, 0.02, size=41)
+    z_h = 0.5 + rng.uniform(-0.02, 0.02, size=23)
+    d_o = z_o - 0.01 + rng.normal(size=41) * 0.005
+    d_h = z_h + 0.004 + rng.normal(size=23) * 0.005
+    vis_o, vis_h = np.ones(41, bool), np.ones(23, bool)
+
+    def unbiased(scale, map_factor=1.0, dtype=jnp.float64):
+        return depth_residual_frame_loss(
+            jnp.asarray(z_o, dtype),
+            jnp.asarray(map_factor * d_o, dtype),
+            vis_o,
+            jnp.asarray(z_h, dtype),
+            jnp.asarray(map_factor * d_h, dtype),
+            vis_h,
+            1.0,
+            depth_scale=scale,
+        )
+
+    def paper(scale, map_factor=1.0):
+        medians = jnp.asarray([np.median(d_o), np.median(d_h)]) * map_factor
+        return depth_frame_loss(
+            jnp.median(jnp.asarray(z_o)),
+            True,
+            jnp.median(jnp.asarray(z_h)),
+            True,
+            medians,
+            jnp.asarray([True, True]),
+            0.0,
+            depth_scale=scale,
+        )
+
+    for form in (unbiased, paper):
+        truth = float(form(1.0))
+        assert float(form(1.0 / 0.92, 0.92)) == pytest.approx(truth, rel=1e-9)
+        assert float(form(1.0, 0.92)) != pytest.approx(truth, rel=1e-3)
+        check_grads(form, (jnp.asarray(1.03),), order=1, modes=("fwd", "rev"), eps=1e-6)
+    # float32, the dtype users run: a central difference against the derivative.
+    f32 = lambda s: unbiased(s, dtype=jnp.float32)
+    s0, h = jnp.float32(1.03), 1e-3
+    fd = (float(f32(s0 + h)) - float(f32(s0 - h))) / (2 * h)
+    assert float(jax.grad(f32)(s0)) == pytest.approx(fd, rel=2e-2)
+    # The map carries no derivative (it is data, and its pixel lookup is not differentiable).
+    g_map = jax.grad(lambda m: unbiased(1.0, m))(1.0)
+    assert float(g_map) == 0.0
+
+
 @pytest.fixture(scope="module")
 def window():
     return make_window(num_frames=3)
@@ -157,6 +208,23 @@ def test_cosine_schedule_takes_the_first_step_at_the_full_rate_then_less(window)
     assert not np.allclose(histories["cosine"][2:], histories["constant"][2:], rtol=1e-9)
     with pytest.raises(ValueError, match="unknown lr_schedule 'linear'"):
         optimise_window(y, args, rates, bounds, steps=2, lr_schedule="linear")
+
+
+def test_the_depth_scale_clamp_binds_around_the_metric_reading(window):
+    """The depth map's scale is clamped to ``depth_scale_clamp`` around 1 (not around an
+    initial value: a window may start from a carried estimate)."""
+    import dataclasses
+
+    from grag_jax.config import OptimizerConfig
+    from grag_jax.tracker import ScaleBounds
+
+    y, _, _ = window
+    opt = dataclasses.replace(OptimizerConfig(), depth_scale_clamp=(0.9, 1.2))
+    bounds = ScaleBounds.around(y.object_scale, y.hand_scale, opt)
+    for start, end in ((3.0, 1.2), (0.1, 0.9), (1.05, 1.05)):
+        clamped = bounds.apply(dataclasses.replace(y, depth_scale=jnp.asarray(start)))
+        assert float(clamped.depth_scale) == pytest.approx(end)
+        assert float(clamped.object_scale) == float(y.object_scale)  # inside its own range
 
 
 def test_window_status_reads_the_history():

@@ -96,7 +96,7 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
     bounds = ScaleBounds.around(f64(init.object_scale), f64(init.hand_scale), config.optimizer)
     q = config.quadtree
     up = lambda i: {k: np.asarray(getattr(init, k)[i]) for k in KEYS}
-    scales = (init.object_scale, init.hand_scale)
+    scales = (init.object_scale, init.hand_scale, 1.0)  # the depth map starts metric
     estimate: dict[int, dict] = {}
     for p, result in enumerate(results):
         start = max(0, p - W + 1)
@@ -128,7 +128,12 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
         )
         task = WindowTask(
             y0=WindowVariables.initial(
-                est["object_t"], scales[0], est["hand_pose"], est["hand_transl"], scales[1]
+                est["object_t"],
+                scales[0],
+                est["hand_pose"],
+                est["hand_transl"],
+                scales[1],
+                depth_scale=scales[2],
             ),
             data=data,
             object_sog=models.object_sog,
@@ -155,6 +160,7 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
                     y.hand_orient,
                     y.hand_translation,
                     y.hand_scale,
+                    y.depth_scale,
                 )
             )
         )
@@ -163,7 +169,7 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
         for k in KEYS:
             np.testing.assert_allclose(result.window[k], params[k][: len(idx)], atol=1e-9)
         np.testing.assert_allclose(result.object_t, params["object_t"][len(idx) - 1], atol=1e-9)
-        scales = (params["object_scale"], params["hand_scale"])
+        scales = (params["object_scale"], params["hand_scale"], params["depth_scale"])
         assert result.object_scale == pytest.approx(scales[0], abs=1e-12)
         for j, i in enumerate(idx):
             estimate[i] = {k: params[k][j] for k in KEYS}

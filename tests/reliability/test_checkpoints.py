@@ -22,6 +22,7 @@ ARRAYS = {
     "hand_transl": np.zeros((8, 3)),
     "object_scale": np.asarray(1.0),
     "hand_scale": np.asarray(1.0),
+    "depth_scale": np.asarray(1.0),
     "loss_history": np.ones(4),
     "start": np.asarray(0),
 }

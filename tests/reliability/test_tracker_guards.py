@@ -37,6 +37,7 @@ def _window_arrays(tracker, k, value=0.0):
         "hand_transl": np.zeros((t, 3)),
         "object_scale": np.asarray(1.0),
         "hand_scale": np.asarray(1.0),
+        "depth_scale": np.asarray(1.0),
         "loss_history": np.array([3.0, 2.0, 1.5, 1.2]),
         "start": np.asarray(sl.start),
     }

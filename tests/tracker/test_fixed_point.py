@@ -30,11 +30,13 @@ def _drift(seq, overrides, mode="parallel"):
 def test_exact_inputs_stay_at_the_truth(exact_sequence, mode):
     summary, result = _drift(exact_sequence, [], mode)
     assert np.all(np.isfinite(result.state.object_t))
-    # Measured on this sequence, sequential / parallel: CD_h 0.11 / 0.12 cm^2, translation
-    # 0.8 / 1.0 mm, rotation 0.60 / 1.0-1.2 deg, MPJPE 0.97 / 1.02-1.15 mm, scale 0.16 /
-    # 0.19 %. Sequential mode (the paper's rates) is held to the method issue's bounds, MPJPE
-    # with 10 % margin for float64 (docs/OBJECTIVE.md). Parallel mode's object rates are three
-    # times the paper's (README, "Modes"); AdamW's steps near an optimum scale with the rate,
+    # Measured on this sequence (float32), sequential / parallel: CD_h 0.12 / 0.13 cm^2,
+    # translation 1.4 / 1.6 mm, rotation 0.78 / 1.14 deg, MPJPE 0.92 / 0.92 mm, scale 0.25 /
+    # 0.19 %, with the depth map's scale estimated (it ends at 0.999 / 1.000; read as
+    # metric, translation was 0.8 / 1.0 mm). Sequential mode (the paper's rates) is held to
+    # the method issue's bounds, MPJPE with 10 % margin for float64 (docs/OBJECTIVE.md).
+    # Parallel mode's object rates are three times the paper's (README, "Modes"); AdamW's
+    # steps near an optimum scale with the rate,
     # not with the gradient, so the object wanders further along the objective's flat
     # directions and the hand follows it through contact: rotation within 1.5 deg, MPJPE
     # within 1.25 mm. Without the silhouette's outline offset the object grew by 3.3 % and

@@ -308,7 +308,7 @@ def test_parallel_reconciliation_does_not_average_a_flip_with_its_undoing(exact_
         for k in range(tracker.num_windows):
             sl = tracker.window_slice(k)
             arrays = {key: np.array(tracker.estimate[key][sl]) for key in tracker.estimate}
-            arrays["object_scale"], arrays["hand_scale"] = 1.0, 1.0
+            arrays["object_scale"], arrays["hand_scale"], arrays["depth_scale"] = 1.0, 1.0, 1.0
             if k == bad_window:
                 i = START - sl.start
                 arrays["object_R"][i] = arrays["object_R"][i] @ flip

@@ -334,7 +334,9 @@ def test_parallel_windows_take_larger_object_rates():
     from grag_jax.tracker import learning_rates, parallel_object_factors
 
     z = jax.numpy.zeros
-    like = WindowVariables(z((2, 3)), z((2, 3)), z(()), z((2, 45)), z((2, 3)), z((2, 3)), z(()))
+    like = WindowVariables(
+        z((2, 3)), z((2, 3)), z(()), z((2, 45)), z((2, 3)), z((2, 3)), z(()), z(())
+    )
     opt = dataclasses.replace(OptimizerConfig(), parallel_object_lr_factor=2.5)
     chained = learning_rates(opt, like)
     from_init = learning_rates(opt, like, object_factors=parallel_object_factors(opt))
@@ -345,6 +347,10 @@ def test_parallel_windows_take_larger_object_rates():
     for name in ("object_translation", "hand_pose", "hand_orient", "hand_translation"):
         assert float(getattr(from_init, name)) == float(getattr(chained, name)), name
     assert float(from_init.hand_scale) == opt.lr_hand_scale
+    assert float(chained.depth_scale) == opt.lr_depth_scale
+    assert float(learning_rates(opt, like, depth_factor=2.5).depth_scale) == (
+        2.5 * opt.lr_depth_scale
+    )
     # The online window scales all three of the object's rates.
     online = learning_rates(opt, like, object_factors=(3.0, 3.0, 3.0))
     assert float(online.object_translation) == 3.0 * opt.lr_object_translation
