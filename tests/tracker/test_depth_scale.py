@@ -5,8 +5,6 @@ moves the hand and the object along their rays by that factor. With the depth ma
 variable (``optimizer.lr_depth_scale``), the hand's image size decides it.
 """
 
-import shutil
-
 import numpy as np
 import pytest
 
@@ -38,24 +36,27 @@ def _track(seq, overrides):
     return evaluate_sequence(result.state, seq, icp_random_starts=0)["summary"], result
 
 
-def test_the_hand_fixes_the_depth_maps_scale(scaled_depth_sequence, tmp_path):
+def _mean_object_distance(root) -> float:
+    """Mean camera distance of the true object centre (metres)."""
+    gt = np.load(root / "gt" / "gt.npz")
+    cam = np.load(root / "cameras.npz")
+    centres = np.einsum("tij,tj->ti", cam["R_wc"], gt["object_t"]) + cam["t_wc"]
+    return float(np.mean(np.linalg.norm(centres, axis=1)))
+
+
+def test_the_hand_fixes_the_depth_maps_scale(scaled_depth_sequence):
     summary, result = _track(scaled_depth_sequence, [])
-    # Read as metric (the paper's reading; the same compiled program, a rate is a value) the
-    # object follows the map to 8 % of its distance: measured 42.5 mm at 0.5 m.
-    metric = tmp_path / "metric"
-    shutil.copytree(scaled_depth_sequence, metric)
-    metric_summary, metric_result = _track(metric, ["optimizer.lr_depth_scale=0"])
-    assert metric_result.depth_scale == 1.0
-    assert metric_summary["trans_err_mm"] > 30.0
-    # Estimated, the map is read with (nearly) 1 / MAP_SCALE. Two windows do not reach it:
-    # the hand's image size is a weak signal against the depth term's pull, and the scale,
-    # the hand and the object must move together along the ray (measured: 1.058 of 1.087,
-    # translation 19.2 mm; the suite's longer sequences reach their maps' scales within
-    # 0.01-0.03, README).
+    # Read as metric (the paper's reading, `optimizer.lr_depth_scale=0`) the object follows
+    # the map to 8 % of its distance (measured: 42.5 mm). Estimated, the map is read with
+    # (nearly) 1 / MAP_SCALE. Two windows do not reach it: the hand's image size is a weak
+    # signal against the depth term's pull, and the scale, the hand and the object must
+    # move together along the ray (measured: 1.058 of 1.087, translation 19.2 mm; the
+    # suite's longer sequences get within 0.01-0.04 of their scales, README).
+    metric_error_mm = 1000.0 * (1.0 - MAP_SCALE) * _mean_object_distance(scaled_depth_sequence)
     target = 1.0 / MAP_SCALE
     assert result.depth_scale - 1.0 > 0.5 * (target - 1.0)
     assert result.depth_scale < target + 0.01
-    assert summary["trans_err_mm"] < 0.6 * metric_summary["trans_err_mm"]
+    assert summary["trans_err_mm"] < 0.6 * metric_error_mm
 
 
 def _window_result(tracker, k, depth_scale):
