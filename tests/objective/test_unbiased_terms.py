@@ -185,6 +185,7 @@ def test_optimiser_never_ends_worse_and_never_returns_nan(window):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.slow  # two compiles of the window solver for a non-default schedule (~70 s)
 def test_cosine_schedule_takes_the_first_step_at_the_full_rate_then_less(window):
     """``lr_schedule="cosine"``: step 0 at the full rate (the same first move as the paper's
     constant rates), later steps smaller (another path); an unknown name is refused."""

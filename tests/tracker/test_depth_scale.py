@@ -44,6 +44,7 @@ def _mean_object_distance(root) -> float:
     return float(np.mean(np.linalg.norm(centres, axis=1)))
 
 
+@pytest.mark.slow  # two tracked windows of 100 steps (about 100 s on two cores)
 def test_the_hand_fixes_the_depth_maps_scale(scaled_depth_sequence):
     summary, result = _track(scaled_depth_sequence, [])
     # Read as metric (the paper's reading, `optimizer.lr_depth_scale=0`) the object follows

@@ -263,6 +263,7 @@ print(json.dumps({"devices": len(jax.devices()), "strategy": strategy, "per_call
 # A subprocess compiles for 2 host devices (the path of `--cpu-devices 2`, bench_track.py): not
 # marked slow, since it is the only test of the shard_map program (a lax.cond in it once
 # broke only there).
+@pytest.mark.slow  # a subprocess with its own compiles, then two single runs (~160 s)
 def test_batch_sharded_over_forced_host_devices(sequences, config, tmp_path):
     """Two sequences on two CPU (host) devices, sharded along the batch axis: each device
     solves its own sequence (one window per device per call), with the results of
