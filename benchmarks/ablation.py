@@ -79,6 +79,10 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "anisotropic": ("anisotropic SoG", ["terms.anisotropic=true"]),
     "exact_knn": ("exact kNN instead of the neighbour table", ["terms.knn_mode=exact"]),
     "paper_depth": ("the paper's literal depth coupling", ["terms.depth_mode=paper"]),
+    "paper_depth_no_contact": (
+        "the paper's literal depth coupling, w/o contact",
+        ["terms.depth_mode=paper", "terms.contact=false"],
+    ),
     "depth_holds_rotation": (
         "depth term without rotation gradient",
         ["terms.depth_rotation=false"],
@@ -88,6 +92,7 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
         ["sog.normalisation=self", "sog.facing=false"],
     ),
     "no_facing": ("E_t with the object's far side", ["sog.facing=false"]),
+    "rgb_colour": ("the colour kernel on RGB (the paper's)", ["sog.colour_space=rgb"]),
     "no_candidates": ("w/o pose candidates", ["window.pose_candidates=false"]),
 }
 
@@ -98,6 +103,7 @@ METRICS = (
     ("rot_err_deg", "Rot[deg]", "{:.2f}"),
     ("trans_err_mm", "Trans[mm]", "{:.1f}"),
     ("scale_err_pct", "Scale[%]", "{:.1f}"),
+    ("cdev_mm", "CDev[mm]", "{:.1f}"),
 )
 
 

@@ -215,6 +215,9 @@ class SoGConfig:
     docs/OBJECTIVE.md."""
     facing: bool = True
     """Only object Gaussians whose outward normal faces the camera enter E_t (ours)."""
+    colour_space: str = "chromaticity"
+    """Colours the colour kernel compares: "chromaticity" (colour over brightness, unchanged
+    by shading; ours) or "rgb" (the paper); docs/OBJECTIVE.md."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -400,6 +403,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
     if isinstance(config, SoGConfig):
         if config.normalisation not in ("none", "self", "count"):
             problems.append(("normalisation", 'one of "none", "self", "count"'))
+        if config.colour_space not in ("rgb", "chromaticity"):
+            problems.append(("colour_space", 'one of "rgb", "chromaticity"'))
         if config.num_neighbours < 1 or config.num_neighbours > config.max_image_gaussians:
             problems.append(("num_neighbours", "between 1 and max_image_gaussians"))
     if isinstance(config, OnlineConfig):

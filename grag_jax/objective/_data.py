@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ..sog import ImageSoG, build_image_sogs
+from ..sog import ImageSoG, build_image_sogs, colour_features
 from ._neighbours import build_neighbour_table
 
 __all__ = ["WindowData", "pointmap_median_depths", "preprocess_window", "signed_distance_transform"]
@@ -112,6 +112,7 @@ def preprocess_window(
     num_neighbours: int = 64,
     neighbour_cell: int = 8,
     quadtree_kwargs: dict | None = None,
+    colour_space: str = "rgb",
     dtype=np.float32,
 ) -> WindowData:
     """Preprocess a window of frames (a ``FrameBatch`` or a dict with its field names).
@@ -121,7 +122,9 @@ def preprocess_window(
     contact [T]. ``object_rotation_ref`` / ``hand_orient_ref`` are the rotations around which
     the window's rotation variables are deltas (normally the initial poses). ``frozen`` marks
     frames held fixed, normally ``[True, False, ...]`` for every window after the first (the
-    frame shared with the previous window; see docs/OBJECTIVE.md).
+    frame shared with the previous window; see docs/OBJECTIVE.md). ``colour_space`` maps the
+    image Gaussians' colours (``grag_jax.sog.colour_features``); the object SoG's colours must
+    have gone through the same map (the tracker does both from ``sog.colour_space``).
     """
     rgb = _field(frames, "rgb")
     obj_mask = _field(frames, "object_mask").astype(bool)
@@ -190,7 +193,7 @@ def preprocess_window(
         image_sog=ImageSoG(
             means=f(sogs.means),
             sigmas=f(sogs.sigmas),
-            colors=f(sogs.colors),
+            colors=f(colour_features(sogs.colors, colour_space)),
             counts=f(sogs.counts),
             valid=jnp.asarray(pad(sogs.valid)),
         ),

@@ -354,6 +354,7 @@ class OnlineTracker:
             num_neighbours=self.config.sog.num_neighbours,
             neighbour_cell=self.config.online.neighbour_cell,
             quadtree_kwargs=quadtree_options(self.config),
+            colour_space=self.config.sog.colour_space,
             dtype=self._dtype,
         )
         if fields["object_mask"] is not obj_mask:

@@ -1,5 +1,6 @@
 """Sum-of-Gaussians representations: image SoG (quadtree), object SoG (FPS), association."""
 
+from ._colour import CHROMATICITY_FLOOR, COLOUR_SPACES, colour_features
 from ._image import (
     ImageSoG,
     QuadtreeLeaves,
@@ -26,12 +27,15 @@ from ._render import (
 )
 
 __all__ = [
+    "CHROMATICITY_FLOOR",
+    "COLOUR_SPACES",
     "ImageSoG",
     "ObjectSoG",
     "QuadtreeLeaves",
     "SoGOverflowError",
     "build_image_sog",
     "build_image_sogs",
+    "colour_features",
     "draw_quadtree",
     "farthest_point_sampling",
     "gaussian_cloud_from_mesh",

@@ -16,7 +16,7 @@ from ..config import GragConfig
 from ..formats import SequenceReader, read_gaussian_ply
 from ..hand import HandModel, hand_forward, load_hand_model
 from ..objective import LossWeights, ObjectiveConfig, ObjectShape, build_object_shape
-from ..sog import ObjectSoG, object_sog_from_gaussians
+from ..sog import ObjectSoG, colour_features, object_sog_from_gaussians
 
 __all__ = [
     "SequenceModels",
@@ -175,7 +175,7 @@ def object_models(cloud, config: GragConfig) -> tuple[ObjectSoG, ObjectShape]:
     sog = ObjectSoG(
         means=jnp.asarray(sog.means, dtype),
         radii=jnp.asarray(sog.radii, dtype),
-        colors=jnp.asarray(sog.colors, dtype),
+        colors=jnp.asarray(colour_features(sog.colors, config.sog.colour_space), dtype),
     )
     shape = build_object_shape(
         np.asarray(sog.means), grid_size=SDF_GRID_SIZE, dtype=np.dtype(dtype)

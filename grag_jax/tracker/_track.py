@@ -277,6 +277,7 @@ class SequenceTracker:
             max_image_gaussians=self.config.sog.max_image_gaussians,
             num_neighbours=self.config.sog.num_neighbours,
             quadtree_kwargs=quadtree_options(self.config),
+            colour_space=self.config.sog.colour_space,
             dtype=np.dtype(jnp.result_type(float)),
         )
 

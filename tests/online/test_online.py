@@ -117,6 +117,7 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
             max_image_gaussians=config.sog.max_image_gaussians,
             num_neighbours=config.sog.num_neighbours,
             neighbour_cell=config.online.neighbour_cell,
+            colour_space=config.sog.colour_space,
             quadtree_kwargs=dict(
                 max_depth=q.max_depth,
                 variance_threshold=q.variance_threshold,

@@ -40,10 +40,14 @@ def test_exact_inputs_stay_at_the_truth(exact_sequence, mode):
     # not with the gradient, so the object wanders further along the objective's flat
     # directions and the hand follows it through contact: rotation within 1.5 deg, MPJPE
     # within 1.25 mm. Without the silhouette's outline offset the object grew by 3.3 % and
-    # moved 2.3 mm.
+    # moved 2.3 mm. With the colour kernel on chromaticity (the default since; RGB above) this
+    # small printed box ends at rotation 0.98 / 1.61 deg (float32; float64 parallel 1.68),
+    # while on the 640x480 exact suite parallel rotation went 1.94 -> 1.39 deg and the noisy
+    # suite improved too (docs/OBJECTIVE.md, "The colour kernel compares chromaticity"). So
+    # parallel mode is held to 2 deg here.
     assert summary["cd_h_sq_cm2"] < 0.5
     assert summary["trans_err_mm"] < 2.0
-    assert summary["rot_err_deg"] < (1.0 if mode == "sequential" else 1.5)
+    assert summary["rot_err_deg"] < (1.0 if mode == "sequential" else 2.0)
     # With the depth term's self-occlusion test (default since) sequential MPJPE on this small
     # sequence measured 1.18 mm (0.97 without it), while the 640x480 exact suite's went 2.05
     # -> 1.67 mm (docs/OBJECTIVE.md, "The truth as a fixed point"): both modes within 1.25.

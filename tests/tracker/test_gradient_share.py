@@ -76,16 +76,18 @@ def shares(tmp_path_factory):
 
 
 def test_sog_has_a_say_in_the_object(shares):
-    # Measured here: 4.3 % of the object rotation, 5.2 % of the translation, 13.8 % of the
-    # scale; with the previous "self" normalisation 0.1 % (docs/OBJECTIVE.md).
-    assert shares["object_rotation"]["sog"] > 0.02
-    assert shares["object_translation"]["sog"] > 0.02
-    assert shares["object_scale"]["sog"] > 0.05
+    # Measured here: 12.8 % of the object rotation, 9.2 % of the translation, 3.3 % of the
+    # scale with the colour kernel on chromaticity (on RGB 4.3 %, 5.2 %, 13.8 %); with the
+    # previous "self" normalisation 0.1 % (docs/OBJECTIVE.md).
+    assert shares["object_rotation"]["sog"] > 0.06
+    assert shares["object_translation"]["sog"] > 0.04
+    assert shares["object_scale"]["sog"] > 0.015
 
 
 def test_every_term_has_a_say_where_it_should(shares):
-    # Measured: silhouette 48 % / depth 43 % of the object rotation, depth 58 % of its
-    # translation, contact 7 % and smoothness 8 % of the hand translation.
+    # Measured: silhouette 45 % / depth 39 % of the object rotation, depth 40 % of its
+    # translation, contact 6 % and smoothness 7 % of the hand translation (RGB kernel: 48 /
+    # 43 %, 58 %, 7 %, 8 %).
     assert shares["object_rotation"]["silhouette"] > 0.1
     assert shares["object_translation"]["depth"] > 0.1
     assert shares["hand_translation"]["depth"] > 0.1
