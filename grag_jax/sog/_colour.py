@@ -6,9 +6,9 @@ point is one value, but the image shows it brighter or darker as the surface tur
 away from the light: Lambertian shading scales a colour, and a hand-held object turns all the
 time. In RGB a surface that faces away from the light matches darker parts of the asset better
 than its own, so at the true pose E_t is not at its maximum and pulls the object's rotation
-away from it (docs/OBJECTIVE.md, "The SoG colour kernel"). Chromaticity, the colour divided by
-its brightness, is unchanged by that scaling and keeps hue and saturation, which is what tells
-the faces of a printed box apart.
+away from it (docs/OBJECTIVE.md, "The colour kernel compares chromaticity"). Chromaticity,
+the colour divided by its brightness, is unchanged by that scaling and keeps hue and
+saturation, which is what tells the faces of a printed box apart.
 """
 
 from __future__ import annotations

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from grag_jax.config import load_config
+from grag_jax.config import ConfigError, load_config
 from grag_jax.formats import GaussianCloud
-from grag_jax.sog import CHROMATICITY_FLOOR, colour_features
+from grag_jax.sog import CHROMATICITY_FLOOR, COLOUR_SPACES, colour_features
 from grag_jax.tracker import object_models
 
 SIGMA_C = 0.15  # the paper's colour-kernel bandwidth
@@ -58,6 +58,14 @@ def test_chromaticity_keeps_black_apart_from_white_and_is_finite_at_zero():
 def test_unknown_space_names_it():
     with pytest.raises(ValueError, match="colour space 'hsv'"):
         colour_features(np.zeros((1, 3)), "hsv")
+
+
+def test_the_config_accepts_exactly_the_colour_spaces_there_are():
+    # The config layer validates sog.colour_space without importing grag_jax.sog.
+    for space in COLOUR_SPACES:
+        assert load_config(overrides=[f"sog.colour_space={space}"]).sog.colour_space == space
+    with pytest.raises(ConfigError, match="colour_space"):
+        load_config(overrides=["sog.colour_space=hsv"])
 
 
 def test_object_models_compare_the_configured_colours():
