@@ -104,6 +104,7 @@ METRICS = (
     ("trans_err_mm", "Trans[mm]", "{:.1f}"),
     ("scale_err_pct", "Scale[%]", "{:.1f}"),
     ("cdev_mm", "CDev[mm]", "{:.1f}"),
+    ("pen_mm", "PenD[mm]", "{:.2f}"),
 )
 
 

@@ -1,5 +1,5 @@
 """Evaluation with the HOLD and ARCTIC protocols: MPJPE, CD/F-scores after ICP, CD_h, success,
-CDev, MDev, ACC, MRRPE, and object pose errors. See docs/EVALUATION.md."""
+CDev, MDev, ACC, MRRPE, penetration depth, and object pose errors. See docs/EVALUATION.md."""
 
 from ._chamfer import ChamferResult, chamfer_distance, nearest_distances
 from ._evaluate import TABLE_COLUMNS, evaluate_sequence, format_table, summarise, write_report
@@ -15,6 +15,7 @@ from ._metrics import (
     mpjpe_mm,
     mrrpe_mm,
     object_chamfer_after_icp,
+    penetration_depth_mm,
     rotation_error_deg,
     scale_error_pct,
     translation_error_mm,
@@ -43,6 +44,7 @@ __all__ = [
     "mrrpe_mm",
     "nearest_distances",
     "object_chamfer_after_icp",
+    "penetration_depth_mm",
     "result_from_initialisation",
     "rotation_error_deg",
     "save_result",

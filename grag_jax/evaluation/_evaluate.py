@@ -14,6 +14,9 @@ Which point sets enter which metric (the protocol's choices for this project's d
   metrics need (so they score pose, not shape). The object root is the mesh's bounding-box
   centre. ACC_o is the topology-agnostic variant GraG uses (root trajectory), ACC_h the
   root-relative hand vertices; both in camera coordinates, at the sequence's fps.
+- PenD: per frame the depth of the deepest predicted hand vertex inside the true mesh posed by
+  the predicted pose and scale (as for CDev), mm, averaged over frames: contact's physical
+  side, which CD_h and CDev do not see.
 - Object pose: geodesic rotation error (deg), translation error |t_pred - t_gt| (mm), scale
   error |s_pred / s_gt - 1| (%). ``gt.object_scale`` maps the sequence's asset to the true object
   (an asset at 0.8 x true size has s_gt = 1.25), so this compares the predicted and the true
@@ -45,6 +48,7 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("cd_h_cm", "CDh[cm]", "{:.2f}"),
     ("cdev_mm", "CDev[mm]", "{:.2f}"),
     ("mdev_mm", "MDev[mm]", "{:.2f}"),
+    ("pen_mm", "PenD[mm]", "{:.2f}"),
     ("acc_h_ms2", "ACCh[m/s2]", "{:.2f}"),
     ("acc_o_ms2", "ACCo[m/s2]", "{:.2f}"),
     ("mrrpe_ho_mm", "MRRPE[mm]", "{:.1f}"),
@@ -92,7 +96,7 @@ def evaluate_sequence(
         raise ValueError(f"result has {result.num_frames} frames, {reader.root} has {n}")
     if reader.gt_mesh_path is None:
         raise ValueError(f"{reader.root}: meta.json names no gt_object_mesh")
-    x_gt, _ = load_mesh_geometry(reader.gt_mesh_path)
+    x_gt, gt_faces = load_mesh_geometry(reader.gt_mesh_path)
     pred_local = result.object_points
     if pred_local is None:
         pred_local = np.asarray(read_gaussian_ply(reader.gaussians_path).means, np.float64)
@@ -169,6 +173,20 @@ def evaluate_sequence(
         per_frame["cdev_mm"] = cdev.tolist()
     else:
         summary.update(acc_h_ms2=math.nan, cdev_mm=math.nan, mdev_mm=math.nan)
+    if pr_hv is not None:
+        from ..synth import MeshSDF
+
+        pen = M.penetration_depth_mm(
+            pr_hv,
+            result.object_R,
+            result.object_t,
+            result.object_scale,
+            MeshSDF(x_gt_asset, gt_faces),
+        )
+        summary["pen_mm"] = _nanmean(pen)
+        per_frame["pen_mm"] = pen.tolist()
+    else:
+        summary["pen_mm"] = math.nan
 
     rot = M.rotation_error_deg(result.object_R, gt.object_R)
     tr = M.translation_error_mm(result.object_t, gt.object_t)

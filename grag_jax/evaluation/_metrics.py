@@ -19,6 +19,7 @@ __all__ = [
     "acceleration_error_ms2",
     "contact_deviation_mm",
     "motion_deviation_mm",
+    "penetration_depth_mm",
     "rotation_error_deg",
     "translation_error_mm",
     "scale_error_pct",
@@ -220,6 +221,35 @@ def motion_deviation_mm(
         do = np.diff(ov[s : e + 1, j], axis=0)
         out.append(1000.0 * np.linalg.norm(dh - do, axis=-1).mean())
     return np.asarray(out, dtype=np.float64)
+
+
+def penetration_depth_mm(
+    hand_vertices: np.ndarray,
+    object_R: np.ndarray,
+    object_t: np.ndarray,
+    object_scale: float,
+    object_sdf,
+) -> np.ndarray:
+    """How deep the hand sinks into the object: per frame, max(0, -min_v phi(v)) in mm.
+
+    The penetration depth of grasp-synthesis and hand-object papers (the deepest hand vertex
+    inside the object), the physical-plausibility side that CD_h and CDev do not see: a hand
+    can be placed well relative to the object with its fingers through it.
+
+    Args:
+        hand_vertices: [T, V, 3] world coordinates.
+        object_R, object_t: [T, 3, 3], [T, 3]: the object pose, x_world = s R x + t.
+        object_scale: the object's scale s.
+        object_sdf: callable, signed distance (positive outside) of points [..., 3] in the
+            object's own coordinates, e.g. ``grag_jax.synth.MeshSDF`` of its mesh.
+    Returns [T] mm (0 for a frame without penetration).
+    """
+    hv = np.asarray(hand_vertices, dtype=np.float64)
+    rel = hv - np.asarray(object_t, dtype=np.float64)[:, None]
+    # x = R^T (v - t) / s, row-wise: (v - t) R / s.
+    local = np.einsum("tpi,tij->tpj", rel, np.asarray(object_R, dtype=np.float64)) / object_scale
+    phi = object_scale * np.asarray(object_sdf(local))
+    return 1000.0 * np.maximum(-phi.min(axis=-1), 0.0)
 
 
 def rotation_error_deg(pred_r: np.ndarray, gt_r: np.ndarray) -> np.ndarray:

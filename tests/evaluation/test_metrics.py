@@ -17,6 +17,7 @@ from grag_jax.evaluation import (
     mpjpe_mm,
     mrrpe_mm,
     object_chamfer_after_icp,
+    penetration_depth_mm,
     rotation_error_deg,
     scale_error_pct,
     translation_error_mm,
@@ -153,3 +154,33 @@ def test_pose_errors_and_success():
     assert is_success(np.array([1.0, 2.0]))
     assert not is_success(np.array([1.0, 2000.0]))
     assert not is_success(np.array([1.0, np.nan]))
+
+
+def test_penetration_depth_of_a_posed_scaled_object():
+    """The deepest vertex inside, in world millimetres, through the object's pose and scale."""
+    R = Rotation.from_rotvec([0.3, -0.2, 0.9]).as_matrix()[None]
+    t = np.array([[0.1, -0.05, 0.6]])
+    s = 2.0
+
+    def unit_ball(x):  # radius 0.05 in object units: 0.1 m in the world at s = 2
+        return np.linalg.norm(x, axis=-1) - 0.05
+
+    # Along a world direction from the centre: 0.093 m is 7 mm deep, 0.099 1 mm, 0.12 outside.
+    d = np.array([0.6, 0.0, 0.8])
+    hand = t[:, None] + np.array([0.093, 0.12, 0.099])[None, :, None] * d
+    assert penetration_depth_mm(hand, R, t, s, unit_ball) == pytest.approx([7.0])
+    assert penetration_depth_mm(hand[:, 1:], R, t, s, unit_ball) == pytest.approx([1.0])
+    assert penetration_depth_mm(hand[:, 1:2], R, t, s, unit_ball) == pytest.approx([0.0])
+
+
+def test_penetration_depth_with_the_mesh_sdf():
+    """On a cube mesh (the evaluator's case): a vertex 4 mm under a face reads 4 mm."""
+    import trimesh
+
+    from grag_jax.synth import MeshSDF
+
+    cube = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
+    sdf = MeshSDF(np.asarray(cube.vertices), np.asarray(cube.faces))
+    hand = np.array([[[0.0, 0.0, 0.046], [0.0, 0.0, 0.2]], [[0.0, 0.0, 0.06], [0.3, 0.0, 0.0]]])
+    pen = penetration_depth_mm(hand, np.stack([np.eye(3)] * 2), np.zeros((2, 3)), 1.0, sdf)
+    np.testing.assert_allclose(pen, [4.0, 0.0], atol=1e-6)
