@@ -83,9 +83,9 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
         "the paper's literal depth coupling, w/o contact",
         ["terms.depth_mode=paper", "terms.contact=false"],
     ),
-    "depth_holds_rotation": (
-        "depth term without rotation gradient",
-        ["terms.depth_rotation=false"],
+    "paper_depth_rotation": (
+        "the depth term's gradient reaches the rotation (the paper's)",
+        ["terms.depth_rotation=true"],
     ),
     "self_sog": (
         "E_t / sum E_ii, both sides of the object (the previous default)",

@@ -139,9 +139,9 @@ class TermsConfig:
     depth_mode: str = "unbiased"
     """"unbiased" (rendered depth read at the points' pixels, coupling of depth errors; ours)
     or "paper" (medians, c_t (z_o - z_h)^2 as written); docs/OBJECTIVE.md."""
-    depth_rotation: bool = True
-    """Whether the depth term's gradient reaches the object rotation (the paper's: it does;
-    false holds the rotation in that term only, docs/OBJECTIVE.md)."""
+    depth_rotation: bool = False
+    """Whether the depth term's gradient reaches the object rotation (true: the paper's;
+    false, ours: the rotation held in that term only, docs/OBJECTIVE.md "Depth")."""
     depth_articulation: bool = True
     """Whether the depth term's gradient reaches the hand's articulation, orientation and
     scale (the paper's: it does; false: the term moves the hand's translation only, ours,

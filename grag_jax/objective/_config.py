@@ -107,8 +107,9 @@ class ObjectiveConfig:
         depth_rotation: whether the depth term's gradient reaches the object rotation. Its
             residual is a median over points: the gradient flows through one point, whose
             lever arm about the centre turns the object by the depth error, a signal about
-            translation, not orientation (docs/OBJECTIVE.md). ``False`` holds the rotation in
-            the depth term only; translation and scale keep its full gradient.
+            translation, not orientation (docs/OBJECTIVE.md). ``False`` (the default) holds
+            the rotation in the depth term only; translation and scale keep its full
+            gradient. ``True`` is the paper's.
         depth_articulation: whether the depth term's gradient reaches the hand's
             articulation, orientation and scale. The hand's residual is a median over
             vertices: its gradient flows through one vertex, whose finger it bends by the
@@ -150,7 +151,7 @@ class ObjectiveConfig:
     frame_loop: str = "auto"
     frame_devices: int = 1
     depth_mode: str = "unbiased"
-    depth_rotation: bool = True
+    depth_rotation: bool = False
     depth_articulation: bool = True
     contact_moves_object: bool = False
 

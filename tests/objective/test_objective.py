@@ -119,6 +119,11 @@ def _hand_only(v: WindowVariables) -> WindowVariables:
     )
 
 
+def _without_object_rotation(v: WindowVariables) -> WindowVariables:
+    """``v`` with its object-rotation component set to zero."""
+    return eqx.tree_at(lambda t: t.object_rotation, v, replace_fn=jnp.zeros_like)
+
+
 def test_every_term_gradient_matches_finite_differences(window):
     """Directional derivatives of every weighted term (the total with the other weights at
     0: the module's compiled programs, new weight values) in reverse mode against central
@@ -144,6 +149,11 @@ def test_every_term_gradient_matches_finite_differences(window):
                 # its derivative is the one along the hand; the joint form's object
                 # derivative is checked in test_unbiased_terms.py.
                 v = np.asarray(_ravel(_hand_only(unravel(jnp.asarray(v)))))
+            if name == "depth" and not args.config.depth_rotation:
+                # The default holds the object rotation in the depth term (depth_rotation):
+                # its derivative is the one along the other variables; the paper's form is
+                # checked against it in test_unbiased_terms.py.
+                v = np.asarray(_ravel(_without_object_rotation(unravel(jnp.asarray(v)))))
             v = jnp.asarray(v / np.linalg.norm(v))
             fds = [
                 (value(flat + h * v) - value(flat - h * v)) / (2 * h) for h in (1e-7, 2e-7, 4e-7)
@@ -202,13 +212,17 @@ def test_terms_carry_no_derivative(window):
 
 @pytest.mark.slow
 def test_check_grads_on_a_smooth_plane(window):
-    """check_grads on the objective restricted to a plane through a smooth point.
+    """check_grads on the objective (the paper's contact and depth forms) restricted to a
+    plane through a smooth point.
 
     The plane is spanned by two random directions along which no discrete selection switches
     near the point (see objective_synth.fd_check), so the finite differences of check_grads
     see the smooth piece whose gradient autodiff returns.
     """
     y, args, _ = window
+    # The paper's forms of contact and depth: the defaults hold the object in the contact
+    # term and its rotation in the depth term, so their total's gradient is a partial one.
+    args = args.replace(config=args.config.replace(contact_moves_object=True, depth_rotation=True))
     yp = _perturbed(y, seed=3)
     fn = lambda v: stage3_objective(v, args)
     flat, unravel, v1 = smooth_direction(fn, yp, eps=1e-7, seed=0)

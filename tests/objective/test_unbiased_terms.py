@@ -273,13 +273,26 @@ def _assert_same(g_a, g_b, names):
 
 
 def test_depth_can_hold_the_rotation(window):
-    """``depth_rotation=False``: the depth term's value and its translation and scale
-    gradients are unchanged; its object-rotation gradient is zero (and not zero by default)."""
-    (v_free, g_free), (v_held, g_held), _ = _held_and_free(window, "depth", "depth_rotation", True)
+    """``depth_rotation=False`` (default): the depth term's value and its translation and
+    scale gradients are the paper's form's; its object-rotation gradient is zero (and not zero
+    in the paper's form)."""
+    (v_free, g_free), (v_held, g_held), (y, free_value_at) = _held_and_free(
+        window, "depth", "depth_rotation", True
+    )
     assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
     assert float(jnp.max(jnp.abs(g_free.object_rotation))) > 1e-6
     np.testing.assert_array_equal(np.asarray(g_held.object_rotation), 0.0)
     _assert_same(g_held, g_free, ("object_translation", "object_scale"))
+    # The paper's form's rotation derivative against central differences (float64); the held
+    # form's other derivatives are checked with the other terms in test_objective.py.
+    import dataclasses
+
+    direction = jnp.asarray([0.6, 0.2, -0.7])
+    h = 1e-7
+    moved = lambda s: dataclasses.replace(y, object_rotation=y.object_rotation + s * h * direction)
+    fd = (free_value_at(moved(1.0)) - free_value_at(moved(-1.0))) / (2 * h)
+    ad = float(jnp.sum(g_free.object_rotation * direction))
+    np.testing.assert_allclose(ad, fd, rtol=1e-4, atol=1e-6)
 
 
 def test_depth_can_hold_the_hand_pose(window):

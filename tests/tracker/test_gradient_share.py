@@ -76,18 +76,19 @@ def shares(tmp_path_factory):
 
 
 def test_sog_has_a_say_in_the_object(shares):
-    # Measured here: 12.8 % of the object rotation, 9.2 % of the translation, 3.3 % of the
-    # scale with the colour kernel on chromaticity (on RGB 4.3 %, 5.2 %, 13.8 %); with the
-    # previous "self" normalisation 0.1 % (docs/OBJECTIVE.md).
-    assert shares["object_rotation"]["sog"] > 0.06
+    # Measured here: 21.0 % of the object rotation (the depth term holds the rotation; with
+    # its rotation gradient 12.8 %), 9.2 % of the translation, 3.3 % of the scale with the
+    # colour kernel on chromaticity (on RGB, with depth's rotation gradient: 4.3 %, 5.2 %,
+    # 13.8 %); with the previous "self" normalisation 0.1 % (docs/OBJECTIVE.md).
+    assert shares["object_rotation"]["sog"] > 0.12
     assert shares["object_translation"]["sog"] > 0.04
     assert shares["object_scale"]["sog"] > 0.015
 
 
 def test_every_term_has_a_say_where_it_should(shares):
-    # Measured: silhouette 45 % / depth 39 % of the object rotation, depth 40 % of its
-    # translation, contact 6 % and smoothness 7 % of the hand translation (RGB kernel: 48 /
-    # 43 %, 58 %, 7 %, 8 %).
+    # Measured: silhouette 73 % of the object rotation (45 % beside depth's 39 % with the
+    # depth term's rotation gradient), depth 40 % of its translation, contact 6 % and
+    # smoothness 7 % of the hand translation (RGB kernel: 48 / 43 %, 58 %, 7 %, 8 %).
     assert shares["object_rotation"]["silhouette"] > 0.1
     assert shares["object_translation"]["depth"] > 0.1
     assert shares["hand_translation"]["depth"] > 0.1
