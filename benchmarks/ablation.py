@@ -31,6 +31,22 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "no_silhouette": ("w/o silhouette", ["terms.silhouette=false"]),
     "no_depth": ("w/o depth", ["terms.depth=false"]),
     "no_contact": ("w/o contact", ["terms.contact=false"]),
+    "no_contact_cues": (
+        "w/o contact cues (the contact term and the depth coupling)",
+        ["terms.contact=false", "terms.depth_coupling=false"],
+    ),
+    "no_depth_coupling": (
+        "w/o the depth term's contact coupling",
+        ["terms.depth_coupling=false"],
+    ),
+    "contact_hinge": (
+        "contact pulls only the closest zone vertex beyond 1 cm",
+        ["terms.contact_fraction=0.005", "terms.contact_margin=0.01"],
+    ),
+    "contact_hinge_no_coupling": (
+        "contact pulls only the closest zone vertex beyond 1 cm, w/o the depth coupling",
+        ["terms.contact_fraction=0.005", "terms.contact_margin=0.01", "terms.depth_coupling=false"],
+    ),
     "no_joints2d": ("w/o 2D joints", ["terms.joints2d=false"]),
     "paper_joints2d": ("the paper's 2D joint weight (0.5)", ["weights.joints2d=0.5"]),
     "paper_contact": (

@@ -139,6 +139,9 @@ class TermsConfig:
     depth_mode: str = "unbiased"
     """"unbiased" (rendered depth read at the points' pixels, coupling of depth errors; ours)
     or "paper" (medians, c_t (z_o - z_h)^2 as written); docs/OBJECTIVE.md."""
+    depth_coupling: bool = True
+    """The depth term's contact coupling c_t (r_o - r_h)^2 (paper; false: the contact flags
+    gate the contact term only, for the "w/o contact cues" ablation, docs/OBJECTIVE.md)."""
     depth_rotation: bool = False
     """Whether the depth term's gradient reaches the object rotation (true: the paper's;
     false, ours: the rotation held in that term only, docs/OBJECTIVE.md "Depth")."""

@@ -104,6 +104,10 @@ class ObjectiveConfig:
             nearer part there. A test by geometry: it does not look at the depth values
             (unlike ``depth_window``).
         occlusion_margin: see ``self_occlusion`` (metres).
+        depth_coupling: whether the depth term couples the hand's and the object's depth in
+            contact frames (the paper's third depth part; both depth forms). ``False`` leaves
+            the contact flags to the contact term alone: with ``use_contact=False`` too, the
+            objective sees no contact cue at all (the "w/o contact cues" ablation).
         depth_rotation: whether the depth term's gradient reaches the object rotation. Its
             residual is a median over points: the gradient flows through one point, whose
             lever arm about the centre turns the object by the depth error, a signal about
@@ -151,6 +155,7 @@ class ObjectiveConfig:
     frame_loop: str = "auto"
     frame_devices: int = 1
     depth_mode: str = "unbiased"
+    depth_coupling: bool = True
     depth_rotation: bool = False
     depth_articulation: bool = True
     contact_moves_object: bool = False

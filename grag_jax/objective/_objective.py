@@ -222,6 +222,8 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             # ray and scales it, but the lever arm of its median point does not turn it.
             held = transform_points(jax.lax.stop_gradient(rot), trans, scale * sog.means)
             z_depth = transform_points(d.rotation_wc, d.translation_wc, held)[..., 2]
+        # The flags gate the coupling unless it is switched off (then no contact frame).
+        coupling = d.contact if cfg.depth_coupling else jnp.zeros_like(d.contact)
         if cfg.depth_mode == "paper":
             z_o, has_o = rendered_median_depth(z_depth, gate & facing, obj_in_mask)
             z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
@@ -232,7 +234,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 has_h,
                 d.depth_median,
                 d.depth_valid,
-                d.contact,
+                coupling,
                 depth_scale,
             )
         else:
@@ -251,7 +253,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 zh_depth,
                 pixel_lookup(d.depth_map, uvh_depth),
                 hand_seen,
-                d.contact,
+                coupling,
                 cfg.depth_window,
                 depth_scale,
             )

@@ -66,6 +66,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         frame_loop=terms.frame_loop,
         frame_devices=terms.frame_devices,
         depth_mode=terms.depth_mode,
+        depth_coupling=terms.depth_coupling,
         depth_rotation=terms.depth_rotation,
         depth_articulation=terms.depth_articulation,
         contact_moves_object=terms.contact_moves_object,

@@ -335,3 +335,28 @@ def test_contact_can_hold_the_object(window):
     fd = (free_value_at(moved(1.0)) - free_value_at(moved(-1.0))) / (2 * h)
     ad = float(jnp.sum(g_free.object_translation * direction))
     np.testing.assert_allclose(ad, fd, rtol=1e-4, atol=1e-6)
+
+
+def test_depth_coupling_switch_leaves_out_only_the_contact_frames_coupling(window):
+    """``depth_coupling=False`` is the depth term of a window without contact frames: equal
+    to the coupled term with the flags zeroed, below the coupled term where the hand's and the
+    object's depth errors differ (object 2 cm along z), and the same program in both forms."""
+    import dataclasses
+
+    from grag_jax.objective import stage3_objective
+
+    y, args, _ = window
+    y = dataclasses.replace(y, object_translation=y.object_translation + jnp.asarray([0, 0, 0.02]))
+    alone = args.config.replace(**{f"use_{n}": n == "depth" for n in TERM_NAMES})
+    no_flags = args.replace(
+        data=dataclasses.replace(args.data, contact=jnp.zeros_like(args.data.contact))
+    )
+    value = jax.jit(stage3_objective)
+    for mode in ("unbiased", "paper"):
+        config = alone.replace(depth_mode=mode)
+        coupled = float(value(y, args.replace(config=config)))
+        uncoupled = float(value(y, args.replace(config=config.replace(depth_coupling=False))))
+        flags_zeroed = float(value(y, no_flags.replace(config=config)))
+        assert float(jnp.sum(args.data.contact)) > 0
+        assert uncoupled == pytest.approx(flags_zeroed, rel=1e-12), mode
+        assert coupled > uncoupled * (1 + 1e-3), mode
