@@ -39,13 +39,13 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
         "w/o the depth term's contact coupling",
         ["terms.depth_coupling=false"],
     ),
-    "contact_hinge": (
-        "contact pulls only the closest zone vertex beyond 1 cm",
-        ["terms.contact_fraction=0.005", "terms.contact_margin=0.01"],
+    "contact_closest_tenth": (
+        "contact pulls the closest 10 % of the zone onto the surface (the previous default)",
+        ["terms.contact_fraction=0.1", "terms.contact_margin=0"],
     ),
-    "contact_hinge_no_coupling": (
-        "contact pulls only the closest zone vertex beyond 1 cm, w/o the depth coupling",
-        ["terms.contact_fraction=0.005", "terms.contact_margin=0.01", "terms.depth_coupling=false"],
+    "paper_contact_zone": (
+        "contact pulls the whole zone onto the surface (the paper's mean)",
+        ["terms.contact_fraction=1", "terms.contact_margin=0"],
     ),
     "no_joints2d": ("w/o 2D joints", ["terms.joints2d=false"]),
     "paper_joints2d": ("the paper's 2D joint weight (0.5)", ["weights.joints2d=0.5"]),

@@ -170,17 +170,19 @@ class TermsConfig:
     the contour cells' depth grows the object by about half a cell per side)."""
     hand_contour_grid: int = 24
     """The same for the hand's silhouette vertices (ours)."""
-    contact_fraction: float = 0.1
-    """L_near averages the closest fraction of the contact zone (ours; 1 = the paper's mean)."""
+    contact_fraction: float = 0.0
+    """L_near averages the closest fraction of the contact zone (ours; 0: its closest vertex
+    alone, the flag's own test; 1: the paper's mean over the zone)."""
     contact_filter: int = 3
     """Running-median width (frames, odd) applied to the per-frame contact flags before
     tracking: inside the sequence a flag that disagrees with both neighbours is taken as a
     flicker; at its ends the median may remove contact, never add it (ours; 1: the flags as
     given; offline modes only; `grag_jax.stages.filter_contact`, docs/OBJECTIVE.md
     "Contact")."""
-    contact_margin: float = 0.0
+    contact_margin: float = 0.01
     """Distance (metres) a contact vertex may keep from the object surface before L_near
-    pulls it (0: the paper's pull onto the surface; dynamic, changing it never recompiles)."""
+    pulls it (ours, 1 cm: the flag's few millimetres plus the asset's surface error; 0: the
+    paper's pull onto the surface; dynamic, changing it never recompiles)."""
     contact_moves_object: bool = False
     """Whether the contact term's gradient reaches the object pose and scale (true: the
     paper's joint pull; false, ours: contact and penetration move the hand only, which the
@@ -403,6 +405,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("contact_filter", "an odd number of frames, at least 1"))
         if not config.contact_margin >= 0:
             problems.append(("contact_margin", "at least 0 (metres)"))
+        if not 0 <= config.contact_fraction <= 1:
+            problems.append(("contact_fraction", "in [0, 1] (0: the closest vertex alone)"))
     if isinstance(config, SoGConfig):
         if config.normalisation not in ("none", "self", "count"):
             problems.append(("normalisation", 'one of "none", "self", "count"'))

@@ -79,7 +79,8 @@ class ObjectiveConfig:
         hand_contour_grid: the same for the hand's vertices (fewer points: coarser).
         contact_fraction: L_near averages the closest ``contact_fraction`` of the contact-zone
             vertices (1: the paper's mean over the whole zone, which pulls fingers that do not
-            touch onto the surface too).
+            touch onto the surface too; 0, the default: the closest vertex alone, which is
+            what a contact flag states: that the hand's nearest point touches the object).
         frame_loop: how the frames of a window are evaluated, one of ``FRAME_LOOPS``
             (``"map"``, ``"vmap"``; ``"auto"``: one after another on a CPU,
             where it keeps each frame's working set in cache, batched elsewhere). Changes
@@ -150,7 +151,7 @@ class ObjectiveConfig:
     self_occlusion: bool = True
     occlusion_margin: float = 0.01
     hand_contour_grid: int = 24
-    contact_fraction: float = 0.1
+    contact_fraction: float = 0.0
     exact_contact_distance: bool = False
     frame_loop: str = "auto"
     frame_devices: int = 1
@@ -204,9 +205,9 @@ class ObjectiveConfig:
                 f"ObjectiveConfig contour grids must be >= 4, got {self.contour_grid} and "
                 f"{self.hand_contour_grid}"
             )
-        if not 0.0 < self.contact_fraction <= 1.0:
+        if not 0.0 <= self.contact_fraction <= 1.0:
             raise ValueError(
-                f"ObjectiveConfig.contact_fraction must lie in (0, 1], got {self.contact_fraction}"
+                f"ObjectiveConfig.contact_fraction must lie in [0, 1], got {self.contact_fraction}"
             )
 
     def replace(self, **changes) -> ObjectiveConfig:
@@ -228,6 +229,11 @@ class LossWeights(eqx.Module):
     paper names it without a value. We use 0.01 m^2/rad^2, which weighs an angular
     acceleration like the linear acceleration of a point 10 cm from the object centre (the
     size of a hand-held object), so rotation and translation jitter count alike.
+    ``contact_margin`` is ours too: 1 cm (the paper's 0 pulls onto the surface). A contact
+    flag says the hand is within a few millimetres of the object (ARCTIC's test is 3 mm);
+    the asset's surface and its distance grid are a few millimetres off the true surface
+    again, so inside 1 cm a pull is a bias, beyond it the hand is clearly apart
+    (docs/OBJECTIVE.md, "Contact").
     """
 
     sog: Float[Array, ""] = eqx.field(default=0.05, converter=_scalar)
@@ -238,5 +244,5 @@ class LossWeights(eqx.Module):
     smoothness: Float[Array, ""] = eqx.field(default=100.0, converter=_scalar)
     penetration: Float[Array, ""] = eqx.field(default=5.0, converter=_scalar)
     sigma_color: Float[Array, ""] = eqx.field(default=0.15, converter=_scalar)
-    contact_margin: Float[Array, ""] = eqx.field(default=0.0, converter=_scalar)
+    contact_margin: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)
     rotation_smoothness: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)

@@ -1,7 +1,8 @@
 """Contact term: contact-zone attraction and two-sided penetration, gated by the contact flag.
 
     L_near = sum_t c_t mean_{v in C_t} max(0, min_y |v - y| - m)^2
-             (C_t: the closest fraction of the zone; m: the contact margin, 0 in the paper)
+             (C_t: the closest fraction of the zone, by default its closest vertex alone;
+              m: the contact margin, 1 cm by default, 0 in the paper)
     L_pen  = sum_t c_t ( mean_{v in V(H_t)} max(0, -phi_O(v))^2
                          + mean_{y in V(O_t)} max(0, -phi_H(y))^2 )
     L_contact = L_near + lambda_pen L_pen                              (metres^2)
@@ -80,7 +81,8 @@ def beyond_margin_sq(d2: Float[ArrayLike, " C"], margin) -> Float[Array, " C"]:
 
 
 def closest_mean(d2: Float[ArrayLike, " C"], fraction: float) -> Float[Array, ""]:
-    """Mean of the smallest ``ceil(fraction * C)`` values of ``d2`` (``fraction`` static).
+    """Mean of the smallest ``max(1, ceil(fraction * C))`` values of ``d2`` (``fraction``
+    static; 0: the smallest value alone).
 
     With fraction 1 this is the paper's mean over the whole contact zone, which pulls every
     zone vertex onto the surface, also those of fingers that truly do not touch (a bias at the

@@ -16,8 +16,8 @@ def test_closest_mean_is_the_mean_of_the_smallest_values():
     rng = np.random.default_rng(0)
     for dtype in (jnp.float32, jnp.float64):
         d2 = jnp.asarray(rng.uniform(size=97), dtype)
-        for fraction in (0.01, 0.1, 0.5, 1.0):
-            k = int(np.ceil(fraction * 97))
+        for fraction in (0.0, 0.01, 0.1, 0.5, 1.0):
+            k = max(1, int(np.ceil(fraction * 97)))  # 0: the smallest value alone
             expected = np.sort(np.asarray(d2))[:k].mean()
             got = jax.jit(closest_mean, static_argnums=1)(d2, fraction)
             np.testing.assert_allclose(float(got), expected, rtol=1e-6)

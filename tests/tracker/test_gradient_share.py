@@ -25,8 +25,35 @@ from grag_jax.tracker import SequenceTracker
 GROUPS = ("object_rotation", "object_translation", "object_scale", "hand_pose", "hand_translation")
 
 
+@eqx.filter_jit
+def _term_gradient(y, args, mask):
+    only = eqx.tree_at(
+        lambda w: tuple(getattr(w, t) for t in TERM_NAMES),
+        args.weights,
+        tuple(getattr(args.weights, t) * mask[i] for i, t in enumerate(TERM_NAMES)),
+    )
+    return jax.grad(stage3_objective)(y, args.replace(weights=only))
+
+
+def _shares(tracker, config):
+    norms = {t: {g: 0.0 for g in GROUPS} for t in TERM_NAMES}
+    for k in range(tracker.num_windows):
+        task = tracker.task(k, from_init=True)
+        args = task_args(tracker, task, config)
+        for i, t in enumerate(TERM_NAMES):
+            g = _term_gradient(task.y0, args, np.eye(len(TERM_NAMES))[i])
+            for group in GROUPS:
+                norms[t][group] += float(np.linalg.norm(np.asarray(getattr(g, group))))
+    out = {}
+    for group in GROUPS:
+        total = sum(norms[t][group] for t in TERM_NAMES)
+        out[group] = {t: norms[t][group] / total for t in TERM_NAMES}
+    print(out)
+    return out
+
+
 @pytest.fixture(scope="module")
-def shares(tmp_path_factory):
+def near_truth(tmp_path_factory):
     seq = generate_sequence(
         SynthConfig(
             object="printed_box", num_frames=9, width=320, height=240, noise="medium", seed=0
@@ -49,30 +76,23 @@ def shares(tmp_path_factory):
         hand_global_orient=gt["hand_global_orient"],
         hand_transl=gt["hand_transl"],
     )
+    return tracker, config, gt
 
-    def grad_of(y, args, mask):
-        only = eqx.tree_at(
-            lambda w: tuple(getattr(w, t) for t in TERM_NAMES),
-            args.weights,
-            tuple(getattr(args.weights, t) * mask[i] for i, t in enumerate(TERM_NAMES)),
-        )
-        return jax.grad(stage3_objective)(y, args.replace(weights=only))
 
-    grad_of = eqx.filter_jit(grad_of)
-    norms = {t: {g: 0.0 for g in GROUPS} for t in TERM_NAMES}
-    for k in range(tracker.num_windows):
-        task = tracker.task(k, from_init=True)
-        args = task_args(tracker, task, config)
-        for i, t in enumerate(TERM_NAMES):
-            g = grad_of(task.y0, args, np.eye(len(TERM_NAMES))[i])
-            for group in GROUPS:
-                norms[t][group] += float(np.linalg.norm(np.asarray(getattr(g, group))))
-    out = {}
-    for group in GROUPS:
-        total = sum(norms[t][group] for t in TERM_NAMES)
-        out[group] = {t: norms[t][group] / total for t in TERM_NAMES}
-    print(out)
-    return out
+@pytest.fixture(scope="module")
+def shares(near_truth):
+    tracker, config, _ = near_truth
+    return _shares(tracker, config)
+
+
+@pytest.fixture(scope="module")
+def shares_hand_apart(near_truth):
+    """The same with the hand 3 cm further from the object than the truth, in every frame."""
+    tracker, config, gt = near_truth
+    away = gt["hand_transl"] - gt["object_t"]
+    away /= np.linalg.norm(away, axis=-1, keepdims=True)
+    tracker.init = dataclasses.replace(tracker.init, hand_transl=gt["hand_transl"] + 0.03 * away)
+    return _shares(tracker, config)
 
 
 def test_sog_has_a_say_in_the_object(shares):
@@ -87,10 +107,18 @@ def test_sog_has_a_say_in_the_object(shares):
 
 def test_every_term_has_a_say_where_it_should(shares):
     # Measured: silhouette 73 % of the object rotation (45 % beside depth's 39 % with the
-    # depth term's rotation gradient), depth 40 % of its translation, contact 6 % and
-    # smoothness 7 % of the hand translation (RGB kernel: 48 / 43 %, 58 %, 7 %, 8 %).
+    # depth term's rotation gradient), depth 40 % of its translation, smoothness 7 % of the
+    # hand translation (RGB kernel: 48 / 43 %, 58 %, 8 %).
     assert shares["object_rotation"]["silhouette"] > 0.1
     assert shares["object_translation"]["depth"] > 0.1
     assert shares["hand_translation"]["depth"] > 0.1
-    assert shares["hand_translation"]["contact"] > 0.02
     assert shares["hand_translation"]["smoothness"] > 0.02
+
+
+def test_contact_pulls_a_hand_apart_and_not_one_that_touches(shares, shares_hand_apart):
+    """Contact pulls the zone's closest vertex beyond 1 cm of the surface (the default): at the
+    true grasp it has no say in the hand (a pull there is a bias), with the hand 3 cm apart
+    it does (measured: 0 and 2.2 % of the hand translation, beside the 2D joints' 49 %; the
+    previous closest-tenth form had 6 % at the truth)."""
+    assert shares["hand_translation"]["contact"] == 0.0
+    assert shares_hand_apart["hand_translation"]["contact"] > 0.01
