@@ -131,6 +131,7 @@ def test_overrides_are_typed():
         ("terms.depth_window=-0.01", "'terms.depth_window' must be at least 0"),
         ("terms.occlusion_margin=-0.01", "'terms.occlusion_margin' must be at least 0"),
         ("terms.frame_devices=-1", "'terms.frame_devices' must be at least 0"),
+        ("terms.contact_fraction=1.5", "'terms.contact_fraction' must be in [0, 1]"),
         ("optimizer.lr_schedule=step", "'optimizer.lr_schedule' must be one of"),
         ("sog.colour_space=hsv", "'sog.colour_space' must be one of"),
         ("window.steps", "expected key=value"),

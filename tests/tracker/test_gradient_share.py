@@ -91,8 +91,12 @@ def shares_hand_apart(near_truth):
     tracker, config, gt = near_truth
     away = gt["hand_transl"] - gt["object_t"]
     away /= np.linalg.norm(away, axis=-1, keepdims=True)
-    tracker.init = dataclasses.replace(tracker.init, hand_transl=gt["hand_transl"] + 0.03 * away)
-    return _shares(tracker, config)
+    near = tracker.init
+    tracker.init = dataclasses.replace(near, hand_transl=gt["hand_transl"] + 0.03 * away)
+    try:
+        return _shares(tracker, config)
+    finally:
+        tracker.init = near  # the other fixtures' state, whatever the order they run in
 
 
 def test_sog_has_a_say_in_the_object(shares):
