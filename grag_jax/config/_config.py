@@ -151,7 +151,7 @@ class TermsConfig:
     docs/OBJECTIVE.md)."""
     exact_contact_distance: bool = False
     """L_near as the exact nearest-Gaussian distance instead of the SDF grid (ours: the grid)."""
-    contour_grid: int = 48
+    contour_grid: int = 64
     """Cells per side of the occupancy grid that finds the rendered object contour (ours)."""
     depth_window: float = 0.0
     """Unbiased depth: with a value > 0 the hand's residual is the median over its visible

@@ -17,6 +17,9 @@ The public face:
   callers that assemble it themselves (the online tracker).
 - The object's shape for contact and penetration: `ObjectShape`, `build_object_shape`,
   `object_sdf`.
+- The object silhouette's boundary: `contour_and_depth` (which projected Gaussians are the
+  footprint's contour, and how far inside its outline each lies), for diagnostics such as
+  `benchmarks/contour_offsets.py`.
 - Posing: `object_pose` (per-frame rotation, translation, scale), `hand_world` (world joints
   and vertices).
 - The paper's SoG energy on its own: `sog_energy` (E_t of one frame) and `isotropic_overlap`
@@ -43,6 +46,7 @@ from ._objective import (
     stage3_objective_with_terms,
 )
 from ._overlap import isotropic_overlap
+from ._silhouette import contour_and_depth
 from ._sog_term import sog_energy
 from ._variables import WindowVariables, hand_world, object_pose, window_parameters
 
@@ -56,6 +60,7 @@ __all__ = [
     "WindowVariables",
     "build_neighbour_table",
     "build_object_shape",
+    "contour_and_depth",
     "hand_world",
     "isotropic_overlap",
     "object_pose",

@@ -1,0 +1,120 @@
+"""Where the object silhouette's outline estimate lies against the mask, at the initialisation.
+
+    python benchmarks/contour_offsets.py SEQ [SEQ ...] [--grids 48,64,80] [--set key=value ...]
+
+Run on exact-input sequences (`grag-jax synth --noise none`), the initialisation is the truth,
+and an unbiased silhouette term puts its outline on the mask boundary there. For every window
+(its frames posed at the initialisation) and every contour grid size this measures, over the
+object contour points the silhouette term uses (in front of the camera, not under the hand
+mask), the signed distance of the estimated outline to the mask boundary, ``Phi(u) + d``
+(pixels, negative inside; ``d`` is `contour_depth`): its median, which the L1 term drives to 0,
+and how many points lie more than 3 px inside, the sign of holes in the occupancy grid (an
+empty cell inside the footprint makes interior Gaussians contour points). Prints a table and
+JSON (units: px, counts).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+DEEP_PX = 3.0
+
+
+def _bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """``image`` read bilinearly at pixel coordinates ``uv`` (pixel centres at integers)."""
+    from scipy.ndimage import map_coordinates
+
+    return map_coordinates(image, [uv[:, 1], uv[:, 0]], order=1, mode="nearest")
+
+
+def offsets(seq: Path, config, grids: list[int]) -> dict[int, dict]:
+    """Per grid: median and mean outline offset (px) and counts, over every window's frames."""
+    import jax.numpy as jnp
+
+    from grag_jax.geometry import project_points, transform_points
+    from grag_jax.objective import contour_and_depth, object_pose
+    from grag_jax.tracker import SequenceTracker
+
+    tracker = SequenceTracker(seq, None, config, mode="parallel")
+    found: dict[int, list[np.ndarray]] = {g: [] for g in grids}
+    try:
+        for k in range(tracker.num_windows):
+            task = tracker.task(k, from_init=True)
+            d = task.data
+            rot, trans, scale = object_pose(task.y0, d.object_rotation_ref)
+            points = transform_points(rot, trans, scale * jnp.asarray(task.object_sog.means)[None])
+            uv, _, front = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, points)
+            for f in np.flatnonzero(np.asarray(d.valid)):
+                uv_f = np.asarray(uv[f])
+                object_sdt, hand_sdt = np.asarray(d.object_sdt[f]), np.asarray(d.hand_sdt[f])
+                h, w = object_sdt.shape
+                inside = (uv_f[:, 0] >= 0) & (uv_f[:, 0] <= w - 1)
+                inside &= (uv_f[:, 1] >= 0) & (uv_f[:, 1] <= h - 1)
+                # Under the hand mask the object's outline is hidden; the term leaves it out.
+                seen = inside & (_bilinear(hand_sdt, uv_f) > 1.0)
+                for g in grids:
+                    contour, depth = contour_and_depth(uv[f], front[f], g)
+                    keep = np.asarray(contour) & seen
+                    phi = _bilinear(object_sdt, uv_f) + np.asarray(depth)
+                    found[g].append(phi[keep])
+    finally:
+        tracker.close()
+    out = {}
+    for g, parts in found.items():
+        phi = np.concatenate(parts) if parts else np.zeros(0)
+        out[g] = {
+            "median_px": float(np.median(phi)) if phi.size else float("nan"),
+            "mean_px": float(np.mean(phi)) if phi.size else float("nan"),
+            "points": int(phi.size),
+            "deeper_than_3px": int(np.sum(phi < -DEEP_PX)),
+        }
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sequences", nargs="+")
+    parser.add_argument("--grids", default="48,64,80", help="contour grid sizes, comma-separated")
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--json", default=None, help="write the figures here too")
+    args = parser.parse_args(argv)
+
+    from grag_jax.config import ConfigError, load_config
+
+    try:
+        grids = [int(g) for g in args.grids.split(",")]
+        config = load_config(overrides=args.overrides)
+    except (ValueError, ConfigError) as err:
+        print(f"Error: {err}", file=sys.stderr)
+        return 2
+    report = {"units": {"median_px": "px", "mean_px": "px"}, "sequences": {}}
+    header = ("sequence", "grid", "median[px]", "mean[px]", "points", ">3px in")
+    print("{:<24} {:>5} {:>11} {:>9} {:>7} {:>8}".format(*header))
+    for name in args.sequences:
+        seq = Path(name)
+        if not (seq / "meta.json").is_file():
+            print(f"Error: {seq}: not a sequence folder (no meta.json)", file=sys.stderr)
+            return 2
+        rows = offsets(seq, config, grids)
+        report["sequences"][seq.name] = {str(g): r for g, r in rows.items()}
+        for g, r in rows.items():
+            print(
+                f"{seq.name:<24} {g:>5} {r['median_px']:>11.2f} {r['mean_px']:>9.2f} "
+                f"{r['points']:>7} {r['deeper_than_3px']:>8}"
+            )
+    print(json.dumps(report))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
