@@ -56,10 +56,13 @@ def offsets(seq: Path, config, grids: list[int]) -> dict[int, dict]:
                 uv_f = np.asarray(uv[f])
                 object_sdt, hand_sdt = np.asarray(d.object_sdt[f]), np.asarray(d.hand_sdt[f])
                 h, w = object_sdt.shape
-                inside = (uv_f[:, 0] >= 0) & (uv_f[:, 0] <= w - 1)
-                inside &= (uv_f[:, 1] >= 0) & (uv_f[:, 1] <= h - 1)
-                # Under the hand mask the object's outline is hidden; the term leaves it out.
-                seen = inside & (_bilinear(hand_sdt, uv_f) > 1.0)
+                # The term's own point tests: the nearest pixel is in the image and not in
+                # the hand mask (under it the object's outline is hidden).
+                col, row = np.round(uv_f[:, 0]), np.round(uv_f[:, 1])
+                inside = (col >= 0) & (col <= w - 1) & (row >= 0) & (row <= h - 1)
+                col = np.clip(col, 0, w - 1).astype(int)
+                row = np.clip(row, 0, h - 1).astype(int)
+                seen = inside & (hand_sdt[row, col] >= 0)
                 for g in grids:
                     contour, depth = contour_and_depth(uv[f], front[f], g)
                     keep = np.asarray(contour) & seen
@@ -91,8 +94,20 @@ def main(argv=None) -> int:
 
     try:
         grids = [int(g) for g in args.grids.split(",")]
+    except ValueError:
+        print(
+            f"Error: --grids: expected comma-separated integers, got {args.grids!r}",
+            file=sys.stderr,
+        )
+        return 2
+    if min(grids) < 4:
+        print(
+            f"Error: --grids: each grid needs at least 4 cells, got {args.grids!r}", file=sys.stderr
+        )
+        return 2
+    try:
         config = load_config(overrides=args.overrides)
-    except (ValueError, ConfigError) as err:
+    except ConfigError as err:
         print(f"Error: {err}", file=sys.stderr)
         return 2
     report = {"units": {"median_px": "px", "mean_px": "px"}, "sequences": {}}

@@ -74,7 +74,7 @@ class ObjectiveConfig:
             mask on average and the silhouette term inflates the object, at 48 cells 0.8 px.
             With the outline offset, 64 cells put the outline estimate's median within
             0.45 px of the mask boundary at the truth on the exact-inputs suite (48: up to
-            0.63 px outside); finer grids leave holes in the footprint of 2000 Gaussians.
+            0.64 px outside); finer grids leave holes in the footprint of 2000 Gaussians.
         contour_offset: add each contour Gaussian's depth inside the footprint's outline
             (`contour_depth`) to its SDT value, so the outline is what meets the mask
             boundary. Without it the L1 term puts the median contour Gaussian on the boundary

@@ -77,8 +77,8 @@ def test_exact_inputs_stay_at_the_truth(exact_sequence, mode):
 def test_the_silhouette_outline_lies_on_the_mask_boundary_at_the_truth(exact_sequence):
     # The L1 silhouette term drives the median of Phi + d over the contour to 0, so an
     # unbiased outline estimate has that median at 0 at the truth. Measured on this sequence
-    # (float32; `benchmarks/contour_offsets.py`): 0.13 px outside at 48 cells (the previous
-    # default), -0.02 px at 64; finer grids begin to leave holes in the footprint, interior
+    # (float32; `benchmarks/contour_offsets.py`): 0.14 px outside at 48 cells (the previous
+    # default), -0.01 px at 64; finer grids begin to leave holes in the footprint, interior
     # Gaussians counted as contour (docs/OBJECTIVE.md, "Silhouette").
     sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
