@@ -6,8 +6,9 @@ Run on exact-input sequences (`grag-jax synth --noise none`), the initialisation
 and an unbiased silhouette term puts its outline on the mask boundary there. For every window
 (its frames posed at the initialisation) and every contour grid size this measures, over the
 object contour points the silhouette term uses (in front of the camera, not under the hand
-mask), the signed distance of the estimated outline to the mask boundary, ``Phi(u) + d``
-(pixels, negative inside; ``d`` is `contour_depth`): its median, which the L1 term drives to 0,
+mask, with the visibility gate: `grag_jax.objective.object_outline`), the signed distance
+of the estimated outline to the mask boundary, ``Phi(u) + d`` (pixels, negative inside;
+`outline_offset`): its median, which the L1 term drives to 0,
 and how many points lie more than 3 px inside, the sign of holes in the occupancy grid (an
 empty cell inside the footprint makes interior Gaussians contour points). Prints a table and
 JSON (units: px, counts).
@@ -28,22 +29,16 @@ sys.path.insert(0, str(ROOT))
 DEEP_PX = 3.0
 
 
-def _bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """``image`` read bilinearly at pixel coordinates ``uv`` (pixel centres at integers)."""
-    from scipy.ndimage import map_coordinates
-
-    return map_coordinates(image, [uv[:, 1], uv[:, 0]], order=1, mode="nearest")
-
-
 def offsets(seq: Path, config, grids: list[int]) -> dict[int, dict]:
     """Per grid: median and mean outline offset (px) and counts, over every window's frames."""
     import jax.numpy as jnp
 
     from grag_jax.geometry import project_points, transform_points
-    from grag_jax.objective import contour_and_depth, object_pose
+    from grag_jax.objective import object_outline, object_pose, outline_offset
     from grag_jax.tracker import SequenceTracker
 
     tracker = SequenceTracker(seq, None, config, mode="parallel")
+    gate = config.terms.visibility_gate
     found: dict[int, list[np.ndarray]] = {g: [] for g in grids}
     try:
         for k in range(tracker.num_windows):
@@ -53,21 +48,13 @@ def offsets(seq: Path, config, grids: list[int]) -> dict[int, dict]:
             points = transform_points(rot, trans, scale * jnp.asarray(task.object_sog.means)[None])
             uv, _, front = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, points)
             for f in np.flatnonzero(np.asarray(d.valid)):
-                uv_f = np.asarray(uv[f])
-                object_sdt, hand_sdt = np.asarray(d.object_sdt[f]), np.asarray(d.hand_sdt[f])
-                h, w = object_sdt.shape
-                # The term's own point tests: the nearest pixel is in the image and not in
-                # the hand mask (under it the object's outline is hidden).
-                col, row = np.round(uv_f[:, 0]), np.round(uv_f[:, 1])
-                inside = (col >= 0) & (col <= w - 1) & (row >= 0) & (row <= h - 1)
-                col = np.clip(col, 0, w - 1).astype(int)
-                row = np.clip(row, 0, h - 1).astype(int)
-                seen = inside & (hand_sdt[row, col] >= 0)
                 for g in grids:
-                    contour, depth = contour_and_depth(uv[f], front[f], g)
-                    keep = np.asarray(contour) & seen
-                    phi = _bilinear(object_sdt, uv_f) + np.asarray(depth)
-                    found[g].append(phi[keep])
+                    # The silhouette term's own points and residuals.
+                    keep, depth = object_outline(
+                        uv[f], front[f], d.hand_sdt[f], g, visibility_gate=gate
+                    )
+                    phi = outline_offset(d.object_sdt[f], uv[f], depth)
+                    found[g].append(np.asarray(phi)[np.asarray(keep)])
     finally:
         tracker.close()
     out = {}

@@ -17,9 +17,10 @@ The public face:
   callers that assemble it themselves (the online tracker).
 - The object's shape for contact and penetration: `ObjectShape`, `build_object_shape`,
   `object_sdf`.
-- The object silhouette's boundary: `contour_and_depth` (which projected Gaussians are the
-  footprint's contour, and how far inside its outline each lies), for diagnostics such as
-  `benchmarks/contour_offsets.py`.
+- The object silhouette's boundary: `object_outline` (which projected Gaussians the term
+  compares with the mask, and how far inside the footprint's outline each lies) and
+  `outline_offset` (the outline's signed distance from the mask boundary there), for
+  diagnostics such as `benchmarks/contour_offsets.py`.
 - Posing: `object_pose` (per-frame rotation, translation, scale), `hand_world` (world joints
   and vertices).
 - The paper's SoG energy on its own: `sog_energy` (E_t of one frame) and `isotropic_overlap`
@@ -46,7 +47,7 @@ from ._objective import (
     stage3_objective_with_terms,
 )
 from ._overlap import isotropic_overlap
-from ._silhouette import contour_and_depth
+from ._silhouette import object_outline, outline_offset
 from ._sog_term import sog_energy
 from ._variables import WindowVariables, hand_world, object_pose, window_parameters
 
@@ -60,10 +61,11 @@ __all__ = [
     "WindowVariables",
     "build_neighbour_table",
     "build_object_shape",
-    "contour_and_depth",
     "hand_world",
     "isotropic_overlap",
+    "object_outline",
     "object_pose",
+    "outline_offset",
     "object_sdf",
     "pointmap_median_depths",
     "preprocess_window",

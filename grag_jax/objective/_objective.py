@@ -48,7 +48,7 @@ from ._frames import map_frames, resolve_frame_loop, split_frames
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
-from ._silhouette import boundary_mean_abs, contour_and_depth, object_contour
+from ._silhouette import boundary_mean_abs, object_contour, object_outline
 from ._smoothness import smoothness_by_frame, smoothness_loss
 from ._sog_term import (
     image_planes,
@@ -177,13 +177,14 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             energy = jnp.where(e_self > 0, energy * count / jnp.maximum(e_self, 1e-12), 0.0)
         out["sog"] = energy
     if cfg.use_silhouette:
-        if cfg.contour_offset:
-            contour, depth = contour_and_depth(uv, in_front, cfg.contour_grid)
-        else:
-            contour, depth = object_contour(uv, in_front, cfg.contour_grid), 0.0
-        contour = contour & inside
-        if cfg.use_visibility_gate:
-            contour = contour & ~hand_occ
+        contour, depth = object_outline(
+            uv,
+            in_front,
+            d.hand_sdt,
+            cfg.contour_grid,
+            offset=cfg.contour_offset,
+            visibility_gate=cfg.use_visibility_gate,
+        )
         l_obj = boundary_mean_abs(d.object_sdt, uv, contour.astype(uv.dtype), depth)
         sil_w = silhouette_weights(verts, hand, d.rotation_wc, d.translation_wc)
         # Contour-generator vertices include inner contours (a finger over the palm); keeping

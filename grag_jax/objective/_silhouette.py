@@ -27,9 +27,16 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ._sampling import sample_bilinear
+from ._sampling import in_image, pixel_lookup, sample_bilinear
 
-__all__ = ["boundary_mean_abs", "contour_and_depth", "contour_depth", "object_contour"]
+__all__ = [
+    "boundary_mean_abs",
+    "contour_and_depth",
+    "contour_depth",
+    "object_contour",
+    "object_outline",
+    "outline_offset",
+]
 
 
 def _neighbourhood(occ: Array, reduce) -> Array:
@@ -149,6 +156,45 @@ def _depth_in_cells(uv: Array, ok: Array, grid: int, ij: Array, closed: Array) -
     return jnp.where(ok, depth, 0.0)
 
 
+def object_outline(
+    uv: Float[ArrayLike, "N 2"],
+    in_front: Bool[ArrayLike, " N"],
+    hand_sdt: Float[ArrayLike, "H W"],
+    grid: int,
+    *,
+    offset: bool = True,
+    visibility_gate: bool = True,
+) -> tuple[Bool[Array, " N"], Float[Array, " N"] | float]:
+    """The object points the silhouette term compares with the mask boundary, and their depth.
+
+    The contour of the footprint of the projected Gaussians in front of the camera
+    (`contour_and_depth`; without ``offset`` `object_contour` and depth 0), kept where the
+    nearest pixel is in the image and, with the visibility gate, outside the hand mask
+    (``hand_sdt >= 0``: under the hand the object's outline is hidden). The one definition
+    for the objective and for diagnostics that measure the outline against the mask.
+    """
+    uv = jnp.asarray(uv)
+    if offset:
+        contour, depth = contour_and_depth(uv, in_front, grid)
+    else:
+        contour, depth = object_contour(uv, in_front, grid), 0.0
+    hand_sdt = jnp.asarray(hand_sdt)
+    contour = contour & in_image(uv, *hand_sdt.shape)
+    if visibility_gate:
+        contour = contour & ~(pixel_lookup(hand_sdt, uv) < 0)
+    return contour, depth
+
+
+def outline_offset(
+    sdt: Float[ArrayLike, "H W"],
+    uv: Float[ArrayLike, "N 2"],
+    depth: Float[ArrayLike, " N"] | float = 0.0,
+) -> Float[Array, " N"]:
+    """``Phi(uv_n) + depth_n``: the signed distance (pixels, negative inside) of the outline
+    estimated at each point from the mask boundary; what the silhouette term drives to 0."""
+    return sample_bilinear(sdt, uv) + depth
+
+
 def boundary_mean_abs(
     sdt: Float[ArrayLike, "H W"],
     uv: Float[ArrayLike, "N 2"],
@@ -161,7 +207,7 @@ def boundary_mean_abs(
     outline, not the point, is compared with the mask boundary (Phi has unit gradient).
     """
     weights = jnp.asarray(weights)
-    phi = sample_bilinear(sdt, uv) + depth
+    phi = outline_offset(sdt, uv, depth)
     # |x| has a kink at 0; sqrt(x^2 + eps^2) - eps is smooth and equal to |x| to 1e-3 px.
     abs_phi = jnp.sqrt(phi * phi + 1e-6) - 1e-3
     total = jnp.sum(weights)

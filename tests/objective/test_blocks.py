@@ -25,6 +25,8 @@ from grag_jax.objective._silhouette import (
     contour_and_depth,
     contour_depth,
     object_contour,
+    object_outline,
+    outline_offset,
 )
 from grag_jax.sog import knn_image_gaussians
 
@@ -227,6 +229,42 @@ def test_contour_depth_gradient_moves_the_outline_and_is_finite_without_points()
     eager = [np.asarray(contour_depth(b, ok, 16)) for b in batch]
     mapped = np.asarray(jax.jit(jax.vmap(lambda b: contour_depth(b, ok, 16)))(batch))
     np.testing.assert_allclose(mapped, np.stack(eager), atol=1e-12)
+
+
+def test_object_outline_keeps_the_visible_contour_the_term_compares():
+    # A disc of samples, its left half under a hand mask and its right edge off the image.
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-1, 1, size=(4000, 2))
+    p = p[np.hypot(*p.T) < 1][:1200] * 20.0
+    uv = jnp.asarray(p + np.array([40.0, 25.0]))
+    front = jnp.ones(uv.shape[0], bool).at[0].set(False)
+    h, w = 50, 58  # columns beyond 57.5 are outside the image
+    vv, uu = np.mgrid[0:h, 0:w]
+    hand_sdt = jnp.asarray(uu - 30.5, jnp.float64)  # the hand covers columns 0-30
+    contour, depth = contour_and_depth(uv, front, 32)
+    keep, keep_depth = object_outline(uv, front, hand_sdt, 32)
+    col = np.round(np.asarray(uv[:, 0]))
+    keep, contour = np.asarray(keep), np.asarray(contour)
+    visible = contour & (col > 30) & (col <= w - 1)
+    np.testing.assert_array_equal(keep, visible)
+    assert visible.sum() > 20 and (contour & (col <= 30)).sum() > 20  # both halves exercised
+    assert (contour & (col > w - 1)).sum() > 0
+    np.testing.assert_array_equal(np.asarray(keep_depth), np.asarray(depth))
+    # Without the gate the contour under the hand counts too; without the offset depth is 0.
+    ungated, _ = object_outline(uv, front, hand_sdt, 32, visibility_gate=False)
+    np.testing.assert_array_equal(np.asarray(ungated), contour & (col <= w - 1))
+    plain, zero = object_outline(uv, front, hand_sdt, 32, offset=False)
+    np.testing.assert_array_equal(
+        np.asarray(plain), np.asarray(object_contour(uv, front, 32)) & (col > 30) & (col <= w - 1)
+    )
+    assert zero == 0.0
+    # The residual: Phi read bilinearly plus the point's depth (inside the image, where the
+    # bilinear read is exact on an affine map).
+    sdt = jnp.asarray(uu - 40.25, jnp.float64)
+    phi = np.asarray(outline_offset(sdt, uv, depth))
+    expected = np.asarray(uv[:, 0] - 40.25 + depth)
+    inside = np.asarray(uv[:, 0]) <= w - 1
+    np.testing.assert_allclose(phi[inside], expected[inside], atol=1e-9)
 
 
 def test_boundary_mean_abs_values_and_gradients():
