@@ -7,6 +7,7 @@ agrees on is named here once.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -25,7 +26,8 @@ META_FILE = "meta.json"
 RGB_DIR = "rgb"
 #: Per-frame binary object masks (Stage 1).
 OBJECT_MASK_DIR = "masks/object"
-#: Per-frame binary hand masks (Stage 1).
+#: Per-frame binary hand masks (Stage 1) of a single-hand folder; a two-hand folder has one
+#: folder per hand instead (`hand_mask_dir`).
 HAND_MASK_DIR = "masks/hand"
 #: Per-frame HOLD label images, an alternative to the two mask folders.
 LABEL_DIR = "labels"
@@ -45,7 +47,8 @@ INIT_FILE = "init.npz"
 GAUSSIANS_FILE = "object/gaussians.ply"
 #: Ground truth, when the sequence has it (a `HandObjectState` with joints3d and contact).
 GT_FILE = "gt/gt.npz"
-#: Ground-truth hand vertices, (T, V, 3) world metres, when the hand model has them.
+#: Ground-truth hand vertices, (T, V, 3) world metres, when the hand model has them (a
+#: single-hand folder; a two-hand folder has one file per hand, `gt_hand_vertices_file`).
 GT_HAND_VERTICES_FILE = "gt/hand_vertices.npy"
 #: The tracker's result, in a tracker output folder (docs/OUTPUT.md), not a sequence folder.
 RESULT_FILE = "result.npz"
@@ -53,10 +56,96 @@ RESULT_FILE = "result.npz"
 #: HOLD's label-image values (background 0, object 50, right hand 150, left hand 250).
 HOLD_LABELS = {"background": 0, "object": 50, "right": 150, "left": 250}
 
+#: The hand sides, in the order a two-hand folder lists them (``meta.json: hands``).
+HAND_SIDES = ("left", "right")
+#: Array keys that belong to one hand: a two-hand folder stores each as ``<side>_<key>``
+#: (`hand_key`) in ``joints2d.npz``, ``init.npz`` and ``gt/gt.npz``; the object's keys
+#: (``object_R``, ``object_t``, ``object_scale``, ``object_points``) are shared, unprefixed.
+PER_HAND_KEYS = (
+    "uv",
+    "conf",
+    "hand_pose",
+    "hand_global_orient",
+    "hand_transl",
+    "hand_betas",
+    "hand_scale",
+    "joints3d",
+    "contact",
+    "hand_vertices",
+)
+#: The field of ``contact.json`` in a two-hand folder: ``{"hands": {"left": ..., "right": ...}}``.
+CONTACT_HANDS_FIELD = "hands"
+
 
 def frame_name(index: int, suffix: str = ".png") -> str:
     """File name of frame ``index`` inside a per-frame folder: six digits, zero padded."""
     return f"{index:06d}{suffix}"
+
+
+def hand_mask_dir(side: str) -> str:
+    """The binary mask folder of hand ``side`` in a two-hand folder (``masks/hand_left``)."""
+    return f"{HAND_MASK_DIR}_{side}"
+
+
+def gt_hand_vertices_file(side: str) -> str:
+    """The ground-truth vertex file of hand ``side`` in a two-hand folder."""
+    stem, suffix = GT_HAND_VERTICES_FILE.rsplit(".", 1)
+    return f"{stem}_{side}.{suffix}"
+
+
+def hand_key(key: str, side: str | None) -> str:
+    """The stored name of array ``key``: ``<side>_<key>`` for a hand's key in a two-hand
+    folder (``side`` given), else ``key`` (the object's keys, and every single-hand key)."""
+    return f"{side}_{key}" if side is not None and key in PER_HAND_KEYS else key
+
+
+def prefix_hand_keys(arrays: Mapping[str, np.ndarray], side: str | None) -> dict:
+    """``arrays`` with each hand key renamed as stored for hand ``side`` (see `hand_key`)."""
+    return {hand_key(key, side): value for key, value in arrays.items()}
+
+
+def select_hand_keys(arrays: Mapping[str, np.ndarray], side: str | None) -> dict:
+    """The arrays of hand ``side`` under their plain names, with the shared object arrays:
+    the inverse of `prefix_hand_keys` (the other hand's arrays are left out)."""
+    if side is None:
+        return dict(arrays)
+    plain = {hand_key(key, side): key for key in PER_HAND_KEYS}
+    return {
+        plain.get(name, name): value
+        for name, value in arrays.items()
+        if name in plain or name not in _ANY_HAND_KEY
+    }
+
+
+#: Every name a hand's array can have, plain or prefixed with either side.
+_ANY_HAND_KEY = frozenset(PER_HAND_KEYS) | {
+    hand_key(key, side) for side in HAND_SIDES for key in PER_HAND_KEYS
+}
+
+
+def hands_problem(hands, hand_side: str) -> str | None:
+    """What is wrong with a ``meta.json: hands`` value, or None when it is valid.
+
+    Valid: ``["right"]``, ``["left"]`` (equal to ``hand_side``) or both sides in any order.
+    Every fault is named in one message (values, duplicates, agreement with ``hand_side``).
+    """
+    expected = "expected ['right'], ['left'] or ['left', 'right']"
+    if not isinstance(hands, list | tuple) or not all(isinstance(h, str) for h in hands):
+        return f"must be a list of hand sides ({expected}), got {hands!r}"
+    faults = []
+    unknown = sorted({h for h in hands if h not in HAND_SIDES})
+    if unknown:
+        faults.append(f"unknown side(s) {unknown}")
+    repeated = sorted({h for h in hands if hands.count(h) > 1})
+    if repeated:
+        faults.append(f"{repeated} listed more than once")
+    if not hands:
+        faults.append("no hand listed")
+    elif len(set(hands)) == 1 and not unknown and hands[0] != hand_side:
+        faults.append(
+            f"one hand {hands[0]!r} but hand_side is {hand_side!r} (with one hand they agree)"
+        )
+    return f"{'; '.join(faults)} ({expected})" if faults else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,10 +176,51 @@ class SequenceMeta:
     """Optional ground-truth object mesh (object-local, true size), for evaluation."""
     source: dict = dataclasses.field(default_factory=dict)
     """Free-form provenance (importer, upstream files, original frame indices...)."""
+    hands: tuple[str, ...] | None = None
+    """The hands the folder holds data for, sorted (``("left", "right")`` for two); None, as
+    in every folder written before two-hand support, means ``(hand_side,)``. With two hands,
+    ``hand_side`` names the one a single-hand consumer (tracking, evaluation, the viewer)
+    uses."""
+
+    def __post_init__(self):
+        if self.hands is not None:
+            problem = hands_problem(self.hands, self.hand_side)
+            if problem is not None:
+                raise ValueError(f"SequenceMeta: field 'hands' {problem}")
+            object.__setattr__(self, "hands", tuple(sorted(self.hands)))
+
+    @property
+    def tracked_hands(self) -> tuple[str, ...]:
+        """The sides this folder holds hand data for: ``hands``, or ``(hand_side,)``."""
+        return self.hands if self.hands is not None else (self.hand_side,)
+
+    @property
+    def two_hands(self) -> bool:
+        """Whether the folder stores both hands (per-hand folders, prefixed keys)."""
+        return len(self.tracked_hands) == 2
+
+    def hand_prefix(self, side: str) -> str | None:
+        """The key prefix of hand ``side`` (`hand_key`): the side with two hands, else None."""
+        return side if self.two_hands else None
+
+    def hand_mask_folder(self, side: str) -> str:
+        """Where the binary masks of hand ``side`` are (``mask_kind: binary``)."""
+        return hand_mask_dir(side) if self.two_hands else HAND_MASK_DIR
+
+    def hand_vertices_file(self, side: str) -> str:
+        """Where the ground-truth vertices of hand ``side`` are, when stored."""
+        return gt_hand_vertices_file(side) if self.two_hands else GT_HAND_VERTICES_FILE
 
     def to_json(self) -> dict:
+        """``meta.json``'s content; ``hands`` only when given (next to ``hand_side``)."""
         data = dataclasses.asdict(self)
-        return {"format": FORMAT_NAME, "version": FORMAT_VERSION, **data}
+        hands = data.pop("hands")
+        out = {"format": FORMAT_NAME, "version": FORMAT_VERSION}
+        for key, value in data.items():
+            out[key] = value
+            if key == "hand_side" and hands is not None:
+                out["hands"] = list(hands)
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,6 +249,9 @@ class FrameBatch:
     """(T, 21) detection confidence in [0, 1]; 0 means missing."""
     contact: np.ndarray
     """(T,) float32 contact flag c_t in {0, 1}."""
+    other_hand_mask: np.ndarray | None = None
+    """(T, H, W) bool, pixels of the hand that is not tracked, in a two-hand folder (None in a
+    single-hand one): the other hand can hide the object too."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -5,13 +5,20 @@ initialisation: about 1 KB a frame); images and depth are read only for the fram
 asks for, and depth is memory-mapped, so peak memory is bounded by the window, not the video.
 `SequenceWriter` streams frames to disk and makes the folder visible (``meta.json``) only
 when every part is written.
+
+A two-hand folder (``meta.json: hands = ["left", "right"]``, docs/FORMAT.md) is read through
+the same API: a reader gives the ``hand_side`` hand's data, `SequenceReader.hand_view` the
+other's; the writer takes a ``{"left": ..., "right": ...}`` mapping wherever a value belongs
+to one hand.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 import shutil
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +26,10 @@ import numpy as np
 from . import _layout as L
 from ._io import FormatError, read_image, read_json, read_npz, write_json, write_npz, write_png
 from ._layout import FrameBatch, HandObjectState, SequenceMeta
+
+#: A value of one hand, or (two-hand folders) a mapping ``{"left": ..., "right": ...}``.
+_HandArrays = np.ndarray | Mapping[str, np.ndarray]
+_HandStates = HandObjectState | Mapping[str, HandObjectState]
 
 
 def _meta_from_json(path: Path, data: dict) -> SequenceMeta:
@@ -55,8 +66,23 @@ def _meta_from_json(path: Path, data: dict) -> SequenceMeta:
             raise FormatError(
                 f"{path}: field '{key}' must be one of {allowed}, got {kwargs[key]!r}"
             )
+    if "hands" in kwargs:
+        problem = L.hands_problem(kwargs["hands"], kwargs.get("hand_side", "right"))
+        if problem is not None:
+            raise FormatError(f"{path}: field 'hands' {problem}")
     kwargs["fps"] = float(fps)
     return SequenceMeta(**kwargs)
+
+
+def _require_hand(root: Path, meta: SequenceMeta, side: str | None) -> str:
+    """``side`` (default ``meta.hand_side``) if the folder holds that hand, else FormatError."""
+    side = meta.hand_side if side is None else side
+    if side not in meta.tracked_hands:
+        raise FormatError(
+            f"{root / L.META_FILE}: field 'hands' is {list(meta.tracked_hands)}: "
+            f"no {side!r} hand in this folder"
+        )
+    return side
 
 
 def read_meta(root: str | Path) -> SequenceMeta:
@@ -65,27 +91,46 @@ def read_meta(root: str | Path) -> SequenceMeta:
     return _meta_from_json(path, read_json(path))
 
 
-def contact_flags(root: str | Path, meta: SequenceMeta) -> np.ndarray:
+def _hand_contact(path: Path, data, meta: SequenceMeta, side: str) -> tuple[object, str]:
+    """Hand ``side``'s contact object in ``contact.json``'s ``data`` and its field prefix:
+    the whole file in a single-hand folder, ``hands.<side>`` in a two-hand one."""
+    if not meta.two_hands:
+        return data, ""
+    hands = data.get(L.CONTACT_HANDS_FIELD) if isinstance(data, dict) else None
+    if not isinstance(hands, dict) or side not in hands:
+        raise FormatError(
+            f"{path}: field '{L.CONTACT_HANDS_FIELD}.{side}' missing: a two-hand folder "
+            'stores {"hands": {"left": ..., "right": ...}}, each {"flags": [...]} or a VLM '
+            "answer"
+        )
+    return hands[side], f"{L.CONTACT_HANDS_FIELD}.{side}."
+
+
+def contact_flags(root: str | Path, meta: SequenceMeta, hand: str | None = None) -> np.ndarray:
     """Per-frame contact flags from ``contact.json``: explicit flags, or VLM intervals.
 
     ``{"flags": [0, 1, ...]}`` gives one flag per frame. A VLM answer
     ``{"contact_intervals": [{"start_sec", "end_sec"}], "no_contact_before_sec"}`` is converted
     with the sequence fps, using ``meta.source["frame_times"]`` (seconds on the original
-    video's clock) when the importer recorded them.
+    video's clock) when the importer recorded them. In a two-hand folder each hand has its
+    own such object under ``hands.<side>``; ``hand`` picks one (default ``meta.hand_side``).
     """
     from ..stages import contact_from_intervals, parse_contact_intervals
 
     path = Path(root) / L.CONTACT_FILE
-    data = read_json(path)
+    side = _require_hand(Path(root), meta, hand)
+    data, field = _hand_contact(path, read_json(path), meta, side)
     if isinstance(data, dict) and "flags" in data:
         flags = np.asarray(data["flags"], dtype=np.float32)
         if flags.shape != (meta.num_frames,):
             raise FormatError(
-                f"{path}: field 'flags' must have {meta.num_frames} entries, got {flags.shape}"
+                f"{path}: field '{field}flags' must have {meta.num_frames} entries, "
+                f"got {flags.shape}"
             )
         return flags
     try:
-        intervals = parse_contact_intervals(data, source=str(path))
+        source = f"{path}: {field[:-1]}" if field else str(path)
+        intervals = parse_contact_intervals(data, source=source)
     except ValueError as err:
         raise FormatError(str(err)) from err
     times = meta.source.get("frame_times") if isinstance(meta.source, dict) else None
@@ -99,6 +144,10 @@ class SequenceReader:
 
     Use `validate_sequence` first for a full report of problems; the reader itself checks only
     what it touches, and raises `FormatError` naming the file and field.
+
+    Everything about a hand (masks, 2D joints, contact, the initialisation's and ground
+    truth's hand) is the hand ``meta.hand_side``'s; in a two-hand folder `hand_view` gives a
+    reader of the other hand, whose ``meta.hand_side`` is that hand.
     """
 
     def __init__(self, root: str | Path):
@@ -111,11 +160,53 @@ class SequenceReader:
         self.K = np.asarray(cams["K"], np.float64)
         self.R_wc = np.asarray(cams["R_wc"], np.float64)
         self.t_wc = np.asarray(cams["t_wc"], np.float64)
-        joints = read_npz(self.root / L.JOINTS2D_FILE)
-        self.joints2d = np.asarray(joints["uv"], np.float32)
-        self.joints2d_conf = np.asarray(joints["conf"], np.float32)
-        self.contact = contact_flags(self.root, self.meta)
         self._depth = None
+        self._select(self.meta.hand_side)
+
+    def _select(self, side: str) -> None:
+        """Make hand ``side`` the reader's hand: its meta, 2D joints and contact flags."""
+        self.meta = dataclasses.replace(self.meta, hand_side=side)
+        joints = self._hand_arrays(L.JOINTS2D_FILE)
+        try:
+            self.joints2d = np.asarray(joints["uv"], np.float32)
+            self.joints2d_conf = np.asarray(joints["conf"], np.float32)
+        except KeyError as err:
+            raise self._missing(L.JOINTS2D_FILE, err.args[0]) from None
+        self.contact = contact_flags(self.root, self.meta)
+
+    @property
+    def hands(self) -> tuple[str, ...]:
+        """The sides the folder holds hand data for (``("left", "right")`` with two hands)."""
+        return self.meta.tracked_hands
+
+    def hand_view(self, side: str) -> SequenceReader:
+        """A reader of the same folder whose hand is ``side`` (one of `hands`).
+
+        Its ``meta.hand_side`` is ``side``, so any single-hand consumer given the view (a
+        tracker, an evaluation, a viewer) works on that hand; frames, cameras and depth are
+        the same files.
+        """
+        side = _require_hand(self.root, self.meta, side)
+        view = copy.copy(self)
+        view._select(side)
+        return view
+
+    def _hand_arrays(self, name: str) -> dict[str, np.ndarray]:
+        """The arrays of ``name`` for this reader's hand, under their plain names."""
+        prefix = self.meta.hand_prefix(self.meta.hand_side)
+        return L.select_hand_keys(read_npz(self.root / name), prefix)
+
+    def _missing(self, name: str, key: str) -> FormatError:
+        """The error for array ``key`` of this reader's hand missing from file ``name``."""
+        stored = L.hand_key(key, self.meta.hand_prefix(self.meta.hand_side))
+        return FormatError(f"{self.root / name}: missing array {stored!r}")
+
+    def _state(self, name: str) -> HandObjectState:
+        """The object and this reader's hand from ``init.npz`` or ``gt/gt.npz``."""
+        try:
+            return HandObjectState.from_arrays(self._hand_arrays(name))
+        except KeyError as err:
+            raise self._missing(name, err.args[0]) from None
 
     @property
     def num_frames(self) -> int:
@@ -142,14 +233,19 @@ class SequenceReader:
             self._depth = _NpyRows(self.root / name)
         return self._depth.read(start, count)
 
-    def _masks(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+    def _masks(self, index: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Frame ``index``'s object mask and the mask of each hand in `hands`."""
         name = L.frame_name(index)
         if self.meta.mask_kind == "labels":
             labels = read_image(self.root / L.LABEL_DIR / name, color=False)
-            return labels == L.HOLD_LABELS["object"], labels == L.HOLD_LABELS[self.meta.hand_side]
+            hands = {side: labels == L.HOLD_LABELS[side] for side in self.hands}
+            return labels == L.HOLD_LABELS["object"], hands
         obj = read_image(self.root / L.OBJECT_MASK_DIR / name, color=False)
-        hand = read_image(self.root / L.HAND_MASK_DIR / name, color=False)
-        return obj > 0, hand > 0
+        hands = {
+            side: read_image(self.root / self.meta.hand_mask_folder(side) / name, color=False) > 0
+            for side in self.hands
+        }
+        return obj > 0, hands
 
     def depth(self, start: int, count: int) -> np.ndarray:
         """(T, H, W) float32 z-depth in metres for frames ``start:start+count`` (0 = unknown)."""
@@ -172,11 +268,13 @@ class SequenceReader:
             ]
         )
         masks = [self._masks(int(i)) for i in indices]
+        side = self.meta.hand_side
+        others = [s for s in self.hands if s != side]
         return FrameBatch(
             indices=indices,
             rgb=rgb,
             object_mask=np.stack([m[0] for m in masks]),
-            hand_mask=np.stack([m[1] for m in masks]),
+            hand_mask=np.stack([m[1][side] for m in masks]),
             depth=self.depth(start, stop - start),
             K=self.K[start:stop],
             R_wc=self.R_wc[start:stop],
@@ -184,6 +282,7 @@ class SequenceReader:
             joints2d=self.joints2d[start:stop],
             joints2d_conf=self.joints2d_conf[start:stop],
             contact=self.contact[start:stop],
+            other_hand_mask=np.stack([m[1][others[0]] for m in masks]) if others else None,
         )
 
     def windows(self, size: int, stride: int):
@@ -192,21 +291,23 @@ class SequenceReader:
             yield start, self.frames(start, size)
 
     def init(self) -> HandObjectState:
-        """The Stage 1–2 initialisation (``init.npz``)."""
-        return HandObjectState.from_arrays(read_npz(self.root / L.INIT_FILE))
+        """The Stage 1–2 initialisation (``init.npz``): the object and this reader's hand."""
+        return self._state(L.INIT_FILE)
 
     def has_ground_truth(self) -> bool:
         return (self.root / L.GT_FILE).is_file()
 
     def ground_truth(self) -> HandObjectState | None:
-        """Ground truth (``gt/gt.npz``) when the sequence has it, else None."""
+        """Ground truth (``gt/gt.npz``) when the sequence has it, else None (the object and
+        this reader's hand)."""
         if not self.has_ground_truth():
             return None
-        return HandObjectState.from_arrays(read_npz(self.root / L.GT_FILE))
+        return self._state(L.GT_FILE)
 
     def gt_hand_vertices(self, start: int = 0, count: int | None = None) -> np.ndarray | None:
-        """(T, V, 3) ground-truth world hand vertices when stored (memory-mapped)."""
-        path = self.root / L.GT_HAND_VERTICES_FILE
+        """(T, V, 3) ground-truth world vertices of this reader's hand when stored
+        (memory-mapped)."""
+        path = self.root / self.meta.hand_vertices_file(self.meta.hand_side)
         if not path.is_file():
             return None
         data = np.load(path, mmap_mode="r")
@@ -261,12 +362,57 @@ def open_sequence(root: str | Path) -> SequenceReader:
     return SequenceReader(root)
 
 
+def _per_hand(meta: SequenceMeta, value, what: str, *, partial: bool = False) -> dict:
+    """``value`` as ``{side: value}`` over the folder's hands.
+
+    A two-hand folder takes a mapping ``{"left": ..., "right": ...}`` (``partial``: a side
+    may be left out, giving None); a single-hand folder takes the value itself (or a mapping
+    with the one ``hand_side`` key).
+    """
+    sides = meta.tracked_hands
+    if isinstance(value, Mapping) and value and set(value) <= set(L.HAND_SIDES):
+        values = dict(value)
+    elif not meta.two_hands:
+        values = {meta.hand_side: value}
+    elif partial and value is None:
+        values = {}
+    else:
+        raise ValueError(
+            f"{what}: a two-hand folder takes one value per hand, "
+            f"{{'left': ..., 'right': ...}}, got {type(value).__name__}"
+        )
+    if set(values) - set(sides) or (not partial and set(values) != set(sides)):
+        raise ValueError(f"{what}: expected one value per hand {list(sides)}, got {sorted(values)}")
+    return {side: values.get(side) for side in sides}
+
+
+def _join_hands(meta: SequenceMeta, per_side: dict[str, dict], what: str) -> dict:
+    """One NPZ's arrays from each hand's plain-named arrays: the hand keys prefixed in a
+    two-hand folder (`prefix_hand_keys`), the shared (object) keys once, equal for all."""
+    out: dict[str, np.ndarray] = {}
+    for side, arrays in per_side.items():
+        for key, value in L.prefix_hand_keys(arrays, meta.hand_prefix(side)).items():
+            if key in out and not np.array_equal(out[key], value):
+                raise ValueError(f"{what}: the hands disagree on the shared array {key!r}")
+            out[key] = value
+    return out
+
+
+def _contact_object(flags, intervals, what: str) -> dict:
+    """One hand's ``contact.json`` object: ``{"flags": [...]}`` or a VLM answer."""
+    if (flags is None) == (intervals is None):
+        raise ValueError(f"{what}give exactly one of flags or intervals")
+    return intervals if intervals is not None else {"flags": [float(f) for f in flags]}
+
+
 class SequenceWriter:
     """Stream a sequence to disk frame by frame; the folder appears complete or not at all.
 
     Everything is written into ``<root>.partial/``; `close` writes ``meta.json`` and renames
     the folder into place. Use as a context manager; on an exception the partial folder is
-    removed.
+    removed. For a two-hand ``meta`` (``hands=("left", "right")``), every value that belongs
+    to one hand (hand mask, 2D joints, contact, the hand of a state, hand vertices) is given
+    as a mapping ``{"left": ..., "right": ...}``.
     """
 
     def __init__(self, root: str | Path, meta: SequenceMeta, *, overwrite: bool = False):
@@ -306,12 +452,16 @@ class SequenceWriter:
         index: int,
         rgb: np.ndarray,
         object_mask: np.ndarray,
-        hand_mask: np.ndarray,
+        hand_mask: _HandArrays,
         depth: np.ndarray,
     ) -> None:
-        """One frame: RGB uint8 (H, W, 3), boolean masks (H, W), depth (H, W) or pointmap."""
+        """One frame: RGB uint8 (H, W, 3), boolean masks (H, W) (the hand's: one per hand in
+        a two-hand folder), depth (H, W) or pointmap. A label image holds one label a pixel:
+        where masks overlap, a hand's wins over the object's, the right hand's over the left's."""
         h, w = self.meta.height, self.meta.width
-        if rgb.shape != (h, w, 3) or object_mask.shape != (h, w) or hand_mask.shape != (h, w):
+        hands = _per_hand(self.meta, hand_mask, "hand_mask")
+        shapes = [np.shape(m) for m in (object_mask, *hands.values())]
+        if rgb.shape != (h, w, 3) or any(shape != (h, w) for shape in shapes):
             raise ValueError(f"frame {index}: expected images of {h}x{w}")
         name = L.frame_name(index)
         write_png(
@@ -320,39 +470,69 @@ class SequenceWriter:
         if self.meta.mask_kind == "labels":
             labels = np.zeros((h, w), np.uint8)
             labels[object_mask.astype(bool)] = L.HOLD_LABELS["object"]
-            labels[hand_mask.astype(bool)] = L.HOLD_LABELS[self.meta.hand_side]
+            for side, mask in hands.items():
+                labels[np.asarray(mask, bool)] = L.HOLD_LABELS[side]
             write_png(self.tmp / L.LABEL_DIR / name, labels)
         else:
             write_png(self.tmp / L.OBJECT_MASK_DIR / name, object_mask.astype(np.uint8) * 255)
-            write_png(self.tmp / L.HAND_MASK_DIR / name, hand_mask.astype(np.uint8) * 255)
+            for side, mask in hands.items():
+                folder = self.meta.hand_mask_folder(side)
+                write_png(self.tmp / folder / name, np.asarray(mask, bool).astype(np.uint8) * 255)
         self._depth[index] = np.asarray(depth, np.float32)
         self._written[index] = True
 
     def write_cameras(self, K: np.ndarray, R_wc: np.ndarray, t_wc: np.ndarray) -> None:
         write_npz(self.tmp / L.CAMERAS_FILE, {"K": K, "R_wc": R_wc, "t_wc": t_wc})
 
-    def write_joints2d(self, uv: np.ndarray, conf: np.ndarray) -> None:
-        write_npz(
-            self.tmp / L.JOINTS2D_FILE,
-            {"uv": np.asarray(uv, np.float32), "conf": np.asarray(conf, np.float32)},
-        )
+    def write_joints2d(self, uv: _HandArrays, conf: _HandArrays) -> None:
+        """2D joints (N, 21, 2) and confidences (N, 21), or one of each per hand."""
+        uv, conf = _per_hand(self.meta, uv, "uv"), _per_hand(self.meta, conf, "conf")
+        per_side = {
+            side: {
+                "uv": np.asarray(uv[side], np.float32),
+                "conf": np.asarray(conf[side], np.float32),
+            }
+            for side in self.meta.tracked_hands
+        }
+        write_npz(self.tmp / L.JOINTS2D_FILE, _join_hands(self.meta, per_side, "joints2d"))
 
-    def write_contact(self, flags: np.ndarray | None = None, intervals: dict | None = None) -> None:
-        """Per-frame flags, or a VLM answer (``contact_intervals``, ``no_contact_before_sec``)."""
-        if (flags is None) == (intervals is None):
-            raise ValueError("give exactly one of flags or intervals")
-        data = intervals if intervals is not None else {"flags": [float(f) for f in flags]}
+    def write_contact(
+        self, flags: _HandArrays | None = None, intervals: dict | None = None
+    ) -> None:
+        """Per-frame flags, or a VLM answer (``contact_intervals``, ``no_contact_before_sec``);
+        in a two-hand folder one of the two for each hand (``{"left": ..., "right": ...}``
+        mappings, a hand in either)."""
+        flags = _per_hand(self.meta, flags, "flags", partial=True)
+        intervals = _per_hand(self.meta, intervals, "intervals", partial=True)
+        hands = {
+            side: _contact_object(
+                flags[side], intervals[side], f"contact of hand {side}: " * self.meta.two_hands
+            )
+            for side in self.meta.tracked_hands
+        }
+        data = {L.CONTACT_HANDS_FIELD: hands} if self.meta.two_hands else hands[self.meta.hand_side]
         write_json(self.tmp / L.CONTACT_FILE, data)
 
-    def write_init(self, state: HandObjectState) -> None:
-        write_npz(self.tmp / L.INIT_FILE, state.to_arrays())
+    def _write_state(self, name: str, state: _HandStates) -> None:
+        states = _per_hand(self.meta, state, name)
+        per_side = {side: s.to_arrays() for side, s in states.items()}
+        write_npz(self.tmp / name, _join_hands(self.meta, per_side, name))
+
+    def write_init(self, state: _HandStates) -> None:
+        """The initialisation; in a two-hand folder one state per hand, sharing the object."""
+        self._write_state(L.INIT_FILE, state)
 
     def write_ground_truth(
-        self, state: HandObjectState, hand_vertices: np.ndarray | None = None
+        self, state: _HandStates, hand_vertices: _HandArrays | None = None
     ) -> None:
-        write_npz(self.tmp / L.GT_FILE, state.to_arrays())
-        if hand_vertices is not None:
-            np.save(self.tmp / L.GT_HAND_VERTICES_FILE, np.asarray(hand_vertices, np.float32))
+        """Ground truth (one state per hand, sharing the object, in a two-hand folder) and
+        optionally the true hand vertices (N, V, 3) (per hand; a hand may be left out)."""
+        self._write_state(L.GT_FILE, state)
+        vertices = _per_hand(self.meta, hand_vertices, "hand_vertices", partial=True)
+        for side, value in vertices.items():
+            if value is not None:
+                path = self.tmp / self.meta.hand_vertices_file(side)
+                np.save(path, np.asarray(value, np.float32))
 
     def write_gaussians(self, cloud) -> None:
         """The object's Gaussian asset as a 3DGS PLY (a `GaussianCloud`)."""
@@ -395,29 +575,34 @@ def write_sequence(
     *,
     rgb: np.ndarray,
     object_mask: np.ndarray,
-    hand_mask: np.ndarray,
+    hand_mask: _HandArrays,
     depth: np.ndarray,
     K: np.ndarray,
     R_wc: np.ndarray,
     t_wc: np.ndarray,
-    joints2d: np.ndarray,
-    joints2d_conf: np.ndarray,
-    init: HandObjectState,
+    joints2d: _HandArrays,
+    joints2d_conf: _HandArrays,
+    init: _HandStates,
     gaussians,
-    contact: np.ndarray | None = None,
+    contact: _HandArrays | None = None,
     contact_intervals: dict | None = None,
-    ground_truth: HandObjectState | None = None,
-    gt_hand_vertices: np.ndarray | None = None,
+    ground_truth: _HandStates | None = None,
+    gt_hand_vertices: _HandArrays | None = None,
     files: dict[str, str | Path] | None = None,
     overwrite: bool = False,
 ) -> Path:
     """Write a whole in-memory sequence (small sequences, tests); see `SequenceWriter`.
 
     ``files`` maps names inside the sequence (e.g. ``"object/mesh.obj"``) to files to copy.
+    For a two-hand ``meta``, the hand's values (``hand_mask``, ``joints2d``,
+    ``joints2d_conf``, ``init``, contact, ``ground_truth``, ``gt_hand_vertices``) are
+    ``{"left": ..., "right": ...}`` mappings.
     """
+    hand_masks = _per_hand(meta, hand_mask, "hand_mask")
     with SequenceWriter(root, meta, overwrite=overwrite) as writer:
         for i in range(meta.num_frames):
-            writer.write_frame(i, rgb[i], object_mask[i], hand_mask[i], depth[i])
+            hands = {side: masks[i] for side, masks in hand_masks.items()}
+            writer.write_frame(i, rgb[i], object_mask[i], hands, depth[i])
         writer.write_cameras(K, R_wc, t_wc)
         writer.write_joints2d(joints2d, joints2d_conf)
         writer.write_contact(flags=contact, intervals=contact_intervals)

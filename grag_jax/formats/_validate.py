@@ -10,6 +10,8 @@ signal (no object or hand pixels in any frame, contact intervals outside the vid
 detected joint, no depth), which ``validate`` and ``track`` print. Images are read one at a
 time and depth is memory-mapped, so validating a long video does not hold it in memory.
 Anything that is not a regular file (a named pipe, a device) is refused without opening it.
+A two-hand folder (``meta.json: hands``) is checked hand by hand: each hand's mask folder
+or label, prefixed arrays and contact, with a warning per hand that has no pixels.
 """
 
 from __future__ import annotations
@@ -171,34 +173,95 @@ def _check_intrinsics(c: _Collector, K: np.ndarray, meta: SequenceMeta) -> None:
         )
 
 
-def _check_state(c: _Collector, name: str, arrays: dict, n: int, ground_truth: bool) -> None:
+def _check_positive(c: _Collector, name: str, arrays: dict, key: str) -> None:
+    value = c.array(name, arrays, key, ())
+    if value is not None and not float(value) > 0:
+        c.add(name, key, f"must be positive, got {float(value)}")
+
+
+def _warn_unprefixed(c: _Collector, name: str, arrays: dict, meta: SequenceMeta) -> None:
+    """In a two-hand folder, a hand's array under its single-hand name is never read."""
+    if not meta.two_hands:
+        return
+    for key in L.PER_HAND_KEYS:
+        if key in arrays:
+            stored = " and ".join(repr(L.hand_key(key, side)) for side in meta.tracked_hands)
+            c.warn(name, key, f"ignored in a two-hand folder: each hand's array is {stored}")
+
+
+def _check_state(
+    c: _Collector, name: str, arrays: dict, meta: SequenceMeta, ground_truth: bool
+) -> None:
+    """The object's arrays, then each hand's (prefixed in a two-hand folder)."""
+    n = meta.num_frames
     rot = c.array(name, arrays, "object_R", (n, 3, 3))
     if rot is not None:
         _check_rotations(c, name, "object_R", rot)
     c.array(name, arrays, "object_t", (n, 3))
-    for key in ("object_scale", "hand_scale"):
-        value = c.array(name, arrays, key, ())
-        if value is not None and not float(value) > 0:
-            c.add(name, key, f"must be positive, got {float(value)}")
-    c.array(name, arrays, "hand_pose", (n, L.NUM_ARTICULATION))
-    c.array(name, arrays, "hand_global_orient", (n, 3))
-    c.array(name, arrays, "hand_transl", (n, 3))
-    c.array(name, arrays, "hand_betas", (L.NUM_BETAS,))
-    if ground_truth and "joints3d" in arrays:
-        c.array(name, arrays, "joints3d", (n, L.NUM_JOINTS, 3))
+    _check_positive(c, name, arrays, "object_scale")
+    for side in meta.tracked_hands:
+        prefix = meta.hand_prefix(side)
+        _check_positive(c, name, arrays, L.hand_key("hand_scale", prefix))
+        shapes = {
+            "hand_pose": (n, L.NUM_ARTICULATION),
+            "hand_global_orient": (n, 3),
+            "hand_transl": (n, 3),
+            "hand_betas": (L.NUM_BETAS,),
+        }
+        for key, shape in shapes.items():
+            c.array(name, arrays, L.hand_key(key, prefix), shape)
+        optional = {"joints3d": (n, L.NUM_JOINTS, 3), "contact": (n,)} if ground_truth else {}
+        for key, shape in optional.items():
+            if L.hand_key(key, prefix) in arrays:
+                c.array(name, arrays, L.hand_key(key, prefix), shape)
+    _warn_unprefixed(c, name, arrays, meta)
+
+
+def _check_gt_hand_vertices(c: _Collector, meta: SequenceMeta) -> None:
+    """Each hand's optional vertex file: a float32/64 (N, V, 3) array."""
+    for side in meta.tracked_hands:
+        name = meta.hand_vertices_file(side)
+        if not c.regular(name, required=False):
+            continue
+        try:
+            data = np.load(c.root / name, mmap_mode="r")
+        except (ValueError, OSError) as err:
+            c.add(name, "", f"not a readable .npy array ({err})")
+            continue
+        if data.ndim != 3 or data.shape[0] != meta.num_frames or data.shape[2] != 3:
+            c.add(name, "", f"expected shape ({meta.num_frames}, V, 3), got {data.shape}")
+        elif data.dtype.kind != "f" or data.dtype.itemsize < 4:
+            c.add(name, "", f"expected float32 metres, got dtype {data.dtype}")
+    if meta.two_hands and (c.root / L.GT_HAND_VERTICES_FILE).exists():
+        stored = " and ".join(meta.hand_vertices_file(side) for side in meta.tracked_hands)
+        c.warn(
+            L.GT_HAND_VERTICES_FILE, "", f"ignored in a two-hand folder: each hand's is {stored}"
+        )
+
+
+def _mask_parts(meta: SequenceMeta) -> dict[str, tuple[str, int]]:
+    """Each segmented part's binary mask folder and HOLD label: the object and the hand
+    (``"hand"``), or each hand (``"left hand"``, ``"right hand"``) in a two-hand folder."""
+    parts = {"object": (L.OBJECT_MASK_DIR, L.HOLD_LABELS["object"])}
+    for side in meta.tracked_hands:
+        part = f"{side} hand" if meta.two_hands else "hand"
+        parts[part] = (meta.hand_mask_folder(side), L.HOLD_LABELS[side])
+    return parts
 
 
 def _check_images(c: _Collector, meta: SequenceMeta) -> None:
     h, w = meta.height, meta.width
+    parts = _mask_parts(meta)
+    part_of = {folder: part for part, (folder, _) in parts.items()}
     if meta.mask_kind == "labels":
         folders = [(L.LABEL_DIR, "labels")]
     else:
-        folders = [(L.OBJECT_MASK_DIR, "mask"), (L.HAND_MASK_DIR, "mask")]
+        folders = [(folder, "mask") for folder in part_of]
     allowed_labels = np.array(sorted(L.HOLD_LABELS.values()))
     checks = [(L.RGB_DIR, "rgb")] + folders
     # Pixels of each mask over all frames (for the "no usable signal" warnings).
-    pixels = {"object": 0, "hand": 0}
-    readable = {"object": 0, "hand": 0}
+    pixels = dict.fromkeys(parts, 0)
+    readable = dict.fromkeys(parts, 0)
     for folder, kind in checks:
         if not (c.root / folder).is_dir():
             c.add(folder + "/", "", f"missing folder (expected {meta.num_frames} frames)")
@@ -234,7 +297,7 @@ def _check_images(c: _Collector, meta: SequenceMeta) -> None:
                 c.add(name, "", f"expected 8-bit pixels, got {image.dtype}")
                 continue
             if kind == "mask":
-                part = "object" if folder == L.OBJECT_MASK_DIR else "hand"
+                part = part_of[folder]
                 pixels[part] += int(np.count_nonzero(image))
                 readable[part] += 1
                 values = np.unique(image)
@@ -245,8 +308,8 @@ def _check_images(c: _Collector, meta: SequenceMeta) -> None:
                         f"mask is not binary: values {values[:8].tolist()} (expected 0 and 255)",
                     )
             elif kind == "labels":
-                for part, label in (("object", "object"), ("hand", meta.hand_side)):
-                    pixels[part] += int(np.count_nonzero(image == L.HOLD_LABELS[label]))
+                for part, (_, label) in parts.items():
+                    pixels[part] += int(np.count_nonzero(image == label))
                     readable[part] += 1
                 values = np.unique(image)
                 extra = values[~np.isin(values, allowed_labels)]
@@ -278,7 +341,7 @@ def _check_images(c: _Collector, meta: SequenceMeta) -> None:
                 f"{len(extra)} frame(s) beyond num_frames={meta.num_frames}, first {extra[0]}",
             )
     where = L.LABEL_DIR + "/" if meta.mask_kind == "labels" else None
-    for part, folder in (("object", L.OBJECT_MASK_DIR), ("hand", L.HAND_MASK_DIR)):
+    for part, (folder, _) in parts.items():
         if readable[part] == meta.num_frames and pixels[part] == 0:
             c.warn(
                 where or folder + "/",
@@ -331,23 +394,45 @@ def _check_depth(c: _Collector, meta: SequenceMeta) -> None:
 
 
 def _check_contact(c: _Collector, meta: SequenceMeta) -> None:
-    from ._sequence import contact_flags
-
+    """Each hand's contact (the file, or ``hands.<side>`` in a two-hand folder)."""
     if not c.regular(L.CONTACT_FILE):
         return
+    path = c.root / L.CONTACT_FILE
     try:
-        data = read_json(c.root / L.CONTACT_FILE)
-        flags = contact_flags(c.root, meta)
+        data = read_json(path)
+    except FormatError as err:
+        c.add(L.CONTACT_FILE, "", str(err).split(": ", 1)[-1])
+        return
+    hands = data.get(L.CONTACT_HANDS_FIELD) if isinstance(data, dict) else None
+    if meta.two_hands and isinstance(hands, dict):
+        unknown = sorted(set(hands) - set(meta.tracked_hands), key=str)
+        if unknown:
+            c.add(
+                L.CONTACT_FILE,
+                L.CONTACT_HANDS_FIELD,
+                f"unknown hand(s) {unknown} (expected {list(meta.tracked_hands)})",
+            )
+    for side in meta.tracked_hands:
+        _check_hand_contact(c, meta, path, data, side)
+
+
+def _check_hand_contact(c: _Collector, meta: SequenceMeta, path: Path, data, side: str) -> None:
+    """One hand's contact object: N flags of 0/1, or intervals that put a frame in contact."""
+    from ._sequence import _hand_contact, contact_flags
+
+    try:
+        own, field = _hand_contact(path, data, meta, side)
+        flags = contact_flags(c.root, meta, hand=side)
     except (FormatError, ValueError, TypeError) as err:
         c.add(L.CONTACT_FILE, "", str(err).split(": ", 1)[-1])
         return
-    if isinstance(data, dict) and "flags" in data and not np.isin(flags, [0.0, 1.0]).all():
-        c.add(L.CONTACT_FILE, "flags", "expected 0 or 1 for every frame")
-    intervals = data.get("contact_intervals") if isinstance(data, dict) else None
+    if isinstance(own, dict) and "flags" in own and not np.isin(flags, [0.0, 1.0]).all():
+        c.add(L.CONTACT_FILE, f"{field}flags", "expected 0 or 1 for every frame")
+    intervals = own.get("contact_intervals") if isinstance(own, dict) else None
     if intervals and not np.any(flags):
         c.warn(
             L.CONTACT_FILE,
-            "contact_intervals",
+            f"{field}contact_intervals",
             f"{len(intervals)} interval(s), none inside the video "
             f"(0 to {meta.num_frames / meta.fps:.2f} s at {meta.fps:g} fps): no frame is in "
             "contact (are the times in seconds of this video?)",
@@ -402,6 +487,25 @@ def _check_gaussians(c: _Collector) -> None:
         )
 
 
+def _check_joints2d(c: _Collector, joints: dict, meta: SequenceMeta) -> None:
+    """Each hand's 2D joints and confidences (prefixed in a two-hand folder)."""
+    n, name = meta.num_frames, L.JOINTS2D_FILE
+    for side in meta.tracked_hands:
+        uv_key, conf_key = (L.hand_key(key, meta.hand_prefix(side)) for key in ("uv", "conf"))
+        c.array(name, joints, uv_key, (n, L.NUM_JOINTS, 2))
+        conf = c.array(name, joints, conf_key, (n, L.NUM_JOINTS))
+        if conf is not None and ((conf < 0) | (conf > 1)).any():
+            c.add(name, conf_key, "confidences must lie in [0, 1]")
+        elif conf is not None and not np.any(conf > 0):
+            c.warn(
+                name,
+                conf_key,
+                "no joint detected in any frame (every confidence is 0): the 2D joint term "
+                "has nothing to fit",
+            )
+    _warn_unprefixed(c, name, joints, meta)
+
+
 def validate_sequence(root: str | Path) -> list[Problem]:
     """Every problem of a sequence folder (empty list: valid)."""
     return check_sequence(root).problems
@@ -438,23 +542,13 @@ def check_sequence(root: str | Path) -> SequenceReport:
 
     joints = c.npz(L.JOINTS2D_FILE)
     if joints is not None:
-        c.array(L.JOINTS2D_FILE, joints, "uv", (n, L.NUM_JOINTS, 2))
-        conf = c.array(L.JOINTS2D_FILE, joints, "conf", (n, L.NUM_JOINTS))
-        if conf is not None and ((conf < 0) | (conf > 1)).any():
-            c.add(L.JOINTS2D_FILE, "conf", "confidences must lie in [0, 1]")
-        elif conf is not None and not np.any(conf > 0):
-            c.warn(
-                L.JOINTS2D_FILE,
-                "conf",
-                "no joint detected in any frame (every confidence is 0): the 2D joint term "
-                "has nothing to fit",
-            )
+        _check_joints2d(c, joints, meta)
 
     _check_contact(c, meta)
 
     init = c.npz(L.INIT_FILE)
     if init is not None:
-        _check_state(c, L.INIT_FILE, init, n, ground_truth=False)
+        _check_state(c, L.INIT_FILE, init, meta, ground_truth=False)
 
     _check_gaussians(c)
 
@@ -464,9 +558,10 @@ def check_sequence(root: str | Path) -> SequenceReport:
             what = "which is not a regular file" if (root / name).exists() else "which is missing"
             c.add(L.META_FILE, key, f"names {name!r}, {what}")
 
+    _check_gt_hand_vertices(c, meta)
     gt = c.npz(L.GT_FILE, required=False)
     if gt is not None:
-        _check_state(c, L.GT_FILE, gt, n, ground_truth=True)
+        _check_state(c, L.GT_FILE, gt, meta, ground_truth=True)
         mesh_name = meta.gt_object_mesh
         if mesh_name is not None and (root / mesh_name).is_file() and not c.problems:
             _check_gt_scale(c, root, mesh_name, root / L.GAUSSIANS_FILE, gt)

@@ -54,8 +54,9 @@ END_FILE = "END"
 FRAMES_DIR = "frames"
 ASSET_FILE = "object/gaussians.ply"
 
-# Per-frame image folders of a sequence folder (docs/FORMAT.md, "Files").
-_RGB_DIR, _OBJECT_DIR, _HAND_DIR, _LABEL_DIR = "rgb", "masks/object", "masks/hand", "labels"
+# Per-frame image folders of a sequence folder (docs/FORMAT.md, "Files"); the hand's masks
+# are where `SequenceMeta.hand_mask_folder` says (one folder per hand with two hands).
+_RGB_DIR, _OBJECT_DIR, _LABEL_DIR = "rgb", "masks/object", "labels"
 _LABELS = {"object": 50, "right": 150, "left": 250}
 
 
@@ -136,7 +137,8 @@ def sequence_frames(root: str | Path, start: int = 0, stop: int | None = None):
             hand = None if labels is None else labels == _LABELS[meta.hand_side]
         else:
             obj = _optional_image(base / _OBJECT_DIR / frame_name(i), False)
-            hand = _optional_image(base / _HAND_DIR / frame_name(i), False)
+            hand_dir = meta.hand_mask_folder(meta.hand_side)
+            hand = _optional_image(base / hand_dir / frame_name(i), False)
             obj = None if obj is None else obj > 0
             hand = None if hand is None else hand > 0
         yield OnlineFrame(
