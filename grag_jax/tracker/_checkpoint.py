@@ -105,7 +105,13 @@ def input_digests(reader, config_toml: str, mode: str) -> dict[str, str]:
         path = root / name
         out[name] = _file_hash(path) if path.is_file() else "absent"
     folders = [L.RGB_DIR]
-    folders += [L.LABEL_DIR] if meta.mask_kind == "labels" else [L.OBJECT_MASK_DIR, L.HAND_MASK_DIR]
+    if meta.mask_kind == "labels":
+        folders.append(L.LABEL_DIR)
+    else:
+        # Every hand's masks (a two-hand folder has one folder per hand): a change to either
+        # changes the run.
+        folders.append(L.OBJECT_MASK_DIR)
+        folders += [meta.hand_mask_folder(side) for side in meta.tracked_hands]
     for folder in folders:
         d = root / folder
         frames = [p for p in d.iterdir() if p.is_file()] if d.is_dir() else []

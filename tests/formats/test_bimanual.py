@@ -517,3 +517,19 @@ def test_online_replay_reads_the_tracked_hands_masks(pristine):
     assert len(frames) == N
     for i, frame in enumerate(frames):
         np.testing.assert_array_equal(frame.hand_mask, data["hand_mask"]["right"][i])
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_a_changed_mask_of_either_hand_changes_the_runs_inputs(two_hands, side):
+    # Resuming checks every input's digest: a new mask of the hand that is not tracked still
+    # changes what the tracker reads (the object's visibility gate will see both hands).
+    import os
+
+    from grag_jax.tracker import input_digests
+
+    before = input_digests(formats.open_sequence(two_hands), "config", "sequential")
+    frame = two_hands / "masks" / f"hand_{side}" / "000001.png"
+    os.utime(frame, ns=(frame.stat().st_atime_ns, frame.stat().st_mtime_ns + 10**9))
+    after = input_digests(formats.open_sequence(two_hands), "config", "sequential")
+    changed = sorted(k for k in before if before[k] != after[k])
+    assert changed == [f"masks/hand_{side}/"]
