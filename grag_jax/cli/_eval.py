@@ -16,8 +16,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "the sequence's own Stage 1-2 initialisation) against the ground truth of --gt. "
             "With several sequences give one RESULT per --gt (or a single 'init'); the mean "
             "over the successful sequences is added. Prints a table and writes JSON (--out; by "
-            "default metrics.json beside the first RESULT, nothing for 'init'). A sequence "
-            "that cannot be scored is reported and skipped (exit 1). See docs/EVALUATION.md."
+            "default metrics.json beside the first RESULT, nothing for 'init'). A two-hand "
+            "sequence with a two-hand result (or 'init') is scored per hand, combined, and "
+            "with the hand-hand MRRPE. A sequence that cannot be scored is reported and "
+            "skipped (exit 1). See docs/EVALUATION.md."
         ),
     )
     parser.add_argument(
@@ -60,12 +62,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--out {args.out}: is a folder; give the JSON file's path")
     apply_compile_cache(args)
 
-    from ..evaluation import (
-        evaluate_sequence,
-        load_result,
-        result_from_initialisation,
-        write_report,
-    )
+    from ..evaluation import write_report
 
     reports, names, errors, scored = [], [], {}, []
     used: set[str] = set()
@@ -75,8 +72,7 @@ def run(args: argparse.Namespace) -> int:
             name = f"{name} #{i + 1}"
         used.add(name)
         try:
-            result = result_from_initialisation(seq) if res == "init" else load_result(res)
-            reports.append(evaluate_sequence(result, seq, icp_random_starts=args.icp_starts))
+            reports.append(_score(res, seq, name, icp_random_starts=args.icp_starts))
             names.append(name)
             scored.append(res)
         except (ValueError, KeyError, OSError) as err:
@@ -103,3 +99,32 @@ def run(args: argparse.Namespace) -> int:
         print(f"eval: {len(errors)} of {len(results)} sequence(s) could not be scored (above)")
         return EXIT_FAILED
     return 0
+
+
+def _score(res: str, seq: str, name: str, **options) -> dict:
+    """The report of result ``res`` (or ``"init"``) on sequence ``seq``: per hand and combined
+    when both are of two hands, else of the one hand they share (saying so when one of them
+    holds two hands)."""
+    from ..evaluation import (
+        evaluate_hands,
+        evaluate_sequence,
+        load_hand_results,
+        results_from_initialisation,
+    )
+    from ..formats import open_sequence
+
+    reader = open_sequence(seq)
+    side = reader.meta.hand_side
+    if res == "init":
+        results = results_from_initialisation(reader)
+    else:
+        results = load_hand_results(res, side=side)
+    if len(results) == 2 and len(reader.hands) == 2:
+        return evaluate_hands(results, reader, **options)
+    if len(results) != len(reader.hands):
+        kinds = {1: "single-hand", 2: "two-hand"}
+        print(
+            f"note: {name}: a {kinds[len(results)]} result for a {kinds[len(reader.hands)]} "
+            f"sequence: scored for its hand_side hand {side!r}"
+        )
+    return evaluate_sequence(results[side], reader, **options)

@@ -1,8 +1,19 @@
 """Evaluation with the HOLD and ARCTIC protocols: MPJPE, CD/F-scores after ICP, CD_h, success,
-CDev, MDev, ACC, MRRPE, penetration depth, and object pose errors. See docs/EVALUATION.md."""
+CDev, MDev, ACC, MRRPE, penetration depth, and object pose errors; for two hands each hand's
+metrics, their combination and the hand-hand MRRPE. See docs/EVALUATION.md."""
 
 from ._chamfer import ChamferResult, chamfer_distance, nearest_distances
-from ._evaluate import TABLE_COLUMNS, evaluate_sequence, format_table, summarise, write_report
+from ._evaluate import (
+    OBJECT_METRICS,
+    SHAPE_METRICS,
+    TABLE_COLUMNS,
+    TWO_HAND_COLUMNS,
+    evaluate_hands,
+    evaluate_sequence,
+    format_table,
+    summarise,
+    write_report,
+)
 from ._icp import SimilarityAlignment, cube_rotations, icp_similarity, umeyama
 from ._metrics import (
     CDH_FAILURE_THRESHOLD,
@@ -20,24 +31,40 @@ from ._metrics import (
     scale_error_pct,
     translation_error_mm,
 )
-from ._result import RESULT_KEYS, load_result, result_from_initialisation, save_result
+from ._result import (
+    RESULT_HANDS_KEY,
+    RESULT_KEYS,
+    HandResults,
+    load_hand_results,
+    load_result,
+    result_from_initialisation,
+    results_from_initialisation,
+    save_result,
+)
 
 __all__ = [
     "CDH_FAILURE_THRESHOLD",
+    "OBJECT_METRICS",
+    "RESULT_HANDS_KEY",
     "RESULT_KEYS",
+    "SHAPE_METRICS",
     "TABLE_COLUMNS",
+    "TWO_HAND_COLUMNS",
     "ChamferResult",
+    "HandResults",
     "SimilarityAlignment",
     "acceleration_error_ms2",
     "chamfer_distance",
     "contact_deviation_mm",
     "cube_rotations",
+    "evaluate_hands",
     "evaluate_sequence",
     "format_table",
     "gt_hand_object_contacts",
     "hand_relative_chamfer",
     "icp_similarity",
     "is_success",
+    "load_hand_results",
     "load_result",
     "motion_deviation_mm",
     "mpjpe_mm",
@@ -46,6 +73,7 @@ __all__ = [
     "object_chamfer_after_icp",
     "penetration_depth_mm",
     "result_from_initialisation",
+    "results_from_initialisation",
     "rotation_error_deg",
     "save_result",
     "scale_error_pct",

@@ -21,21 +21,35 @@ Which point sets enter which metric (the protocol's choices for this project's d
   error |s_pred / s_gt - 1| (%). ``gt.object_scale`` maps the sequence's asset to the true object
   (an asset at 0.8 x true size has s_gt = 1.25), so this compares the predicted and the true
   *world* size of the object; the true mesh enters every metric at its true size.
+- Two hands (`evaluate_hands`): each hand is its view of the sequence scored as above (the
+  object's shape ICP once), plus ARCTIC's hand-hand MRRPE between the wrists; combined
+  figures are the mean of the hands, the object's once.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from ..formats import HandObjectState
+from ..formats import HandObjectState, SequenceReader
 from . import _metrics as M
 from ._mesh import load_mesh_geometry
-from ._result import _require_joints
+from ._result import _open_reader, _require_joints
 
-__all__ = ["evaluate_sequence", "summarise", "format_table", "TABLE_COLUMNS", "write_report"]
+__all__ = [
+    "evaluate_sequence",
+    "evaluate_hands",
+    "summarise",
+    "format_table",
+    "TABLE_COLUMNS",
+    "TWO_HAND_COLUMNS",
+    "OBJECT_METRICS",
+    "SHAPE_METRICS",
+    "write_report",
+]
 
 #: (key, header, format) of the readable table, in display order.
 TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -58,6 +72,26 @@ TABLE_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("success", "Success", "{:.0f}"),
 )
 
+#: The table of two-hand sequences: `TABLE_COLUMNS` and the hand-hand MRRPE.
+TWO_HAND_COLUMNS: tuple[tuple[str, str, str], ...] = TABLE_COLUMNS + (
+    ("mrrpe_hands_mm", "MRRPE-LR[mm]", "{:.1f}"),
+)
+
+#: The object shape scores after ICP on frame 0 (HOLD's CD and F-scores).
+SHAPE_METRICS = ("cd_sq_cm2", "cd_cm", "f5_pct", "f10_pct")
+
+#: Summary metrics of the object alone: a two-hand result scores them once (both hands share
+#: the object); every other metric of `TABLE_COLUMNS` belongs to one hand.
+OBJECT_METRICS = frozenset(
+    {
+        *SHAPE_METRICS,
+        "acc_o_ms2",
+        "rot_err_deg",
+        "trans_err_mm",
+        "scale_err_pct",
+    }
+)
+
 
 def _nanmean(x) -> float:
     x = np.asarray(x, dtype=np.float64)
@@ -72,22 +106,28 @@ def _to_camera(R_wc, t_wc, X):
 
 def evaluate_sequence(
     result: HandObjectState,
-    sequence: str | Path,
+    sequence: str | Path | SequenceReader,
     *,
     icp_random_starts: int = 8,
     mdev_min_frames: int = 15,
     seed: int = 0,
+    object_shape: Mapping[str, float] | None = None,
 ) -> dict:
     """All metrics of ``result`` on ``sequence`` (which must hold ground truth).
 
     ``result`` is a result as the tracker returns it (``.state``) or `load_result` reads it.
-    Returns a dict with ``summary`` (scalars, units in the names) and ``per_frame`` (lists).
+    ``sequence`` is a folder or a reader; the hand scored is the reader's (``meta.hand_side``;
+    a two-hand folder's other hand through `grag_jax.formats.SequenceReader.hand_view`).
+    ``object_shape``: the frame-0 shape scores (`SHAPE_METRICS`) of an earlier report of the
+    same predicted object, reused instead of running the ICP again (the hands of a two-hand
+    result share the object). Returns a dict with ``summary`` (scalars, units in the names) and
+    ``per_frame`` (lists).
     """
     _require_joints(result, "evaluate_sequence")
-    from ..formats import open_sequence, read_gaussian_ply
+    from ..formats import read_gaussian_ply
     from ..hand import load_hand_model, posed_hand
 
-    reader = open_sequence(sequence)
+    reader = _open_reader(sequence)
     gt = reader.ground_truth()
     if gt is None or gt.joints3d is None:
         raise ValueError(f"{reader.root}: no ground truth (gt/gt.npz with joints3d) to score")
@@ -120,10 +160,12 @@ def evaluate_sequence(
     summary["mpjpe_mm"] = _nanmean(mp)
     per_frame["mpjpe_mm"] = mp.tolist()
 
-    cd = M.object_chamfer_after_icp(
-        pr_pts[0], gt_obj[0], seed=seed, num_random_starts=icp_random_starts
-    )
-    summary.update(cd_sq_cm2=cd.cd_sq_cm2, cd_cm=cd.cd_cm, f5_pct=cd.f5, f10_pct=cd.f10)
+    if object_shape is None:
+        cd = M.object_chamfer_after_icp(
+            pr_pts[0], gt_obj[0], seed=seed, num_random_starts=icp_random_starts
+        )
+        object_shape = dict(cd_sq_cm2=cd.cd_sq_cm2, cd_cm=cd.cd_cm, f5_pct=cd.f5, f10_pct=cd.f10)
+    summary.update({key: float(object_shape[key]) for key in SHAPE_METRICS})
 
     rng = np.random.default_rng(seed)
     sub = rng.permutation(len(pred_local))[:3000]
@@ -204,13 +246,99 @@ def evaluate_sequence(
     }
 
 
+def _same_object(results: Mapping[str, HandObjectState]) -> None:
+    """Refuse hand results that disagree on the object (a two-hand result has one object)."""
+    first, *others = results.values()
+    for other in others:
+        for key in ("object_R", "object_t", "object_scale", "object_points"):
+            a, b = getattr(first, key), getattr(other, key)
+            if (a is None) != (b is None) or (a is not None and not np.array_equal(a, b)):
+                raise ValueError(f"the hands' results disagree on the object's {key!r}")
+
+
+def evaluate_hands(
+    results: Mapping[str, HandObjectState], sequence: str | Path | SequenceReader, **options
+) -> dict:
+    """ARCTIC's bimanual metrics of a two-hand result on a two-hand sequence.
+
+    ``results`` holds one state per hand of the sequence (`load_hand_results`,
+    `results_from_initialisation`), sharing the object. Each hand is scored by
+    `evaluate_sequence` on that hand's view of the sequence (its ground truth, vertices and
+    hand model), so every single-hand metric exists per hand; the object's shape is matched
+    (ICP) once. Added: the hand-hand MRRPE, |(r_left - r_right)_pred - (r_left - r_right)_gt|
+    with r the wrists, in mm, averaged over frames. ``options`` are `evaluate_sequence`'s.
+
+    Returns ``per_hand`` (each hand's summary), ``combined`` (the mean of the two hands for
+    a hand's metrics, ignoring a hand whose value is NaN; the object's metrics once;
+    ``success`` when both hands succeed; ``mrrpe_hands_mm``), ``summary`` (the same dict as
+    ``combined``, so means over sequences treat both kinds of report alike),
+    ``mrrpe_hands_mm`` and ``per_frame`` (each hand's per-frame lists, and the hand-hand
+    MRRPE's).
+    """
+    reader = _open_reader(sequence)
+    sides = tuple(reader.hands)
+    if len(sides) != 2:
+        raise ValueError(
+            f"{reader.root}: a single-hand sequence (hands {list(sides)}): "
+            "score it with evaluate_sequence"
+        )
+    if sorted(results) != sorted(sides):
+        raise ValueError(f"results of hands {sorted(results)}, {reader.root} has {list(sides)}")
+    _same_object(results)
+    per_hand: dict[str, dict] = {}
+    per_frame: dict[str, object] = {}
+    for side in sides:
+        shape = per_hand[sides[0]] if per_hand else None
+        report = evaluate_sequence(
+            results[side], reader.hand_view(side), object_shape=shape, **options
+        )
+        per_hand[side], per_frame[side] = report["summary"], report["per_frame"]
+    left, right = sides
+    gt = {side: reader.hand_view(side).ground_truth() for side in sides}
+    # ARCTIC's left-to-right MRRPE is mrrpe_mm with the right wrist as the "hand" root and
+    # the left wrist as the other root.
+    hands_mr = M.mrrpe_mm(
+        results[right].joints3d[:, 0],
+        results[left].joints3d[:, 0],
+        gt[right].joints3d[:, 0],
+        gt[left].joints3d[:, 0],
+    )
+    combined: dict[str, float] = {}
+    for key in per_hand[left]:
+        values = [per_hand[side][key] for side in sides]
+        if key in OBJECT_METRICS:
+            combined[key] = values[0]
+        elif key == "success":
+            combined[key] = float(min(values))
+        else:
+            combined[key] = _nanmean(values)
+    combined["mrrpe_hands_mm"] = _nanmean(hands_mr)
+    per_frame["mrrpe_hands_mm"] = hands_mr.tolist()
+    return {
+        "sequence": str(reader.root),
+        "num_frames": reader.num_frames,
+        "hands": list(sides),
+        "summary": combined,
+        "combined": combined,
+        "per_hand": per_hand,
+        "mrrpe_hands_mm": combined["mrrpe_hands_mm"],
+        "per_frame": per_frame,
+    }
+
+
+def _columns(reports: list[dict]) -> tuple[tuple[str, str, str], ...]:
+    """The table's columns: with the hand-hand MRRPE when a report is of two hands."""
+    two = any("mrrpe_hands_mm" in r["summary"] for r in reports)
+    return TWO_HAND_COLUMNS if two else TABLE_COLUMNS
+
+
 def summarise(reports: list[dict]) -> dict:
     """Mean of every summary metric over the *successful* sequences, plus the success rate (%).
 
     As in HOLD and GraG, failed sequences count only in the success rate.
     """
     ok = [r for r in reports if r["summary"].get("success", 0.0) > 0]
-    keys = [k for k, _, _ in TABLE_COLUMNS if k != "success"]
+    keys = [k for k, _, _ in _columns(reports) if k != "success"]
     mean = {k: _nanmean([r["summary"].get(k, math.nan) for r in ok]) for k in keys}
     mean["success_rate_pct"] = 100.0 * len(ok) / max(len(reports), 1)
     mean["num_sequences"] = len(reports)
@@ -249,10 +377,15 @@ def write_report(
     ``path`` None nothing is written."""
     from ..formats import write_json
 
-    rows = {name: r["summary"] for name, r in zip(names, reports, strict=True)}
+    rows: dict[str, dict] = {}
+    for name, report in zip(names, reports, strict=True):
+        # A two-hand report: a row per hand, then the combined row.
+        for side, summary in report.get("per_hand", {}).items():
+            rows[f"{name} [{side}]"] = summary
+        rows[f"{name} [combined]" if "per_hand" in report else name] = report["summary"]
     if len(reports) > 1:
         rows["mean (successful)"] = summarise(reports)
-    table = format_table(rows)
+    table = format_table(rows, columns=_columns(reports))
     data = {
         "sequences": dict(zip(names, reports, strict=True)),
         "mean": summarise(reports),
