@@ -3,18 +3,22 @@
 Per source, each with its conventions stated in its module:
 
 * frames: `read_frames` (video via OpenCV or an image folder, nearest-timestamp resampling);
-* masks: `read_mask_folder` (binary PNGs), `read_label_masks` (HOLD label images);
+* masks: `read_mask_folder` (binary PNGs), `read_label_masks` / `read_label_hand_masks`
+  (HOLD label images, one hand or both);
 * Depth Anything 3: `read_da3`, `rescale_intrinsics`, `depth_to_pointmap`;
-* Dyn-HaMR: `read_dynhamr` (MANO world trajectory, flat-hand convention, cameras);
+* Dyn-HaMR: `read_dynhamr` / `read_dynhamr_hands` (MANO world trajectory of one hand or of
+  each hand, flat-hand convention, cameras);
 * SAM 3D Objects: `read_sam3d_poses`, `pytorch3d_layout_to_opencv`;
-* HOLD: `read_hold_build` (images, labels, IDR-style cameras, MANO and object poses).
+* HOLD: `read_hold_build` (images, labels, IDR-style cameras, MANO and object poses; one
+  hand or both of a bimanual build).
 
-`import_sequence` and `import_hold` assemble a complete sequence folder.
+`import_sequence` and `import_hold` assemble a complete sequence folder, of one hand or
+(``hands="both"``) of two.
 """
 
 from ._assemble import gaussians_from_points, import_hold, import_sequence, project_hand_joints
 from ._da3 import Da3Result, da3_depth_at, depth_to_pointmap, read_da3, rescale_intrinsics
-from ._dynhamr import DynHamrTrack, read_dynhamr
+from ._dynhamr import DynHamrTrack, read_dynhamr, read_dynhamr_hands
 from ._frames import (
     AdapterError,
     FrameSource,
@@ -24,8 +28,8 @@ from ._frames import (
     resample_indices,
     resize_nearest,
 )
-from ._hold import HoldBuild, read_hold_build
-from ._masks import read_label_masks, read_mask_folder
+from ._hold import HoldBuild, HoldHand, read_hold_build
+from ._masks import read_label_hand_masks, read_label_masks, read_mask_folder
 from ._rigid import (
     camera_change,
     decompose_projection,
@@ -49,6 +53,7 @@ __all__ = [
     "DynHamrTrack",
     "FrameSource",
     "HoldBuild",
+    "HoldHand",
     "Sam3dPoses",
     "align_to_frames",
     "camera_change",
@@ -64,8 +69,10 @@ __all__ = [
     "pytorch3d_layout_to_opencv",
     "read_da3",
     "read_dynhamr",
+    "read_dynhamr_hands",
     "read_frames",
     "read_hold_build",
+    "read_label_hand_masks",
     "read_label_masks",
     "read_mask_folder",
     "read_sam3d_poses",

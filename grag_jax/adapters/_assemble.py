@@ -21,12 +21,14 @@ conventions, derived fields), so every imported number can be traced back.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..formats import (
+    HAND_SIDES,
     GaussianCloud,
     HandObjectState,
     SequenceMeta,
@@ -34,10 +36,10 @@ from ..formats import (
     read_gaussian_ply,
 )
 from ._da3 import da3_depth_at, depth_to_pointmap, read_da3, rescale_intrinsics
-from ._dynhamr import read_dynhamr
+from ._dynhamr import read_dynhamr_hands
 from ._frames import AdapterError, align_to_frames, read_frames
 from ._hold import read_hold_build
-from ._masks import read_label_masks, read_mask_folder
+from ._masks import read_label_hand_masks, read_mask_folder
 from ._rigid import camera_change, transform_mano
 from ._sam3d import read_sam3d_poses, sam3d_world_trajectory
 
@@ -66,6 +68,39 @@ def _hand_model(model, side: str):
     if model.side != side:
         raise AdapterError(f"the hand model is a {model.side} hand, the sequence tracks the {side}")
     return model, model.name
+
+
+def _sides(hands: str, hand_side: str) -> tuple[str, ...]:
+    """The hands to import: ``(hand_side,)`` for ``hands="one"``, both for ``"both"``."""
+    if hand_side not in HAND_SIDES:
+        raise AdapterError(f"hand_side must be 'right' or 'left', got {hand_side!r}")
+    if hands == "one":
+        return (hand_side,)
+    if hands == "both":
+        return HAND_SIDES
+    raise AdapterError(f"hands must be 'one' or 'both', got {hands!r}")
+
+
+def _hand_models(model, sides: tuple[str, ...], hand_side: str) -> tuple[dict, str]:
+    """``({side: HandModel}, the name meta.json records)`` for the imported hands.
+
+    ``model`` is what `_hand_model` takes, used for every side (a MANO file serves both: the
+    other side is its mirror), or a ``{side: model}`` mapping (two loaded models, one per
+    side); meta.json records the name of ``hand_side``'s model.
+    """
+    if isinstance(model, Mapping):
+        missing = sorted(set(sides) - set(model))
+        if missing:
+            raise AdapterError(f"hand_model: no model for the {missing} hand (one per hand)")
+        resolved = {side: _hand_model(model[side], side) for side in sides}
+    else:
+        resolved = {side: _hand_model(model, side) for side in sides}
+    return {side: m for side, (m, _) in resolved.items()}, resolved[hand_side][1]
+
+
+def _meta_hands(sides: tuple[str, ...]) -> tuple[str, ...] | None:
+    """``SequenceMeta.hands``: the sides of a two-hand folder; None (as before) for one hand."""
+    return sides if len(sides) == 2 else None
 
 
 def _rest_wrist(model, betas: np.ndarray) -> np.ndarray:
@@ -149,22 +184,42 @@ def gaussians_from_points(
 
 def _contact(
     contact: str | Path | dict | None,
-    hand: np.ndarray,
+    hand: dict[str, np.ndarray],
     obj: np.ndarray,
     kernel: int,
-) -> tuple[np.ndarray | None, dict | None, dict]:
-    from ..stages import contact_from_masks, load_contact_intervals, parse_contact_intervals
+) -> tuple[dict | None, dict | None, dict]:
+    """Per hand of ``hand`` (``{side: masks}``): contact flags (the mask-proximity fallback,
+    each hand's mask against the object's) or VLM intervals (one answer, or with two hands a
+    per-hand answer `parse_hand_contact_intervals` reads), and what meta.json records."""
+    from ..stages import (
+        contact_from_masks,
+        load_contact_intervals,
+        load_hand_contact_intervals,
+        parse_contact_intervals,
+        parse_hand_contact_intervals,
+    )
 
+    sides = tuple(hand)
     if contact is None:
-        flags = np.asarray(contact_from_masks(hand, obj, kernel_size=kernel), np.float32)
-        return flags, None, {"contact": f"mask proximity, {kernel}x{kernel} max-pool dilation"}
+        flags = {
+            side: np.asarray(contact_from_masks(m, obj, kernel_size=kernel), np.float32)
+            for side, m in hand.items()
+        }
+        how = f"mask proximity, {kernel}x{kernel} max-pool dilation"
+        return flags, None, {"contact": how + (" (each hand's mask)" if len(sides) > 1 else "")}
+    where = "given dict" if isinstance(contact, dict) else Path(contact).name
+    if len(sides) > 1:
+        if isinstance(contact, dict):
+            parsed = parse_hand_contact_intervals(contact, hands=sides, source=where)
+        else:
+            parsed = load_hand_contact_intervals(contact, hands=sides)
+        intervals = {side: p.to_dict() for side, p in parsed.items()}
+        return None, intervals, {"contact": f"VLM intervals per hand ({where})"}
     if isinstance(contact, dict):
         parsed = parse_contact_intervals(contact)
-        where = "given dict"
     else:
         parsed = load_contact_intervals(contact)
-        where = Path(contact).name
-    return None, parsed.to_dict(), {"contact": f"VLM intervals ({where})"}
+    return None, {sides[0]: parsed.to_dict()}, {"contact": f"VLM intervals ({where})"}
 
 
 def _write(
@@ -172,27 +227,31 @@ def _write(
     meta: SequenceMeta,
     rgb: np.ndarray,
     obj: np.ndarray,
-    hand: np.ndarray,
+    hand: dict[str, np.ndarray],
     depth: np.ndarray,
     K: np.ndarray,
     R_wc: np.ndarray,
     t_wc: np.ndarray,
-    joints: tuple[np.ndarray, np.ndarray],
-    init: HandObjectState,
-    contact_flags: np.ndarray | None,
+    joints: dict[str, tuple[np.ndarray, np.ndarray]],
+    init: dict[str, HandObjectState],
+    contact_flags: dict | None,
     contact_intervals: dict | None,
     gaussians: GaussianCloud | None,
     gaussians_file: Path | None,
     overwrite: bool,
 ) -> Path:
+    """Write the folder; every per-hand value is a ``{side: value}`` mapping over
+    ``meta.tracked_hands`` (one key for a single-hand folder)."""
     with SequenceWriter(out, meta, overwrite=overwrite) as writer:
         for i in range(meta.num_frames):
             d = depth[i]
             if meta.depth_kind == "pointmap":
                 d = depth_to_pointmap(K[i], d)
-            writer.write_frame(i, rgb[i], obj[i], hand[i], d)
+            writer.write_frame(i, rgb[i], obj[i], {s: m[i] for s, m in hand.items()}, d)
         writer.write_cameras(K, R_wc, t_wc)
-        writer.write_joints2d(*joints)
+        writer.write_joints2d(
+            {s: j[0] for s, j in joints.items()}, {s: j[1] for s, j in joints.items()}
+        )
         writer.write_contact(flags=contact_flags, intervals=contact_intervals)
         writer.write_init(init)
         if gaussians_file is not None:
@@ -217,6 +276,46 @@ def _joints(
     raise AdapterError(f"joints2d must be 'project' or 'none', got {mode!r}")
 
 
+def _hand_mask_folders(hand_masks, sides: tuple[str, ...]) -> dict[str, str | Path]:
+    """``{side: folder}`` of the binary hand masks: one folder for one hand, a
+    ``{"left": DIR, "right": DIR}`` mapping for two."""
+    if isinstance(hand_masks, Mapping):
+        if set(hand_masks) != set(sides):
+            raise AdapterError(
+                f"hand_masks: expected one folder per hand {list(sides)}, got {sorted(hand_masks)}"
+            )
+        return dict(hand_masks)
+    if len(sides) > 1:
+        raise AdapterError(
+            "hand_masks: two hands take one folder per hand, {'left': DIR, 'right': DIR} "
+            "(--left-hand-masks, --right-hand-masks), or label_masks"
+        )
+    return {sides[0]: hand_masks}
+
+
+def _track_indices(dynhamr_track, sides: tuple[str, ...]) -> dict[str, int] | None:
+    """``dynhamr_track`` as `read_dynhamr_hands`' ``tracks``: an index for one hand, a
+    ``{side: index}`` mapping (or None: chosen by ``is_right``)."""
+    if dynhamr_track is None or isinstance(dynhamr_track, Mapping):
+        return dynhamr_track
+    if len(sides) > 1:
+        raise AdapterError(
+            "dynhamr_track: two hands take one track per hand, {'left': i, 'right': j} "
+            "(--left-track, --right-track)"
+        )
+    return {sides[0]: int(dynhamr_track)}
+
+
+def _to_world(dh: dict[str, np.ndarray], model, betas, R_wc, t_wc) -> tuple[np.ndarray, ...]:
+    """(global_orient, transl) of a Dyn-HaMR track in the world of the cameras
+    ``(R_wc, t_wc)``: moved through each frame's shared camera, or unchanged when those are
+    the track's own cameras."""
+    if np.array_equal(dh["R_wc"], R_wc) and np.array_equal(dh["t_wc"], t_wc):
+        return dh["global_orient"], dh["transl"]
+    Q, q = camera_change(dh["R_wc"], dh["t_wc"], R_wc, t_wc)
+    return transform_mano(dh["global_orient"], dh["transl"], Q, q, _rest_wrist(model, betas))
+
+
 def import_sequence(
     out: str | Path,
     *,
@@ -224,13 +323,13 @@ def import_sequence(
     fps: float = 10.0,
     source_fps: float | None = None,
     object_masks: str | Path | None = None,
-    hand_masks: str | Path | None = None,
+    hand_masks: str | Path | Mapping[str, str | Path] | None = None,
     label_masks: str | Path | None = None,
     da3: str | Path | None = None,
     da3_scale: float = 1.0,
     da3_min_conf: float | None = None,
     dynhamr: str | Path,
-    dynhamr_track: int | None = None,
+    dynhamr_track: int | Mapping[str, int] | None = None,
     sam3d_ply: str | Path,
     sam3d_poses: str | Path,
     sam3d_frame: int = 0,
@@ -238,6 +337,7 @@ def import_sequence(
     contact: str | Path | dict | None = None,
     contact_kernel: int = 3,
     hand_side: str = "right",
+    hands: str = "one",
     cameras: str | None = None,
     depth_kind: str = "pointmap",
     joints2d: str = "project",
@@ -250,24 +350,31 @@ def import_sequence(
         out: the sequence folder to create.
         frames: a video file or an image folder; resampled to ``fps`` by nearest timestamp.
         source_fps: frame rate of an image folder (default ``fps``), or an override for a video.
-        object_masks, hand_masks: folders of binary PNGs (one per frame), or
+        object_masks, hand_masks: folders of binary PNGs (one per frame; with two hands
+            ``hand_masks = {"left": DIR, "right": DIR}``), or
         label_masks: a folder of HOLD label images instead.
         da3: DA3 ``results.npz`` (depth, intrinsics, extrinsics); ``da3_scale`` multiplies its
             depth and translations; depth with confidence below ``da3_min_conf`` is dropped.
-        dynhamr: Dyn-HaMR ``*_world_results.npz``; the track of ``hand_side`` (or
-            ``dynhamr_track``) is used.
+        dynhamr: Dyn-HaMR ``*_world_results.npz``; the track of each imported hand (by its
+            ``is_right`` flags, or ``dynhamr_track``: an index, with two hands
+            ``{"left": i, "right": j}``) is used.
         sam3d_ply, sam3d_poses: SAM 3D Objects' Gaussian PLY and its layout poses (see
             `grag_jax.adapters.read_sam3d_poses`); a single pose belongs to ``sam3d_frame``.
         fix_flips: undo half-turn flips in the object trajectory (Stage 2's consistency check).
-        contact: a VLM answer (JSON file or dict); None uses the mask-proximity fallback with a
-            ``contact_kernel`` x ``contact_kernel`` dilation.
-        cameras: "da3" or "dynhamr" (default: "da3" when a DA3 file is given). The hand is
-            moved into the chosen cameras' world frame by frame.
+        contact: a VLM answer (JSON file or dict; with two hands a per-hand answer
+            ``{"left": ..., "right": ...}``); None uses the mask-proximity fallback with a
+            ``contact_kernel`` x ``contact_kernel`` dilation (per hand).
+        hand_side: the tracked hand; with ``hands="both"`` the hand single-hand consumers use.
+        hands: "one" (the ``hand_side`` hand) or "both" (a two-hand folder, docs/FORMAT.md).
+        cameras: "da3" or "dynhamr" (default: "da3" when a DA3 file is given; "dynhamr" takes
+            the cameras of ``hand_side``'s track). Each hand is moved into the chosen
+            cameras' world frame by frame.
         depth_kind: "pointmap" (back-projected camera-frame XYZ) or "depth" (z only).
         joints2d: "project" or "none" (see module docs).
         hand_model: a path to a MANO .pkl or glTF hand (recorded in meta.json, so tracking and
             evaluation load the same model), or a loaded `grag_jax.hand.HandModel` (recorded
-            by its ``name``); default: the procedural hand of that side.
+            by its ``name``; with two hands a ``{"left": ..., "right": ...}`` mapping); default:
+            the procedural hand of each side.
 
     Every per-frame upstream array must cover either the resampled frames or every source
     frame (see `align_to_frames`).
@@ -275,7 +382,8 @@ def import_sequence(
     out = Path(out)
     if depth_kind not in ("pointmap", "depth"):
         raise AdapterError(f"depth_kind must be 'pointmap' or 'depth', got {depth_kind!r}")
-    model, model_name = _hand_model(hand_model, hand_side)
+    sides = _sides(hands, hand_side)
+    models, model_name = _hand_models(hand_model, sides, hand_side)
     src = read_frames(frames, fps=fps, source_fps=source_fps)
     n, h, w = src.rgb.shape[:3]
     info: dict[str, Any] = {
@@ -288,9 +396,9 @@ def import_sequence(
     }
 
     if label_masks is not None:
-        obj, hand = read_label_masks(label_masks, hand_side=hand_side, size=(h, w))
+        obj, hand = read_label_hand_masks(label_masks, hands=sides, size=(h, w))
         obj = align_to_frames(obj, src, what=f"{label_masks}")
-        hand = align_to_frames(hand, src, what=f"{label_masks}")
+        hand = {s: align_to_frames(m, src, what=f"{label_masks}") for s, m in hand.items()}
         info["masks"] = "HOLD label images"
     else:
         if object_masks is None or hand_masks is None:
@@ -298,15 +406,25 @@ def import_sequence(
         obj = align_to_frames(
             read_mask_folder(object_masks, size=(h, w)), src, what=str(object_masks)
         )
-        hand = align_to_frames(read_mask_folder(hand_masks, size=(h, w)), src, what=str(hand_masks))
+        hand = {
+            s: align_to_frames(read_mask_folder(folder, size=(h, w)), src, what=str(folder))
+            for s, folder in _hand_mask_folders(hand_masks, sides).items()
+        }
         info["masks"] = "binary PNGs per class"
 
-    track = read_dynhamr(dynhamr, hand_side=hand_side, track=dynhamr_track)
+    tracks = read_dynhamr_hands(dynhamr, hands=sides, tracks=_track_indices(dynhamr_track, sides))
     dh = {
-        k: align_to_frames(getattr(track, k), src, what=f"{dynhamr}: {k}")
-        for k in ("pose", "global_orient", "transl", "K", "R_wc", "t_wc")
+        side: {
+            k: align_to_frames(getattr(track, k), src, what=f"{dynhamr}: {k}")
+            for k in ("pose", "global_orient", "transl", "K", "R_wc", "t_wc")
+        }
+        for side, track in tracks.items()
     }
-    info["dynhamr"] = {"file": Path(dynhamr).name, "track": track.track}
+    info["dynhamr"] = {"file": Path(dynhamr).name}
+    if len(sides) == 1:
+        info["dynhamr"]["track"] = tracks[hand_side].track
+    else:
+        info["dynhamr"]["tracks"] = {side: track.track for side, track in tracks.items()}
 
     depth = np.zeros((n, h, w))
     if cameras is None:
@@ -332,14 +450,9 @@ def import_sequence(
         )
         R_wc = align_to_frames(result.R_wc, src, what=f"{da3}: extrinsics")
         t_wc = align_to_frames(result.t_wc * da3_scale, src, what=f"{da3}: extrinsics")
-        Q, q = camera_change(dh["R_wc"], dh["t_wc"], R_wc, t_wc)
-        orient, transl = transform_mano(
-            dh["global_orient"], dh["transl"], Q, q, _rest_wrist(model, track.betas)
-        )
         info["hand_world"] = "moved from Dyn-HaMR's world to DA3's through each frame's camera"
     elif cameras == "dynhamr":
-        K, R_wc, t_wc = dh["K"], dh["R_wc"], dh["t_wc"]
-        orient, transl = dh["global_orient"], dh["transl"]
+        K, R_wc, t_wc = (dh[hand_side][k] for k in ("K", "R_wc", "t_wc"))
         info["hand_world"] = "Dyn-HaMR's world (cameras from Dyn-HaMR)"
     else:
         raise AdapterError(f"cameras must be 'da3' or 'dynhamr', got {cameras!r}")
@@ -365,18 +478,20 @@ def import_sequence(
     except ValueError as err:
         raise AdapterError(str(err)) from err
 
-    init = HandObjectState(
-        object_R=obj_R,
-        object_t=obj_t,
-        object_scale=obj_s,
-        hand_pose=dh["pose"],
-        hand_global_orient=orient,
-        hand_transl=transl,
-        hand_betas=track.betas,
-        hand_scale=1.0,
-    )
-    joints, how = _joints(joints2d, model, init, K, R_wc, t_wc, (h, w))
-    info["joints2d"] = how
+    init = {}
+    for side, track in tracks.items():
+        orient, transl = _to_world(dh[side], models[side], track.betas, R_wc, t_wc)
+        init[side] = HandObjectState(
+            object_R=obj_R,
+            object_t=obj_t,
+            object_scale=obj_s,
+            hand_pose=dh[side]["pose"],
+            hand_global_orient=orient,
+            hand_transl=transl,
+            hand_betas=track.betas,
+            hand_scale=1.0,
+        )
+    joints = _all_joints(joints2d, models, init, K, R_wc, t_wc, (h, w), info)
     flags, intervals, how = _contact(contact, hand, obj, contact_kernel)
     info.update(how)
     if da3 is None:
@@ -390,6 +505,7 @@ def import_sequence(
         depth_kind=depth_kind,
         hand_model=model_name,
         source=info,
+        hands=_meta_hands(sides),
     )
     return _write(
         out,
@@ -411,11 +527,29 @@ def import_sequence(
     )
 
 
+def _all_joints(mode: str, models: dict, init: dict, K, R_wc, t_wc, size, info: dict) -> dict:
+    """`_joints` of every hand (``{side: (uv, conf)}``), recording how in ``info``."""
+    joints = {}
+    for side, state in init.items():
+        joints[side], info["joints2d"] = _joints(mode, models[side], state, K, R_wc, t_wc, size)
+    return joints
+
+
+def _hands_mean_note(model) -> str:
+    """How HOLD's articulation was made flat-hand, for meta.json."""
+    hands_mean = np.asarray(model.hands_mean, np.float64)
+    return (
+        "HOLD articulation + hands_mean of the hand model "
+        f"({model.name}, |hands_mean| = {float(np.linalg.norm(hands_mean)):.3f})"
+    )
+
+
 def import_hold(
     out: str | Path,
     build: str | Path,
     *,
     hand_side: str = "right",
+    hands: str = "one",
     fps: float = 10.0,
     gaussians: str | Path | None = None,
     contact: str | Path | dict | None = None,
@@ -428,12 +562,15 @@ def import_hold(
 
     Args:
         build: the HOLD build folder (``image/``, ``mask/``, ``data.npy``).
+        hands: "one" (``entities.<hand_side>``) or "both" (a bimanual build's
+            ``entities.left`` and ``entities.right``, masks from labels 250 and 150).
         fps: the frame rate of HOLD's frames (HOLD does not store it).
         gaussians: a 3DGS PLY in HOLD's object-local frame to use as the asset; default: one
             built from HOLD's canonical object points, coloured from the first frame.
         hand_model: the MANO model HOLD used, a path or a `HandModel` (its ``hands_mean``
-            converts HOLD's articulation to the flat-hand convention); default: the procedural
-            hand (hands_mean = 0).
+            converts HOLD's articulation to the flat-hand convention; with two hands a path
+            serves both sides, loaded models are given as ``{"left": ..., "right": ...}``);
+            default: the procedural hand (hands_mean = 0).
     Other arguments as in `import_sequence`.
     """
     import cv2
@@ -441,8 +578,9 @@ def import_hold(
     from ..geometry import project_points
 
     out = Path(out)
-    model, model_name = _hand_model(hand_model, hand_side)
-    hold = read_hold_build(build, hand_side=hand_side)
+    sides = _sides(hands, hand_side)
+    models, model_name = _hand_models(hand_model, sides, hand_side)
+    hold = read_hold_build(build, hand_side=hand_side, hands=sides)
     n = len(hold.image_paths)
     rgb = []
     for p in hold.image_paths:
@@ -454,24 +592,30 @@ def import_hold(
     h, w = rgb.shape[1:3]
     if not hold.mask_paths:
         raise AdapterError(f"{build}: no mask/ folder (HOLD label images are required)")
-    obj, hand = read_label_masks(Path(build) / "mask", hand_side=hand_side, size=(h, w))
-    hands_mean = np.asarray(model.hands_mean, np.float64)
-    init = HandObjectState(
-        object_R=hold.object_R,
-        object_t=hold.object_t,
-        object_scale=hold.object_scale,
-        hand_pose=hold.hand_pose_relative + hands_mean,
-        hand_global_orient=hold.hand_global_orient,
-        hand_transl=hold.hand_transl,
-        hand_betas=hold.hand_betas,
-        hand_scale=1.0,
-    )
+    obj, hand = read_label_hand_masks(Path(build) / "mask", hands=sides, size=(h, w))
+    init = {
+        side: HandObjectState(
+            object_R=hold.object_R,
+            object_t=hold.object_t,
+            object_scale=hold.object_scale,
+            hand_pose=hold.hands[side].pose_relative
+            + np.asarray(models[side].hands_mean, np.float64),
+            hand_global_orient=hold.hands[side].global_orient,
+            hand_transl=hold.hands[side].transl,
+            hand_betas=hold.hands[side].betas,
+            hand_scale=1.0,
+        )
+        for side in sides
+    }
+    if len(sides) == 1:
+        pose_note = _hands_mean_note(models[hand_side])
+    else:
+        pose_note = {side: _hands_mean_note(models[side]) for side in sides}
     info: dict[str, Any] = {
         "importer": "grag-jax import hold",
         "build": Path(build).name,
         "cameras": "RQ decomposition of data.npy cameras.world_mat_i",
-        "hand_pose": "HOLD articulation + hands_mean of the hand model "
-        f"({model.name}, |hands_mean| = {float(np.linalg.norm(hands_mean)):.3f})",
+        "hand_pose": pose_note,
         "depth": "none in HOLD: 0 (unknown)",
     }
     asset = None
@@ -495,8 +639,7 @@ def import_hold(
         except ValueError as err:
             raise AdapterError(str(err)) from err
         info["gaussians"] = Path(gaussians).name
-    joints, how = _joints(joints2d, model, init, hold.K, hold.R_wc, hold.t_wc, (h, w))
-    info["joints2d"] = how
+    joints = _all_joints(joints2d, models, init, hold.K, hold.R_wc, hold.t_wc, (h, w), info)
     flags, intervals, how = _contact(contact, hand, obj, contact_kernel)
     info.update(how)
     meta = SequenceMeta(
@@ -508,6 +651,7 @@ def import_hold(
         depth_kind="depth",
         hand_model=model_name,
         source=info,
+        hands=_meta_hands(sides),
     )
     depth = np.zeros((n, h, w))
     return _write(

@@ -14,8 +14,9 @@ Layout (written by HOLD's ``generator/scripts/build_dataset.py``):
     normalised points), so it is not needed here. K, R, t come from an RQ decomposition of
     ``world_mat_i[:3, :4]``; R is OpenCV-style world-to-camera (HOLD's world is OpenGL-like,
     camera looking down -z, so R is usually diag(1, -1, -1)).
-  - ``entities[side]`` for ``side`` in right/left: ``hand_poses`` (N, 48) = global orientation
-    (3, axis-angle) then articulation (45), ``hand_trans`` (N, 3), ``mean_shape`` (10,).
+  - ``entities[side]`` for ``side`` in right/left (a bimanual build has both, and its label
+    images both hand labels): ``hand_poses`` (N, 48) = global orientation (3, axis-angle)
+    then articulation (45), ``hand_trans`` (N, 3), ``mean_shape`` (10,).
     HOLD's MANO layer uses ``flat_hand_mean=False``: its articulation is relative to MANO's
     ``hands_mean``, so the flat-hand articulation stored here is ``pose + hands_mean`` (of the
     hand model given; the procedural default model has hands_mean = 0, so pass the real MANO
@@ -33,6 +34,7 @@ asset either: one is built from ``pts.cano`` (see `gaussians_from_points`).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -40,12 +42,27 @@ import numpy as np
 from ._frames import AdapterError, list_images
 from ._rigid import decompose_projection, rotation_matrix
 
-__all__ = ["HoldBuild", "read_hold_build"]
+__all__ = ["HoldBuild", "HoldHand", "read_hold_build"]
+
+
+@dataclasses.dataclass(frozen=True)
+class HoldHand:
+    """One hand of a HOLD build folder (``entities.<side>``), as HOLD stores it:
+    ``global_orient`` (N, 3) axis-angle, ``pose_relative`` (N, 45) articulation relative to
+    MANO's hands_mean, ``transl`` (N, 3), ``betas`` (10,)."""
+
+    global_orient: np.ndarray
+    pose_relative: np.ndarray
+    transl: np.ndarray
+    betas: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
 class HoldBuild:
-    """What is read from a HOLD build folder."""
+    """What is read from a HOLD build folder: the object, the cameras and the hands read.
+
+    ``hands`` holds every hand read (``{side: HoldHand}``); `hand` is the one of ``side``.
+    """
 
     image_paths: list[Path]
     mask_paths: list[Path]
@@ -55,14 +72,7 @@ class HoldBuild:
     """(N, 3, 3)."""
     t_wc: np.ndarray
     """(N, 3)."""
-    hand_global_orient: np.ndarray
-    """(N, 3)."""
-    hand_pose_relative: np.ndarray
-    """(N, 45) articulation relative to MANO's hands_mean (as HOLD stores it)."""
-    hand_transl: np.ndarray
-    """(N, 3)."""
-    hand_betas: np.ndarray
-    """(10,)."""
+    hands: dict[str, HoldHand]
     object_R: np.ndarray
     """(N, 3, 3) object-to-world."""
     object_t: np.ndarray
@@ -72,6 +82,11 @@ class HoldBuild:
     """(P, 3) object-local points (de-normalised ``pts.cano``)."""
     side: str
 
+    @property
+    def hand(self) -> HoldHand:
+        """The hand ``side`` (the one a single-hand import uses)."""
+        return self.hands[self.side]
+
 
 def _get(d, key, where: str, path: Path):
     if not isinstance(d, dict) or key not in d:
@@ -80,8 +95,33 @@ def _get(d, key, where: str, path: Path):
     return d[key]
 
 
-def read_hold_build(build: str | Path, *, hand_side: str = "right") -> HoldBuild:
-    """Read a HOLD ``build/`` folder for the hand ``hand_side`` (see module docs)."""
+def _read_hand(entities: dict, side: str, n: int, path: Path) -> HoldHand:
+    """``entities.<side>`` of ``data.npy``, checked against the ``n`` frames."""
+    hand = _get(entities, side, "entities.", path)
+    poses = np.asarray(_get(hand, "hand_poses", f"entities.{side}.", path), np.float64)
+    trans = np.asarray(_get(hand, "hand_trans", f"entities.{side}.", path), np.float64)
+    betas = np.asarray(_get(hand, "mean_shape", f"entities.{side}.", path), np.float64)
+    if poses.shape != (n, 48) or trans.shape != (n, 3):
+        raise AdapterError(
+            f"{path}: entities.{side}.hand_poses must be ({n}, 48) and hand_trans ({n}, 3), "
+            f"got {poses.shape} and {trans.shape}"
+        )
+    betas = betas.reshape(-1)
+    if betas.shape != (10,):
+        raise AdapterError(f"{path}: entities.{side}.mean_shape must have 10 values")
+    return HoldHand(
+        global_orient=poses[:, :3].copy(),
+        pose_relative=poses[:, 3:].copy(),
+        transl=trans,
+        betas=betas,
+    )
+
+
+def read_hold_build(
+    build: str | Path, *, hand_side: str = "right", hands: Sequence[str] | None = None
+) -> HoldBuild:
+    """Read a HOLD ``build/`` folder (see module docs): the hands ``hands`` (default: only
+    ``hand_side``; ``("left", "right")`` for a bimanual build), ``hand_side`` among them."""
     build = Path(build)
     path = build / "data.npy"
     if not path.is_file():
@@ -106,18 +146,10 @@ def read_hold_build(build: str | Path, *, hand_side: str = "right") -> HoldBuild
         Rs.append(R)
         ts.append(t)
     entities = _get(data, "entities", "", path)
-    hand = _get(entities, hand_side, "entities.", path)
-    poses = np.asarray(_get(hand, "hand_poses", f"entities.{hand_side}.", path), np.float64)
-    trans = np.asarray(_get(hand, "hand_trans", f"entities.{hand_side}.", path), np.float64)
-    betas = np.asarray(_get(hand, "mean_shape", f"entities.{hand_side}.", path), np.float64)
-    if poses.shape != (n, 48) or trans.shape != (n, 3):
-        raise AdapterError(
-            f"{path}: entities.{hand_side}.hand_poses must be ({n}, 48) and hand_trans ({n}, 3), "
-            f"got {poses.shape} and {trans.shape}"
-        )
-    betas = betas.reshape(-1)
-    if betas.shape != (10,):
-        raise AdapterError(f"{path}: entities.{hand_side}.mean_shape must have 10 values")
+    sides = (hand_side,) if hands is None else tuple(hands)
+    if hand_side not in sides:
+        raise AdapterError(f"hand_side {hand_side!r} must be one of the hands read {list(sides)}")
+    read = {side: _read_hand(entities, side, n, path) for side in sides}
     obj = _get(entities, "object", "entities.", path)
     obj_poses = np.asarray(_get(obj, "object_poses", "entities.object.", path), np.float64)
     if obj_poses.shape != (n, 6):
@@ -136,10 +168,7 @@ def read_hold_build(build: str | Path, *, hand_side: str = "right") -> HoldBuild
         K=np.stack(Ks),
         R_wc=np.stack(Rs),
         t_wc=np.stack(ts),
-        hand_global_orient=poses[:, :3].copy(),
-        hand_pose_relative=poses[:, 3:].copy(),
-        hand_transl=trans,
-        hand_betas=betas,
+        hands=read,
         object_R=rotation_matrix(obj_poses[:, :3]),
         object_t=obj_poses[:, 3:].copy(),
         object_scale=scale,

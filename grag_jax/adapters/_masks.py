@@ -8,6 +8,7 @@ the frames are resized by nearest neighbour with pixel centres aligned.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ import numpy as np
 from ..formats import HOLD_LABELS
 from ._frames import AdapterError, list_images, resize_nearest
 
-__all__ = ["read_label_masks", "read_mask_folder"]
+__all__ = ["read_label_hand_masks", "read_label_masks", "read_mask_folder"]
 
 
 def _read_gray(path: Path, *, binary: bool) -> np.ndarray:
@@ -54,13 +55,18 @@ def read_mask_folder(folder: str | Path, *, size: tuple[int, int] | None = None)
     return np.stack(masks)
 
 
-def read_label_masks(
-    folder: str | Path, *, hand_side: str = "right", size: tuple[int, int] | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """(object, hand) boolean masks (N, H, W) from a folder of HOLD label images."""
-    if hand_side not in ("right", "left"):
-        raise AdapterError(f"hand_side must be 'right' or 'left', got {hand_side!r}")
-    objects, hands = [], []
+def read_label_hand_masks(
+    folder: str | Path,
+    *,
+    hands: Sequence[str] = ("left", "right"),
+    size: tuple[int, int] | None = None,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The object mask and ``{side: hand mask}`` for ``hands`` (each (N, H, W) bool) from a
+    folder of HOLD label images (right hand 150, left hand 250)."""
+    bad = [side for side in hands if side not in ("right", "left")]
+    if bad or not hands:
+        raise AdapterError(f"hand sides must be 'right' or 'left', got {list(hands)!r}")
+    objects, per_hand = [], {side: [] for side in hands}
     allowed = np.array(sorted(HOLD_LABELS.values()))
     for path in list_images(folder):
         labels = _read_gray(path, binary=False)
@@ -73,5 +79,14 @@ def read_label_masks(
         if size is not None:
             labels = resize_nearest(labels, *size)
         objects.append(labels == HOLD_LABELS["object"])
-        hands.append(labels == HOLD_LABELS[hand_side])
-    return np.stack(objects), np.stack(hands)
+        for side, masks in per_hand.items():
+            masks.append(labels == HOLD_LABELS[side])
+    return np.stack(objects), {side: np.stack(masks) for side, masks in per_hand.items()}
+
+
+def read_label_masks(
+    folder: str | Path, *, hand_side: str = "right", size: tuple[int, int] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(object, hand) boolean masks (N, H, W) from a folder of HOLD label images."""
+    obj, hands = read_label_hand_masks(folder, hands=(hand_side,), size=size)
+    return obj, hands[hand_side]

@@ -40,6 +40,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     video.add_argument("--object-masks", help="folder of binary object masks (one PNG a frame)")
     video.add_argument("--hand-masks", help="folder of binary hand masks (one PNG a frame)")
+    video.add_argument(
+        "--left-hand-masks", help="with --hands both: folder of binary left-hand masks"
+    )
+    video.add_argument(
+        "--right-hand-masks", help="with --hands both: folder of binary right-hand masks"
+    )
     video.add_argument("--label-masks", help="folder of HOLD label images instead of the two")
     video.add_argument("--da3", help="Depth Anything 3 results.npz")
     video.add_argument(
@@ -58,6 +64,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="Dyn-HaMR track index (default: the track of --hand)",
     )
+    for side in ("left", "right"):
+        video.add_argument(
+            f"--{side}-track",
+            type=int,
+            default=None,
+            help=f"with --hands both: Dyn-HaMR track of the {side} hand (default: by is_right)",
+        )
     video.add_argument("--sam3d-ply", required=True, help="SAM 3D Objects Gaussian PLY")
     video.add_argument(
         "--sam3d-poses",
@@ -115,7 +128,14 @@ def _common(parser: argparse.ArgumentParser) -> None:
         "--hand",
         choices=("right", "left"),
         default="right",
-        help="the tracked hand (default right)",
+        help="the tracked hand; with --hands both, the hand single-hand consumers use "
+        "(default right)",
+    )
+    parser.add_argument(
+        "--hands",
+        choices=("one", "both"),
+        default="one",
+        help="import the --hand hand (default) or both hands into a two-hand folder",
     )
     parser.add_argument(
         "--hand-model",
@@ -126,8 +146,8 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--contact",
         default=None,
-        help="VLM answer JSON (contact_intervals, no_contact_before_sec); "
-        "default: mask-proximity fallback",
+        help="VLM answer JSON (contact_intervals, no_contact_before_sec; with --hands both "
+        "one per hand, {'left': ..., 'right': ...}); default: mask-proximity fallback",
     )
     parser.add_argument(
         "--contact-dilation",
@@ -144,6 +164,20 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
 
 
+def _per_hand(args: argparse.Namespace, name: str, single):
+    """``--<name>``'s value, or ``{side: value}`` from ``--left-<name>`` / ``--right-<name>``
+    when either is given (a two-hand import); the library reports a missing or extra side."""
+    sides = {
+        side: getattr(args, f"{side}_{name}")
+        for side in ("left", "right")
+        if getattr(args, f"{side}_{name}") is not None
+    }
+    if sides and single is not None:
+        flag = name.replace("_", "-")
+        raise ValueError(f"give --{flag} (one hand) or --left-{flag}/--right-{flag}, not both")
+    return sides or single
+
+
 def run(args: argparse.Namespace) -> int:
     from ..adapters import AdapterError, import_hold, import_sequence
     from ..formats import FormatError, validate_sequence
@@ -155,6 +189,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         common = dict(
             hand_side=args.hand,
+            hands=args.hands,
             contact=args.contact,
             contact_kernel=args.contact_dilation,
             joints2d=args.joints2d,
@@ -172,13 +207,13 @@ def run(args: argparse.Namespace) -> int:
                 fps=args.fps,
                 source_fps=args.source_fps,
                 object_masks=args.object_masks,
-                hand_masks=args.hand_masks,
+                hand_masks=_per_hand(args, "hand_masks", args.hand_masks),
                 label_masks=args.label_masks,
                 da3=args.da3,
                 da3_scale=args.da3_scale,
                 da3_min_conf=args.da3_min_conf,
                 dynhamr=args.dynhamr,
-                dynhamr_track=args.track,
+                dynhamr_track=_per_hand(args, "track", args.track),
                 sam3d_ply=args.sam3d_ply,
                 sam3d_poses=args.sam3d_poses,
                 sam3d_frame=args.sam3d_frame,

@@ -3,7 +3,8 @@
 * `select_keyframes` (Stage 1): saddle-balanced greedy selection on per-frame descriptors,
   with `color_histogram_descriptors` as a model-free descriptor.
 * `contact_from_intervals` / `contact_from_masks`: the per-frame contact flag c_t from a VLM's
-  time intervals, or the mask-proximity fallback; `filter_contact` removes single-frame
+  time intervals (`parse_hand_contact_intervals`: one answer per hand), or the mask-proximity
+  fallback; `filter_contact` removes single-frame
   flickers (a running median).
 * `fix_orientation_flips` (Stage 2): the quaternion consistency check that undoes half-turn
   flips in a per-frame object trajectory.
@@ -20,7 +21,9 @@ from ._contact import (
     dilate_mask,
     filter_contact,
     load_contact_intervals,
+    load_hand_contact_intervals,
     parse_contact_intervals,
+    parse_hand_contact_intervals,
 )
 from ._flips import (
     FLIP_GROUP,
@@ -53,7 +56,9 @@ __all__ = [
     "guided_velocity",
     "keyframe_costs",
     "load_contact_intervals",
+    "load_hand_contact_intervals",
     "parse_contact_intervals",
+    "parse_hand_contact_intervals",
     "sample_flow",
     "sample_sequence",
     "select_keyframes",

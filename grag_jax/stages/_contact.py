@@ -8,6 +8,8 @@ Two sources, as in the paper:
   (both ends inclusive) and ``tau_t >= b``. Timestamps are ``t / fps`` unless the sequence
   recorded the source timestamps of its frames (after fps resampling), which are then used so
   that the VLM's clock (the original video) and the frames agree.
+* **Per hand** (two hands): ``{"left": A, "right": A}``, each ``A`` the single-hand answer
+  above (`parse_hand_contact_intervals`).
 * **Mask proximity** (the model-free fallback): dilate the binary hand and object masks with a
   ``k x k`` max-pool (stride 1, k = 3 in the paper), contact where the dilated masks overlap.
   Two masks overlap after a k x k dilation of both exactly when some hand pixel and some object
@@ -36,7 +38,9 @@ __all__ = [
     "contact_from_masks",
     "dilate_mask",
     "load_contact_intervals",
+    "load_hand_contact_intervals",
     "parse_contact_intervals",
+    "parse_hand_contact_intervals",
 ]
 
 
@@ -86,15 +90,8 @@ def _number(value: Any, where: str, source: str) -> float:
     return value
 
 
-def parse_contact_intervals(
-    answer: str | Mapping[str, Any], *, source: str = "<contact answer>"
-) -> ContactIntervals:
-    """Parse a VLM answer (dict, JSON text, or text with a fenced ```json block).
-
-    ``contact_intervals`` is required (an empty list means no contact);
-    ``no_contact_before_sec`` is optional (0); ``timeline_reasoning`` and any other key are
-    ignored. Raises `ContactIntervalsError` naming ``source`` and the offending field.
-    """
+def _answer_object(answer: str | Mapping[str, Any], source: str) -> Mapping[str, Any]:
+    """The JSON object of a VLM answer: a dict as is, JSON text or a fenced ```json block."""
     if isinstance(answer, str):
         match = _JSON_BLOCK.search(answer)
         text = match.group(1) if match else answer.strip()
@@ -104,6 +101,19 @@ def parse_contact_intervals(
             raise ContactIntervalsError(f"{source}: not valid JSON ({err})") from err
     if not isinstance(answer, Mapping):
         raise ContactIntervalsError(f"{source}: expected a JSON object, got {type(answer)}")
+    return answer
+
+
+def parse_contact_intervals(
+    answer: str | Mapping[str, Any], *, source: str = "<contact answer>"
+) -> ContactIntervals:
+    """Parse a VLM answer (dict, JSON text, or text with a fenced ```json block).
+
+    ``contact_intervals`` is required (an empty list means no contact);
+    ``no_contact_before_sec`` is optional (0); ``timeline_reasoning`` and any other key are
+    ignored. Raises `ContactIntervalsError` naming ``source`` and the offending field.
+    """
+    answer = _answer_object(answer, source)
     if "contact_intervals" not in answer:
         raise ContactIntervalsError(f"{source}: missing field 'contact_intervals'")
     raw = answer["contact_intervals"]
@@ -127,14 +137,58 @@ def parse_contact_intervals(
     return ContactIntervals(intervals, before)
 
 
-def load_contact_intervals(path: str | Path) -> ContactIntervals:
-    """Read a VLM answer from a ``.json`` file (or a text file holding a fenced json block)."""
+def parse_hand_contact_intervals(
+    answer: str | Mapping[str, Any],
+    *,
+    hands: Sequence[str] = ("left", "right"),
+    source: str = "<contact answer>",
+) -> dict[str, ContactIntervals]:
+    """Parse a per-hand VLM answer ``{"left": A, "right": A}``: ``{side: ContactIntervals}``.
+
+    Each ``A`` is a single-hand answer (``contact_intervals``, ``no_contact_before_sec``), so
+    the VLM is asked the single-hand question once per hand and the answers are put side by
+    side; the whole may be JSON text or a fenced ```json block, as for one hand. Every side of
+    ``hands`` is required; a single-hand answer is refused (it does not say which hand).
+    Errors name ``source`` and the hand (``vlm.json [left]: contact_intervals[0] ...``).
+    """
+    answer = _answer_object(answer, source)
+    if "contact_intervals" in answer:
+        raise ContactIntervalsError(
+            f"{source}: a single-hand answer (field 'contact_intervals'); two hands need "
+            '{"left": {"contact_intervals": ...}, "right": {...}}'
+        )
+    for side in hands:
+        if side not in answer:
+            raise ContactIntervalsError(
+                f"{source}: missing field '{side}' (a per-hand answer is "
+                '{"left": {"contact_intervals": ...}, "right": {...}})'
+            )
+    return {
+        side: parse_contact_intervals(answer[side], source=f"{source} [{side}]") for side in hands
+    }
+
+
+def _read_answer(path: str | Path) -> tuple[str, str]:
+    """(text, source name) of a VLM answer file."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8"), str(path)
     except OSError as err:
         raise ContactIntervalsError(f"{path}: cannot read contact intervals ({err})") from err
-    return parse_contact_intervals(text, source=str(path))
+
+
+def load_contact_intervals(path: str | Path) -> ContactIntervals:
+    """Read a VLM answer from a ``.json`` file (or a text file holding a fenced json block)."""
+    text, source = _read_answer(path)
+    return parse_contact_intervals(text, source=source)
+
+
+def load_hand_contact_intervals(
+    path: str | Path, *, hands: Sequence[str] = ("left", "right")
+) -> dict[str, ContactIntervals]:
+    """Read a per-hand VLM answer from a file (see `parse_hand_contact_intervals`)."""
+    text, source = _read_answer(path)
+    return parse_hand_contact_intervals(text, hands=hands, source=source)
 
 
 def contact_from_intervals(
