@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import cv2
@@ -21,6 +22,15 @@ def _project(K, R_wc, t_wc, points):
     return uv, ok
 
 
+def _draw_skeleton(img, K, R_wc, t_wc, joints, color) -> None:
+    """The 21-joint skeleton of world ``joints`` [21, 3] drawn into ``img`` (in place)."""
+    juv, jok = _project(K, R_wc, t_wc, joints)
+    pts = np.round(juv).astype(int)
+    for a, b in HAND_BONES:
+        if jok[a] and jok[b]:
+            cv2.line(img, tuple(pts[a]), tuple(pts[b]), color, 1, cv2.LINE_AA)
+
+
 def draw_tracking(
     rgb: np.ndarray,
     K: np.ndarray,
@@ -33,8 +43,14 @@ def draw_tracking(
     color_object=(255, 200, 0),
     color_hand=(0, 255, 255),
     label: str | None = None,
+    other_hands: Sequence[np.ndarray] = (),
+    color_other_hand=(0, 140, 150),
 ) -> np.ndarray:
-    """Frame with the posed object points and the 21-joint hand skeleton of ``state``."""
+    """Frame with the posed object points and the 21-joint hand skeleton of ``state``.
+
+    ``other_hands`` are the world joints [N, 21, 3] of further hands (the second hand of a
+    two-hand result), drawn in ``color_other_hand``, a darker shade, to tell them apart.
+    """
     img = rgb.copy()
     posed = state.object_scale * object_points @ state.object_R[frame].T + state.object_t[frame]
     uv, ok = _project(K, R_wc, t_wc, posed)
@@ -42,11 +58,9 @@ def draw_tracking(
         if 0 <= u < img.shape[1] and 0 <= v < img.shape[0]:
             img[v, u] = color_object
     if state.joints3d is not None:
-        juv, jok = _project(K, R_wc, t_wc, state.joints3d[frame])
-        pts = np.round(juv).astype(int)
-        for a, b in HAND_BONES:
-            if jok[a] and jok[b]:
-                cv2.line(img, tuple(pts[a]), tuple(pts[b]), color_hand, 1, cv2.LINE_AA)
+        _draw_skeleton(img, K, R_wc, t_wc, state.joints3d[frame], color_hand)
+    for joints in other_hands:
+        _draw_skeleton(img, K, R_wc, t_wc, joints[frame], color_other_hand)
     if label:
         cv2.putText(
             img, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA
@@ -56,17 +70,27 @@ def draw_tracking(
 
 def overlay_montage(
     reader: SequenceReader,
-    states: dict[str, HandObjectState],
+    states: Mapping[str, HandObjectState | Mapping[str, HandObjectState]],
     object_points: np.ndarray,
     out_png: str | Path,
     *,
     num_frames: int = 4,
 ) -> Path:
-    """A grid: one row per state (e.g. "init", "tracked"), ``num_frames`` evenly spaced frames."""
+    """A grid: one row per state (e.g. "init", "tracked"), ``num_frames`` evenly spaced frames.
+
+    A state may be a two-hand result (side -> state, sharing the object): its ``hand_side``
+    hand is drawn as a single-hand state's, the other hand's skeleton in a darker shade.
+    """
     n = reader.num_frames
     frames = np.unique(np.linspace(0, n - 1, num_frames).round().astype(int))
     rows = []
-    for name, state in states.items():
+    for name, entry in states.items():
+        if isinstance(entry, HandObjectState):
+            state, others = entry, []
+        else:
+            side = reader.meta.hand_side if reader.meta.hand_side in entry else sorted(entry)[0]
+            state = entry[side]
+            others = [s.joints3d for k, s in entry.items() if k != side and s.joints3d is not None]
         tiles = []
         for i in frames:
             batch = reader.frames(int(i), 1)
@@ -80,6 +104,7 @@ def overlay_montage(
                     int(i),
                     object_points,
                     label=f"{name} {i}",
+                    other_hands=others,
                 )
             )
         rows.append(np.concatenate(tiles, axis=1))

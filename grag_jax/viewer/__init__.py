@@ -12,6 +12,7 @@ from ._rerun import write_recording
 from ._scene import (
     GT_COLOR,
     INIT_COLOR,
+    OTHER_HAND_LIGHTEN,
     RESULT_COLORS,
     Layer,
     ViewerInputError,
@@ -19,6 +20,7 @@ from ._scene import (
     add_metrics,
     layer_metrics,
     load_scene,
+    other_hand_color,
     resolve_sequence,
 )
 from ._splats import (
@@ -28,12 +30,24 @@ from ._splats import (
     quat_wxyz_to_matrix,
     splat_asset,
 )
-from ._video import OVERLAY_ALPHA, overlay_frame, overlay_panel, write_overlay_video
+from ._video import (
+    HAND_LABEL,
+    OBJECT_LABEL,
+    OTHER_HAND_LABEL,
+    OVERLAY_ALPHA,
+    overlay_frame,
+    overlay_panel,
+    write_overlay_video,
+)
 
 __all__ = [
     "GT_COLOR",
+    "HAND_LABEL",
     "HeadlessChromium",
     "INIT_COLOR",
+    "OBJECT_LABEL",
+    "OTHER_HAND_LABEL",
+    "OTHER_HAND_LIGHTEN",
     "OVERLAY_ALPHA",
     "RESULT_COLORS",
     "Layer",
@@ -49,6 +63,7 @@ __all__ = [
     "load_scene",
     "matrix_to_quat_wxyz",
     "most_opaque",
+    "other_hand_color",
     "overlay_frame",
     "overlay_panel",
     "quat_wxyz_to_matrix",

@@ -5,6 +5,8 @@ Scene tree (one group per layer, so a layer toggles as one node)::
     /camera                       frustum with the input frame as its image
     /layers/<key>/hand            posed hand mesh in the layer's colour
     /layers/<key>/joints, /bones  the 21 joints and the skeleton
+    /layers/<key>/hand_<side>, /joints_<side>, /bones_<side>
+                                  the other hand of a two-hand layer, in a lighter shade
     /layers/<key>/object          object pose (a frame node); below it
         .../object/splats         the Gaussian asset (tracking results), or
         .../object/points         its centres in the layer's colour (init, ground truth)
@@ -67,7 +69,8 @@ class ViewerApp:
     """Scene nodes and GUI for a `ViewerScene` on a running viser server.
 
     ``nodes[key]`` holds each layer's handles (``group``, ``hand``, ``joints``, ``bones``,
-    ``object`` and ``splats`` or ``points``); ``set_frame`` moves every layer to a frame.
+    ``object`` and ``splats`` or ``points``; ``other_hands``: side -> the ``hand``, ``joints``
+    and ``bones`` of a two-hand layer's other hand); ``set_frame`` moves every layer to a frame.
     """
 
     def __init__(self, scene: ViewerScene, server, *, loading=None):
@@ -102,7 +105,8 @@ class ViewerApp:
         """Camera depth just behind every layer's hand and object over the whole sequence."""
         depths = []
         for la in self.scene.layers:
-            pts = np.concatenate([la.joints, la.object_t[:, None]], axis=1)
+            joints = [j for _, j in la.hands.values()]
+            pts = np.concatenate([*joints, la.object_t[:, None]], axis=1)
             cam = np.einsum("tij,tpj->tpi", self.R_wc, pts) + self.t_wc[:, None]
             depths.append(cam[..., 2].max())
         radius = float(np.linalg.norm(self.scene.splats.centers, axis=1).max())
@@ -170,37 +174,16 @@ class ViewerApp:
         splats = self.scene.splats
         rng = np.random.default_rng(0)
         point_sel = rng.permutation(splats.num_splats)[:POINT_LAYER_SIZE]
-        bone_colors = None
         self.nodes: dict[str, dict] = {}
         for la in self.scene.layers:
             key = layer_key(la.name)
             base = f"/layers/{key}"
             color = np.asarray(la.color, np.uint8)
             h = {"group": add.add_frame(base, show_axes=False)}
-            h["hand"] = add.add_mesh_simple(
-                f"{base}/hand",
-                la.hand_vertices[0],
-                self.scene.hand_faces,
-                color=la.color,
-                opacity=None if la.kind == "result" else 0.6,
-                side="double",
-            )
-            h["joints"] = add.add_point_cloud(
-                f"{base}/joints",
-                la.joints[0].astype(np.float32),
-                colors=np.broadcast_to(color // 2, (21, 3)),
-                point_size=0.004,
-                point_shape="circle",
-                precision="float32",
-            )
-            bone_colors = np.broadcast_to(color, (len(_BONES), 2, 3))
-            h["bones"] = add.add_line_segments(
-                f"{base}/bones",
-                self._bones(la.joints[0]),
-                colors=bone_colors,
-                thickness=2.0,
-                thickness_units="screen",
-            )
+            h.update(self._add_hand(la, la.side, base, ""))
+            h["other_hands"] = {
+                side: self._add_hand(la, side, base, f"_{side}") for side in la.other_hands
+            }
             h["object"] = add.add_frame(f"{base}/object", show_axes=False)
             s = la.object_scale
             if la.kind == "result":
@@ -223,6 +206,38 @@ class ViewerApp:
             self.nodes[key] = h
         self._apply_visibility()
 
+    def _add_hand(self, la, side: str, base: str, suffix: str) -> dict:
+        """The mesh, joints and bones nodes of ``la``'s hand ``side`` (names end in ``suffix``)."""
+        add = self.server.scene
+        verts, joints = la.hands[side]
+        color = la.hand_color(side)
+        rgb = np.asarray(color, np.uint8)
+        return {
+            "hand": add.add_mesh_simple(
+                f"{base}/hand{suffix}",
+                verts[0],
+                self.scene.faces(side),
+                color=color,
+                opacity=None if la.kind == "result" else 0.6,
+                side="double",
+            ),
+            "joints": add.add_point_cloud(
+                f"{base}/joints{suffix}",
+                joints[0].astype(np.float32),
+                colors=np.broadcast_to(rgb // 2, (21, 3)),
+                point_size=0.004,
+                point_shape="circle",
+                precision="float32",
+            ),
+            "bones": add.add_line_segments(
+                f"{base}/bones{suffix}",
+                self._bones(joints[0]),
+                colors=np.broadcast_to(rgb, (len(_BONES), 2, 3)),
+                thickness=2.0,
+                thickness_units="screen",
+            ),
+        }
+
     def _on_slider(self) -> None:
         # set_frame itself moves the slider; only a change from elsewhere needs a redraw.
         if int(self.slider.value) != self.frame:
@@ -241,8 +256,9 @@ class ViewerApp:
         for key, h in self.nodes.items():
             on = bool(self.layer_toggles[key].value)
             h["group"].visible = on
-            h["hand"].visible = on and parts["hand"]
-            h["joints"].visible = h["bones"].visible = on and parts["joints"]
+            for hand in (h, *h["other_hands"].values()):
+                hand["hand"].visible = on and parts["hand"]
+                hand["joints"].visible = hand["bones"].visible = on and parts["joints"]
             h["object"].visible = on and parts["object"]
             for leaf in ("splats", "points"):
                 if leaf in h:
@@ -255,9 +271,11 @@ class ViewerApp:
             self.frame = frame
             for la in self.scene.layers:
                 h = self.nodes[layer_key(la.name)]
-                h["hand"].vertices = la.hand_vertices[frame]
-                h["joints"].points = la.joints[frame].astype(np.float32)
-                h["bones"].points = self._bones(la.joints[frame])
+                for side, (verts, joints) in la.hands.items():
+                    hand = h if side == la.side else h["other_hands"][side]
+                    hand["hand"].vertices = verts[frame]
+                    hand["joints"].points = joints[frame].astype(np.float32)
+                    hand["bones"].points = self._bones(joints[frame])
                 h["object"].wxyz = matrix_to_quat_wxyz(la.object_R[frame])
                 h["object"].position = la.object_t[frame]
             R_cw, centre = self.camera_pose(frame)
@@ -280,6 +298,8 @@ class ViewerApp:
             ("rot_err_deg", "rot", "°"),
             ("trans_err_mm", "trans", " mm"),
             ("mpjpe_mm", "MPJPE", " mm"),
+            ("mpjpe_mm_left", "MPJPE L", " mm"),
+            ("mpjpe_mm_right", "MPJPE R", " mm"),
         )
         layers = [la for la in self.scene.layers if la.metrics]
         used = [c for c in columns if any(c[0] in la.metrics for la in layers)]

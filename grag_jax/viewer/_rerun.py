@@ -7,6 +7,8 @@ Entity tree, on the ``frame`` timeline (sequence time) with the world in the seq
     world/camera/image              pinhole (K) and the input frame (JPEG)
     world/<key>/hand                posed hand mesh, in the layer's colour
     world/<key>/joints, /bones      the 21 joints and the skeleton
+    world/<key>/hand_<side>, /joints_<side>, /bones_<side>
+                                    the other hand of a two-hand layer, in a lighter shade
     world/<key>/object              object pose per frame (translation, scale * rotation)
     world/<key>/object/splats       the Gaussian asset as ellipsoids (logged once, static)
     metrics/<name>/<key>            per-frame numbers (loss, CD_h, errors) as scalars
@@ -87,20 +89,25 @@ def write_recording(scene: ViewerScene, out: str | Path, *, progress: bool = Tru
                 )
             for la in scene.layers:
                 key = layer_key(la.name)
-                rec.log(
-                    f"world/{key}/hand",
-                    rr.Mesh3D(
-                        vertex_positions=la.hand_vertices[i],
-                        triangle_indices=scene.hand_faces,
-                        albedo_factor=np.asarray(la.color, np.uint8),
-                    ),
-                )
-                j = la.joints[i]
-                rec.log(f"world/{key}/joints", rr.Points3D(j, colors=la.color, radii=0.003))
-                rec.log(
-                    f"world/{key}/bones",
-                    rr.LineStrips3D(np.stack([j[idx[:, 0]], j[idx[:, 1]]], 1), colors=la.color),
-                )
+                for side, (verts, joints) in la.hands.items():
+                    suffix = "" if side == la.side else f"_{side}"
+                    color = la.hand_color(side)
+                    rec.log(
+                        f"world/{key}/hand{suffix}",
+                        rr.Mesh3D(
+                            vertex_positions=verts[i],
+                            triangle_indices=scene.faces(side),
+                            albedo_factor=np.asarray(color, np.uint8),
+                        ),
+                    )
+                    j = joints[i]
+                    rec.log(
+                        f"world/{key}/joints{suffix}", rr.Points3D(j, colors=color, radii=0.003)
+                    )
+                    rec.log(
+                        f"world/{key}/bones{suffix}",
+                        rr.LineStrips3D(np.stack([j[idx[:, 0]], j[idx[:, 1]]], 1), colors=color),
+                    )
                 rec.log(
                     f"world/{key}/object",
                     rr.Transform3D(

@@ -3,8 +3,10 @@
 A *layer* is one estimate of the sequence: a tracking result, the Stage 1-2 initialisation or
 the ground truth. Each carries world hand vertices and joints for every frame, the object pose
 and scale, and its per-frame numbers (the tracker's window loss; CD_h, rotation, translation
-error and MPJPE against the ground truth when the sequence has it). The browser viewer, the
-overlay video and the Rerun recording all draw from the same `ViewerScene`.
+error and MPJPE against the ground truth when the sequence has it). A layer of a two-hand
+sequence or result carries both hands: its own (the sequence's ``hand_side``) and the other one,
+drawn in a lighter shade of the layer's colour. The browser viewer, the overlay video and the
+Rerun recording all draw from the same `ViewerScene`.
 """
 
 from __future__ import annotations
@@ -20,11 +22,13 @@ from ._splats import SplatAsset, splat_asset
 __all__ = [
     "INIT_COLOR",
     "GT_COLOR",
+    "OTHER_HAND_LIGHTEN",
     "RESULT_COLORS",
     "Layer",
     "ViewerScene",
     "ViewerInputError",
     "load_scene",
+    "other_hand_color",
     "resolve_sequence",
 ]
 
@@ -35,6 +39,10 @@ INIT_COLOR = (90, 140, 255)
 #: Hand colour of the ground-truth layer.
 GT_COLOR = (60, 200, 90)
 
+#: How far the other hand's colour moves from the layer's colour toward white (0-1): a layer's
+#: own hand is drawn in its colour, the second hand of a two-hand layer in this lighter shade.
+OTHER_HAND_LIGHTEN = 0.55
+
 #: The object asset drawn per result layer: the most opaque Gaussians, up to this many.
 MAX_SPLATS = 20_000
 
@@ -43,12 +51,19 @@ class ViewerInputError(ValueError):
     """A result or sequence the viewer cannot show; the message names the file and field."""
 
 
+def other_hand_color(color: tuple[int, int, int]) -> tuple[int, int, int]:
+    """The lighter shade of a layer's ``color`` that its second hand is drawn in."""
+    return tuple(int(round(c + OTHER_HAND_LIGHTEN * (255 - c))) for c in color)
+
+
 @dataclass(frozen=True)
 class Layer:
     """One estimate of the sequence, in the world frame (metres).
 
     ``kind`` is ``"result"``, ``"init"`` or ``"gt"``; ``metrics`` maps a name with its unit
-    (``rot_err_deg``) to [N] per-frame values (NaN where undefined).
+    (``rot_err_deg``) to [N] per-frame values (NaN where undefined). ``hand_vertices`` and
+    ``joints`` are the ``side`` hand (the sequence's ``hand_side``, the hand single-hand code
+    reads); ``other_hands`` holds the other hand of a two-hand layer as (vertices, joints).
     """
 
     name: str
@@ -62,6 +77,19 @@ class Layer:
     metrics: dict[str, np.ndarray] = field(default_factory=dict)
     #: The layer's own object shape (object-local points) when its result stores one.
     object_local: np.ndarray | None = None
+    #: Which hand ``hand_vertices`` and ``joints`` are.
+    side: str = "right"
+    #: The other hand of a two-hand layer: side -> (vertices [N, V, 3], joints [N, 21, 3]).
+    other_hands: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    @property
+    def hands(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Every hand of the layer, side -> (vertices, joints), its own ``side`` first."""
+        return {self.side: (self.hand_vertices, self.joints), **self.other_hands}
+
+    def hand_color(self, side: str) -> tuple[int, int, int]:
+        """The colour hand ``side`` is drawn in: the layer's, or its lighter shade."""
+        return self.color if side == self.side else other_hand_color(self.color)
 
     @property
     def num_frames(self) -> int:
@@ -78,9 +106,15 @@ class ViewerScene:
 
     sequence: object  # grag_jax.formats.SequenceReader
     layers: list[Layer]
-    hand_faces: np.ndarray  # [F, 3]
+    hand_faces: np.ndarray  # [F, 3] the hand model's faces (the sequence's hand_side)
     splats: SplatAsset
     asset_means: np.ndarray  # [G, 3] every Gaussian's mean, object-local (for CD_h)
+    #: Each side's faces, for every hand the scene draws (the left model's are re-wound).
+    side_faces: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def faces(self, side: str) -> np.ndarray:
+        """The faces of hand ``side``'s mesh."""
+        return self.side_faces.get(side, self.hand_faces)
 
     @property
     def num_frames(self) -> int:
@@ -163,7 +197,11 @@ def _gt_object_points(reader) -> np.ndarray | None:
 
 
 def layer_metrics(layer: Layer, gt: Layer, pred_local: np.ndarray, gt_local: np.ndarray | None):
-    """Per-frame CD_h (cm^2), rotation (deg), translation (mm) errors and MPJPE (mm) vs ``gt``."""
+    """Per-frame CD_h (cm^2), rotation (deg), translation (mm) errors and MPJPE (mm) vs ``gt``.
+
+    The hand metrics are those of the layer's own hand (``layer.side``); a layer with two hands
+    scored against a ground truth with both adds each hand's MPJPE as ``mpjpe_mm_<side>``.
+    """
     from ..evaluation import (
         hand_relative_chamfer,
         mpjpe_mm,
@@ -171,11 +209,17 @@ def layer_metrics(layer: Layer, gt: Layer, pred_local: np.ndarray, gt_local: np.
         translation_error_mm,
     )
 
+    gt_hands = gt.hands
+    gt_joints = gt_hands.get(layer.side, (None, gt.joints))[1]
     out = {
         "rot_err_deg": rotation_error_deg(layer.object_R, gt.object_R),
         "trans_err_mm": translation_error_mm(layer.object_t, gt.object_t),
-        "mpjpe_mm": mpjpe_mm(layer.joints, gt.joints),
+        "mpjpe_mm": mpjpe_mm(layer.joints, gt_joints),
     }
+    if layer.other_hands:
+        for side, (_, joints) in layer.hands.items():
+            if side in gt_hands:
+                out[f"mpjpe_mm_{side}"] = mpjpe_mm(joints, gt_hands[side][1])
     if gt_local is not None:
         # The recipe of grag_jax.evaluation.evaluate_sequence (same seeds and sample sizes), so
         # the panel agrees with `grag-jax eval`.
@@ -191,10 +235,90 @@ def layer_metrics(layer: Layer, gt: Layer, pred_local: np.ndarray, gt_local: np.
             layer.joints[:, 0],
             # The true mesh in asset coordinates (x_mesh = gt.object_scale * x_asset).
             pose(gt, gt_local / gt.object_scale),
-            gt.joints[:, 0],
+            gt_joints[:, 0],
         )
         out["cd_h_sq_cm2"] = np.array([c.cd_sq_cm2 for c in cdh])
     return out
+
+
+def _main_side(sides, hand_side: str) -> str:
+    """The hand a layer's single-hand fields hold: the sequence's ``hand_side`` when present."""
+    return hand_side if hand_side in sides else sorted(sides)[0]
+
+
+def _result_hands(path: Path, states: dict, models: dict, seq_path: Path) -> dict:
+    """Each hand of a result, side -> (world vertices, joints): stored vertices or posed."""
+    from ..formats import hand_key
+
+    hands = {}
+    for side, res in states.items():
+        model = models[side]
+        if res.hand_vertices is not None:
+            verts = np.asarray(res.hand_vertices, np.float32)
+            if verts.shape[1] != model.num_vertices:
+                field_name = hand_key("hand_vertices", side if len(states) > 1 else None)
+                raise ViewerInputError(
+                    f"{_result_file(path)}: field '{field_name}' has {verts.shape[1]} vertices "
+                    f"per frame, expected {model.num_vertices} (the hand model of {seq_path})"
+                )
+        else:
+            verts, _ = _posed_hands(
+                model,
+                res.hand_betas,
+                res.hand_pose,
+                res.hand_global_orient,
+                res.hand_transl,
+                res.hand_scale,
+            )
+        hands[side] = (verts, res.joints3d)
+    return hands
+
+
+def _sequence_hands(reader, kind: str, models: dict) -> tuple[dict, dict] | None:
+    """The init (``kind="init"``) or ground truth of every hand of the sequence: (side -> state,
+    side -> (world vertices, joints)), or None without ground truth. Stored true vertices are
+    used where their shape fits the hand model."""
+    states, hands = {}, {}
+    for side in reader.hands:
+        view = reader.hand_view(side)
+        st = view.init() if kind == "init" else view.ground_truth()
+        if st is None:
+            return None
+        model = models[side]
+        stored = view.gt_hand_vertices() if kind == "gt" else None
+        shape_ok = stored is not None and stored.shape[1:] == (model.num_vertices, 3)
+        if shape_ok and st.joints3d is not None:
+            hands[side] = (np.asarray(stored, np.float32), np.asarray(st.joints3d, np.float64))
+        else:
+            hands[side] = _posed_hands(
+                model,
+                st.hand_betas,
+                st.hand_pose,
+                st.hand_global_orient,
+                st.hand_transl,
+                st.hand_scale,
+            )
+        states[side] = st
+    return states, hands
+
+
+def _layer(name, kind, color, hand_side, hands, state, **extra) -> Layer:
+    """A `Layer` of ``hands`` (side -> (vertices, joints)) and ``state``'s object pose."""
+    side = _main_side(hands, hand_side)
+    verts, joints = hands[side]
+    return Layer(
+        name=name,
+        kind=kind,
+        color=color,
+        hand_vertices=verts,
+        joints=joints,
+        object_R=np.asarray(state.object_R, np.float64),
+        object_t=np.asarray(state.object_t, np.float64),
+        object_scale=float(state.object_scale),
+        side=side,
+        other_hands={s: h for s, h in hands.items() if s != side},
+        **extra,
+    )
 
 
 def load_scene(
@@ -210,9 +334,11 @@ def load_scene(
 
     Every input is checked (files exist, frame counts agree) before any hand is posed.
     ``results`` are folders holding ``result.npz`` or the files themselves; the sequence
-    defaults to the one named in the first result's ``result.json``.
+    defaults to the one named in the first result's ``result.json``. A two-hand sequence's
+    init and ground-truth layers, and a two-hand result's layer, carry both hands; a
+    single-hand result is the sequence's ``hand_side`` hand.
     """
-    from ..evaluation import load_result
+    from ..evaluation import load_hand_results
     from ..formats import FormatError, open_sequence, read_gaussian_ply
     from ..hand import load_hand_model
 
@@ -225,102 +351,71 @@ def load_scene(
     except (FormatError, OSError) as err:
         raise ViewerInputError(f"{seq_path}: not a readable sequence ({err})") from None
     n = reader.num_frames
+    hand_side = reader.meta.hand_side
     loaded = []
     for p in paths:
         try:
-            res = load_result(p)
+            states = load_hand_results(p, side=hand_side)
         except (ValueError, OSError) as err:
             raise ViewerInputError(str(err)) from None
-        if res.num_frames != n:
+        frames = next(iter(states.values())).num_frames
+        if frames != n:
             raise ViewerInputError(
-                f"{_result_file(p)}: field 'object_R' has {res.num_frames} frames, expected "
+                f"{_result_file(p)}: field 'object_R' has {frames} frames, expected "
                 f"{n} (the frames of {seq_path})"
             )
-        loaded.append(res)
+        loaded.append(states)
     if not reader.gaussians_path.is_file():
         raise ViewerInputError(f"{reader.gaussians_path}: missing (the object's Gaussian asset)")
     cloud = read_gaussian_ply(reader.gaussians_path)
+    sides = sorted({*reader.hands, *(s for states in loaded for s in states)})
     try:
-        model = load_hand_model(reader.meta.hand_model, reader.meta.hand_side, root=reader.root)
+        models = {s: load_hand_model(reader.meta.hand_model, s, root=reader.root) for s in sides}
     except (ValueError, OSError) as err:
         raise ViewerInputError(f"{seq_path / 'meta.json'}: {err}") from None
 
     if names is None:
         names = _layer_names(paths)
     layers: list[Layer] = []
-    for i, (p, res, name) in enumerate(zip(paths, loaded, names, strict=True)):
-        if res.hand_vertices is not None:
-            verts = np.asarray(res.hand_vertices, np.float32)
-            if verts.shape[1] != model.num_vertices:
-                raise ViewerInputError(
-                    f"{_result_file(p)}: field 'hand_vertices' has {verts.shape[1]} vertices per "
-                    f"frame, expected {model.num_vertices} (the hand model of {seq_path})"
-                )
-        else:
-            verts, _ = _posed_hands(
-                model,
-                res.hand_betas,
-                res.hand_pose,
-                res.hand_global_orient,
-                res.hand_transl,
-                res.hand_scale,
-            )
+    for i, (p, states, name) in enumerate(zip(paths, loaded, names, strict=True)):
+        hands = _result_hands(p, states, models, seq_path)
+        main = states[_main_side(states, hand_side)]
         losses = _window_losses(_result_file(p), n)
         layers.append(
-            Layer(
-                name=name,
-                kind="result",
-                color=RESULT_COLORS[i % len(RESULT_COLORS)],
-                hand_vertices=verts,
-                joints=res.joints3d,
-                object_R=res.object_R,
-                object_t=res.object_t,
-                object_scale=res.object_scale,
+            _layer(
+                name,
+                "result",
+                RESULT_COLORS[i % len(RESULT_COLORS)],
+                hand_side,
+                hands,
+                main,
                 metrics={} if losses is None else {"window_loss": losses},
-                object_local=res.object_points,
+                object_local=main.object_points,
             )
         )
-    states = []
-    if with_init:
-        states.append(("init", "init", INIT_COLOR, reader.init()))
-    gt_state = reader.ground_truth() if with_gt else None
-    if gt_state is not None:
-        states.append(("ground truth", "gt", GT_COLOR, gt_state))
-    for name, kind, color, st in states:
-        stored = reader.gt_hand_vertices() if kind == "gt" else None
-        shape_ok = stored is not None and stored.shape[1:] == (model.num_vertices, 3)
-        if shape_ok and st.joints3d is not None:
-            verts, joints = np.asarray(stored, np.float32), np.asarray(st.joints3d, np.float64)
-        else:
-            verts, joints = _posed_hands(
-                model,
-                st.hand_betas,
-                st.hand_pose,
-                st.hand_global_orient,
-                st.hand_transl,
-                st.hand_scale,
-            )
+    gt_found = False
+    for name, kind, color, wanted in (
+        ("init", "init", INIT_COLOR, with_init),
+        ("ground truth", "gt", GT_COLOR, with_gt),
+    ):
+        found = _sequence_hands(reader, kind, models) if wanted else None
+        if found is None:
+            continue
+        states, hands = found
+        gt_found = gt_found or kind == "gt"
         layers.append(
-            Layer(
-                name=name,
-                kind=kind,
-                color=color,
-                hand_vertices=verts,
-                joints=joints,
-                object_R=np.asarray(st.object_R, np.float64),
-                object_t=np.asarray(st.object_t, np.float64),
-                object_scale=float(st.object_scale),
-            )
+            _layer(name, kind, color, hand_side, hands, states[_main_side(states, hand_side)])
         )
     splats = splat_asset(cloud, max_splats=MAX_SPLATS)
     scene = ViewerScene(
         sequence=reader,
         layers=layers,
-        hand_faces=np.asarray(model.faces),
+        hand_faces=np.asarray(models[hand_side].faces),
         splats=splats,
         asset_means=np.asarray(cloud.means, np.float64),
+        side_faces={s: np.asarray(m.faces) for s, m in models.items()},
     )
-    if with_metrics and gt_state is not None:
+    if with_metrics and gt_found:
         add_metrics(scene)
     return scene
 

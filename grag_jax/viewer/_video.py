@@ -2,10 +2,11 @@
 
 Every panel is rendered with the project's own z-buffer rasteriser
 (`grag_jax.synth.render_scene`) from the sequence camera: the posed hand mesh in its layer's
-colour and the object's Gaussians as small shaded octahedra in their own colours, so hand and
-object occlude each other correctly. The rendering is blended over the input frame and the
-panels (by default the initialisation, then each result) are placed side by side. Frames are
-encoded as H.264 (yuv420p, the profile browsers play) with PyAV.
+colour (a two-hand layer's other hand in its lighter shade) and the object's Gaussians as small
+shaded octahedra in their own colours, so hands and object occlude each other correctly. The
+rendering is blended over the input frame and the panels (by default the initialisation, then
+each result) are placed side by side. Frames are encoded as H.264 (yuv420p, the profile
+browsers play) with PyAV.
 """
 
 from __future__ import annotations
@@ -18,13 +19,22 @@ import numpy as np
 from ._scene import Layer, ViewerScene
 from ._splats import most_opaque
 
-__all__ = ["OVERLAY_ALPHA", "overlay_panel", "overlay_frame", "write_overlay_video"]
+__all__ = [
+    "HAND_LABEL",
+    "OBJECT_LABEL",
+    "OTHER_HAND_LABEL",
+    "OVERLAY_ALPHA",
+    "overlay_panel",
+    "overlay_frame",
+    "write_overlay_video",
+]
 
 #: Opacity of the drawn hand and object over the input frame.
 OVERLAY_ALPHA = 0.8
 #: Splats drawn per object in the video (the most opaque; keeps a frame fast to rasterise).
 VIDEO_SPLATS = 4000
-_HAND_LABEL, _OBJECT_LABEL = 1, 2
+#: Labels of the returned label image: the layer's own hand, the object, its other hand.
+HAND_LABEL, OBJECT_LABEL, OTHER_HAND_LABEL = 1, 2, 3
 
 
 def overlay_panel(
@@ -32,7 +42,8 @@ def overlay_panel(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The input frame ``rgb`` with ``layer``'s hand and object drawn over it.
 
-    Returns (image [H, W, 3] uint8, label [H, W]: 1 hand, 2 object, 0 input frame).
+    Returns (image [H, W, 3] uint8, label [H, W]: 1 the layer's hand (``layer.side``),
+    2 object, 3 the other hand of a two-hand layer, 0 input frame).
     """
     from ..synth import RenderMesh, render_scene
 
@@ -43,13 +54,16 @@ def overlay_panel(
     )
     meshes = [
         RenderMesh(
-            vertices=np.asarray(layer.hand_vertices[frame], np.float64),
-            faces=scene.hand_faces,
-            label=_HAND_LABEL,
-            color=tuple(c / 255.0 for c in layer.color),
-        ),
-        RenderMesh(vertices=verts, faces=faces, label=_OBJECT_LABEL, uv=uv, texture=texture),
+            vertices=np.asarray(hand_verts[frame], np.float64),
+            faces=scene.faces(side),
+            label=HAND_LABEL if side == layer.side else OTHER_HAND_LABEL,
+            color=tuple(c / 255.0 for c in layer.hand_color(side)),
+        )
+        for side, (hand_verts, _) in layer.hands.items()
     ]
+    meshes.append(
+        RenderMesh(vertices=verts, faces=faces, label=OBJECT_LABEL, uv=uv, texture=texture)
+    )
     h, w = rgb.shape[:2]
     out = render_scene(meshes, reader.K[frame], reader.R_wc[frame], reader.t_wc[frame], w, h)
     drawn = (out.label > 0)[..., None]
