@@ -48,10 +48,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="Stage 1-2 error level (default medium)",
     )
     parser.add_argument(
+        "--hands",
         "--hand",
-        choices=("right", "left"),
+        dest="hands",
+        choices=("right", "left", "both"),
         default="right",
-        help="which hand grasps the object (default right)",
+        help="which hand grasps the object, or both (a two-hand sequence; hand_side right) "
+        "(default right)",
+    )
+    parser.add_argument(
+        "--scenario",
+        choices=("handover", "carry", "twist"),  # grag_jax.synth.SCENARIOS (a test checks)
+        help="with --hands both: handover (default; right to left), carry (both hold "
+        "throughout) or twist (the left holds, the right turns the object)",
     )
     parser.add_argument(
         "--hand-model",
@@ -85,6 +94,8 @@ def _check_args(args: argparse.Namespace) -> None:
             )
     if not args.fps > 0:
         raise CliError(f"--fps must be positive, got {args.fps}")
+    if args.scenario is not None and args.hands != "both":
+        raise CliError(f"--scenario {args.scenario} needs --hands both, got --hands {args.hands}")
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise CliError(f"--out {out}: already exists; pass --overwrite to replace it")
@@ -115,8 +126,10 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--object {spec!r}: not a procedural object, YCB id or mesh file ({known})")
     from ..hand import load_hand_model
 
+    sides = ("left", "right") if args.hands == "both" else (args.hands,)
     try:
-        load_hand_model(args.hand_model, args.hand)
+        for side in sides:
+            load_hand_model(args.hand_model, side)
     except (ValueError, OSError) as err:
         raise CliError(f"--hand-model {args.hand_model!r}: {err}") from None
     cfg = SynthConfig(
@@ -129,8 +142,10 @@ def run(args: argparse.Namespace) -> int:
         camera=args.camera,
         occlusion=args.occlusion,
         noise=args.noise,
-        hand_side=args.hand,
+        hand_side="right" if args.hands == "both" else args.hands,
         hand_model=args.hand_model,
+        hands="both" if args.hands == "both" else None,
+        scenario=args.scenario,
     )
     t0 = time.perf_counter()
     out = generate_sequence(cfg, args.out, overwrite=args.overwrite, progress=not args.quiet)

@@ -2,19 +2,22 @@
 
 Procedural or scanned textured objects, a grasp synthesised on the hand model, reach / grasp /
 manipulate / release motion, a static or moving camera, a numpy z-buffer renderer, and
-configurable Stage 1-2 errors on everything the tracker receives.
+configurable Stage 1-2 errors on everything the tracker receives; with ``hands="both"`` two
+hands in a handover, a two-hand carry or a hold-and-twist (`SCENARIOS`).
 """
 
 from ._generate import (
     CONTACT_THRESHOLD,
+    HAND_CLEARANCE,
+    HandTrack,
     SynthConfig,
     SynthScene,
     build_scene,
     generate_sequence,
     render_frame,
 )
-from ._grasp import Grasp, hand_frame, principal_axes, synthesize_grasp
-from ._mesh_sdf import MeshSDF
+from ._grasp import Grasp, close_on_surface, hand_frame, principal_axes, synthesize_grasp
+from ._mesh_sdf import MeshSDF, mesh_distance
 from ._montage import draw_frame, sequence_montage
 from ._noise import NOISE_LEVELS, NoiseLevel, noise_level, smooth_noise
 from ._objects import (
@@ -29,14 +32,27 @@ from ._objects import (
     ycb_root,
 )
 from ._raster import Backdrop, RenderMesh, RenderResult, render_scene
-from ._trajectory import camera_path, look_at, phase_schedule
+from ._trajectory import (
+    SCENARIOS,
+    BimanualSchedule,
+    HandSchedule,
+    bimanual_schedule,
+    camera_path,
+    look_at,
+    phase_schedule,
+)
 
 __all__ = [
     "CONTACT_THRESHOLD",
+    "HAND_CLEARANCE",
     "NOISE_LEVELS",
     "PROCEDURAL_OBJECTS",
+    "SCENARIOS",
     "Backdrop",
+    "BimanualSchedule",
     "Grasp",
+    "HandSchedule",
+    "HandTrack",
     "MeshSDF",
     "NoiseLevel",
     "RenderMesh",
@@ -44,8 +60,10 @@ __all__ = [
     "SynthConfig",
     "SynthScene",
     "TexturedMesh",
+    "bimanual_schedule",
     "build_scene",
     "camera_path",
+    "close_on_surface",
     "draw_frame",
     "generate_sequence",
     "hand_frame",
@@ -55,6 +73,7 @@ __all__ = [
     "make_bottle",
     "make_mug",
     "make_printed_box",
+    "mesh_distance",
     "noise_level",
     "phase_schedule",
     "principal_axes",

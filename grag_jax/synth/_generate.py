@@ -23,8 +23,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..geometry import vertex_normals
-from ._grasp import principal_axes, synthesize_grasp
-from ._mesh_sdf import MeshSDF
+from ._grasp import close_on_surface, principal_axes, synthesize_grasp
+from ._mesh_sdf import MeshSDF, mesh_distance
 from ._noise import (
     NoiseLevel,
     noise_level,
@@ -37,9 +37,11 @@ from ._noise import (
 )
 from ._objects import TexturedMesh, load_object
 from ._raster import Backdrop, RenderMesh, render_scene
-from ._trajectory import camera_path, phase_schedule
+from ._trajectory import SCENARIOS, bimanual_schedule, camera_path, phase_schedule
 
 __all__ = [
+    "HAND_CLEARANCE",
+    "HandTrack",
     "SynthConfig",
     "SynthScene",
     "build_scene",
@@ -76,6 +78,10 @@ class SynthConfig:
         rotation_deg: object rotation during manipulation (degrees).
         lift: how high the object is lifted during manipulation (metres).
         num_gaussians: Gaussians of the object asset written to object/gaussians.ply.
+        hands: None or ``hand_side`` for one hand (``"left"`` / ``"right"`` set ``hand_side``),
+            ``"both"`` for a two-hand sequence (``hand_side`` then names the hand a
+            single-hand consumer reads).
+        scenario: with two hands, one of ``SCENARIOS`` (default ``handover``).
     """
 
     object: str = "printed_box"
@@ -94,36 +100,88 @@ class SynthConfig:
     rotation_deg: float = 70.0
     lift: float = 0.08
     num_gaussians: int = 6000
+    hands: str | None = None
+    scenario: str | None = None
+
+    def __post_init__(self):
+        # One hand is always stored as hands=None, so a single-hand config (and its meta.json)
+        # is the same however it was asked for.
+        if self.hands not in (None, "right", "left", "both"):
+            raise ValueError(f"hands {self.hands!r}: expected right, left or both")
+        if self.hands in ("right", "left"):
+            object.__setattr__(self, "hand_side", self.hands)
+            object.__setattr__(self, "hands", None)
+        if self.hands is None and self.scenario is not None:
+            raise ValueError(f"scenario {self.scenario!r} needs hands='both'")
+        if self.hands == "both":
+            object.__setattr__(self, "scenario", self.scenario or SCENARIOS[0])
+            if self.scenario not in SCENARIOS:
+                raise ValueError(
+                    f"scenario {self.scenario!r}: expected one of {', '.join(SCENARIOS)}"
+                )
+
+    @property
+    def sides(self) -> tuple[str, ...]:
+        """The hands in the sequence, ``hand_side`` first (it draws from the main stream)."""
+        if self.hands != "both":
+            return (self.hand_side,)
+        return (self.hand_side, "left" if self.hand_side == "right" else "right")
 
     def to_json(self) -> dict:
         d = dataclasses.asdict(self)
         d["noise"] = dataclasses.asdict(noise_level(self.noise))
+        if self.hands is None:
+            del d["hands"], d["scenario"]
         return d
 
 
 @dataclass
+class HandTrack:
+    """The ground truth of one hand of a sequence, in the world frame (first camera).
+
+    ``label`` is its id in the rendered label map; ``phase`` its per-frame phase (0 reach,
+    1 grasp, 2 hold or manipulate, 3 release); ``min_distance`` the true closest distance of
+    its vertices to the object surface, from which ``contact`` follows.
+    """
+
+    side: str
+    label: int
+    model: object
+    pose: np.ndarray
+    global_orient: np.ndarray
+    transl: np.ndarray
+    betas: np.ndarray
+    vertices: np.ndarray
+    joints3d: np.ndarray
+    contact: np.ndarray
+    min_distance: np.ndarray
+    phase: np.ndarray
+
+
+@dataclass
 class SynthScene:
-    """The ground truth of a sequence in the world frame (first camera), before rendering."""
+    """The ground truth of a sequence in the world frame (first camera), before rendering.
+
+    ``hands`` maps each side of ``config.sides`` to its `HandTrack` (``hand_side``'s first);
+    ``hand_hand_distance`` is the two hands' true per-frame clearance (None with one hand).
+    """
 
     config: SynthConfig
     obj: TexturedMesh
-    hand_model: object
     K: np.ndarray
     R_wc: np.ndarray
     t_wc: np.ndarray
     object_R: np.ndarray
     object_t: np.ndarray
-    hand_pose: np.ndarray
-    hand_global_orient: np.ndarray
-    hand_transl: np.ndarray
-    hand_betas: np.ndarray
-    hand_vertices: np.ndarray
-    joints3d: np.ndarray
-    contact: np.ndarray
-    min_distance: np.ndarray
-    phase: np.ndarray
+    hands: dict[str, HandTrack]
     backdrop: Backdrop
     object_normals: np.ndarray
+    hand_hand_distance: np.ndarray | None = None
+
+    @property
+    def hand(self) -> HandTrack:
+        """The ``hand_side`` hand (the only one of a single-hand sequence)."""
+        return self.hands[self.config.hand_side]
 
 
 def _frame_from(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -147,15 +205,151 @@ def _hand_params(model, betas, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray
     return orient, transl
 
 
-def build_scene(config: SynthConfig) -> SynthScene:
-    """Grasp, motion and cameras of a sequence (no rendering, no noise)."""
-    from ..hand import load_hand_model, posed_hand
-
-    cfg = config
+def _check_config(cfg: SynthConfig) -> None:
     if cfg.occlusion not in ("light", "heavy"):
         raise ValueError(f"occlusion {cfg.occlusion!r}: expected light or heavy")
     if cfg.num_frames < 2:
         raise ValueError(f"num_frames must be >= 2, got {cfg.num_frames}")
+
+
+def _view(rng: np.random.Generator) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """Camera azimuth and elevation (degrees) in the z-up scene frame, the direction from the
+    object to the camera and the image's right direction (horizontal)."""
+    # Azimuth 90 deg: the camera sits on +y looking towards -y.
+    az, el = 90.0 + rng.uniform(-15, 15), rng.uniform(18, 30)
+    cam_dir = np.array([np.cos(np.radians(az)), np.sin(np.radians(az)), 0.0])  # object -> camera
+    right = np.cross(cam_dir, [0.0, 0.0, 1.0])  # image right direction (horizontal)
+    return az, el, cam_dir, right
+
+
+def _rest_rotation(rng: np.random.Generator, grasp, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The object's rest rotation that lays ``grasp``'s lateral axis along the (randomly
+    tilted) vertical and its palm normal along ``d`` (randomly turned about the vertical), and
+    that palm normal direction in the scene."""
+    d = Rotation.from_rotvec([0, 0, np.radians(rng.uniform(-15, 15))]).apply(d)
+    up = np.array([0.0, 0.0, 1.0])
+    tilt = Rotation.from_rotvec(d * np.radians(rng.uniform(-20, 20))).apply(up)
+    U = _frame_from(grasp.lateral_obj, grasp.palm_normal_obj)
+    W = _frame_from(tilt, d)
+    return W.T @ U, d
+
+
+def _follow_object(model, betas, grasp, object_R, object_t, R_move, d, away, closed):
+    """Scene-frame placement (A [T, 3, 3], b [T, 3]: canonical hand -> scene) and pose [T, 45]
+    of a hand that holds the object at ``grasp`` where ``away`` is 0 and stands off it as
+    ``away`` goes to 1 (0.14 m back along its approach direction ``d`` turned with the object's
+    motion ``R_move``, 5 cm up, turned 25 degrees about its wrist), fingers at ``closed``."""
+    from ..hand import posed_hand
+
+    up = np.array([0.0, 0.0, 1.0])
+    A_grasp = np.einsum("tij,jk->tik", object_R, grasp.R)
+    b_grasp = np.einsum("tij,j->ti", object_R, grasp.b) + object_t
+    d_t = np.einsum("tij,j->ti", R_move, d)
+    offset = away[:, None] * (-0.14 * d_t + 0.05 * up[None])
+    turn = Rotation.from_rotvec(np.outer(away, up) * np.radians(25.0)).as_matrix()
+    wrist0 = np.einsum("tij,j->ti", A_grasp, posed_hand(model, betas, grasp.pose)[1][0, 0])
+    hand_A = np.einsum("tij,tjk->tik", turn, A_grasp)
+    # Turn about the wrist (not the canonical origin) so the hand swings naturally.
+    hand_b = np.einsum("tij,tj->ti", turn, b_grasp - (wrist0 + b_grasp)) + (wrist0 + b_grasp)
+    hand_b = hand_b + offset
+    return hand_A, hand_b, grasp.pose_at(closed)
+
+
+def _cameras(rng, cfg: SynthConfig, target, az, el):
+    """Scene-to-world (Rw, tw; world = the first camera) and the cameras (R_wc, t_wc)."""
+    R_cs, t_cs = camera_path(
+        rng,
+        cfg.num_frames,
+        cfg.camera,
+        target,
+        distance=cfg.camera_distance,
+        azimuth_deg=az,
+        elevation_deg=el,
+    )
+    Rw, tw = R_cs[0], t_cs[0]  # scene -> world (first camera)
+    R_wc = np.einsum("tij,kj->tik", R_cs, Rw)
+    t_wc = t_cs - np.einsum("tij,j->ti", R_wc, tw)
+    return Rw, tw, R_wc, t_wc
+
+
+def _hand_track(side, label, model, betas, hand_A, hand_b, pose, phase, Rw, tw, world_object):
+    """A hand's `HandTrack` from its scene-frame placement, with contact from the true
+    distance of its vertices to the object (``world_object``: sdf, R [T, 3, 3], t [T, 3])."""
+    from ..hand import posed_hand
+
+    hand_A_w = np.einsum("ij,tjk->tik", Rw, hand_A)
+    hand_b_w = hand_b @ Rw.T + tw
+    orient, transl = _hand_params(model, betas, hand_A_w, hand_b_w)
+    hv, joints = posed_hand(model, betas, pose, orient, transl)
+    sdf, object_R_w, object_t_w = world_object
+    # True contact from the geometry: hand vertices in the object frame against its surface.
+    local = np.einsum("tji,tvj->tvi", object_R_w, hv - object_t_w[:, None])
+    min_d = sdf(local).min(axis=1)
+    contact = (min_d < CONTACT_THRESHOLD).astype(np.float32)
+    return HandTrack(
+        side=side,
+        label=label,
+        model=model,
+        pose=pose,
+        global_orient=orient,
+        transl=transl,
+        betas=betas,
+        vertices=hv,
+        joints3d=joints,
+        contact=contact,
+        min_distance=min_d,
+        phase=phase,
+    )
+
+
+def _world_scene(cfg, obj, Rw, tw, R_wc, t_wc, object_R, object_t, hand_placements):
+    """The `SynthScene` in the world frame from the scene-frame object and hand placements.
+
+    ``hand_placements``: per side (``cfg.sides`` order) the arguments of `_hand_track` after
+    the label: (model, betas, hand_A, hand_b, pose, phase).
+    """
+    n = cfg.num_frames
+    object_R_w = np.einsum("ij,tjk->tik", Rw, object_R)
+    object_t_w = object_t @ Rw.T + tw
+    world_object = (MeshSDF(obj.vertices, obj.faces), object_R_w, object_t_w)
+    hands = {
+        side: _hand_track(side, HAND_LABEL + k, *hand_placements[side], Rw, tw, world_object)
+        for k, side in enumerate(cfg.sides)
+    }
+    fx = cfg.focal_scale * cfg.width
+    K = np.array([[fx, 0, (cfg.width - 1) / 2], [0, fx, (cfg.height - 1) / 2], [0, 0, 1.0]])
+    # Backdrop: a wall 0.45 m behind the object (its rest position is the scene origin),
+    # facing the first camera.
+    obj_w = tw
+    normal = -obj_w / np.linalg.norm(obj_w)
+    backdrop = Backdrop(point=obj_w - 0.45 * normal, normal=normal)
+    distance = None
+    if len(hands) == 2:
+        a, b = hands.values()
+        distance = mesh_distance(a.vertices, a.model.faces, b.vertices, b.model.faces)
+    return SynthScene(
+        config=cfg,
+        obj=obj,
+        K=np.tile(K, (n, 1, 1)),
+        R_wc=R_wc,
+        t_wc=t_wc,
+        object_R=object_R_w,
+        object_t=object_t_w,
+        hands=hands,
+        backdrop=backdrop,
+        object_normals=vertex_normals(obj.vertices, obj.faces),
+        hand_hand_distance=distance,
+    )
+
+
+def build_scene(config: SynthConfig) -> SynthScene:
+    """Grasp, motion and cameras of a sequence (no rendering, no noise)."""
+    from ..hand import load_hand_model
+
+    cfg = config
+    _check_config(cfg)
+    if cfg.hands == "both":
+        return _build_bimanual_scene(cfg)
     rng = np.random.default_rng(cfg.seed)
     obj = load_object(cfg.object, seed=cfg.seed)
     model = load_hand_model(cfg.hand_model, cfg.hand_side)
@@ -164,20 +358,13 @@ def build_scene(config: SynthConfig) -> SynthScene:
     n = cfg.num_frames
     centre_local, _, half = principal_axes(obj.vertices)
 
-    # Scene frame: z up. Camera azimuth 90 deg: it sits on +y looking towards -y.
-    az, el = 90.0 + rng.uniform(-15, 15), rng.uniform(18, 30)
-    cam_dir = np.array([np.cos(np.radians(az)), np.sin(np.radians(az)), 0.0])  # object -> camera
-    right = np.cross(cam_dir, [0.0, 0.0, 1.0])  # image right direction (horizontal)
+    az, el, cam_dir, right = _view(rng)
     side = 1.0 if cfg.hand_side == "right" else -1.0
     # Palm normal (hand -> object) in the scene at rest.
     d = -side * right if cfg.occlusion == "light" else -cam_dir
-    d = Rotation.from_rotvec([0, 0, np.radians(rng.uniform(-15, 15))]).apply(d)
-    up = np.array([0.0, 0.0, 1.0])
-    tilt = Rotation.from_rotvec(d * np.radians(rng.uniform(-20, 20))).apply(up)
     # Object rest rotation: grasp lateral axis -> (tilted) up, palm normal -> d.
-    U = _frame_from(grasp.lateral_obj, grasp.palm_normal_obj)
-    W = _frame_from(tilt, d)
-    R0 = W.T @ U
+    R0, d = _rest_rotation(rng, grasp, d)
+    up = np.array([0.0, 0.0, 1.0])
     c0 = np.array([0.0, 0.0, 0.0])  # object centre at rest, scene frame
 
     ph = phase_schedule(n)
@@ -193,82 +380,143 @@ def build_scene(config: SynthConfig) -> SynthScene:
     object_t = c_t - np.einsum("tij,j->ti", object_R, centre_local)
 
     # Hand: rigid with the object while grasping; offset before reach and after release.
-    A_grasp = np.einsum("tij,jk->tik", object_R, grasp.R)
-    b_grasp = np.einsum("tij,j->ti", object_R, grasp.b) + object_t
-    d_t = np.einsum("tij,j->ti", R_obj, d)
     # 1 far, 0 at the grasp. On release the fingers open before the hand withdraws, so fingers
     # wrapped around the far side are not dragged through the object.
     withdraw = np.clip((ph.release - 0.4) / 0.6, 0.0, 1.0)
     away = 1.0 - ph.reach + withdraw * withdraw * (3.0 - 2.0 * withdraw)
-    offset = away[:, None] * (-0.14 * d_t + 0.05 * up[None])
-    turn = Rotation.from_rotvec(np.outer(away, up) * np.radians(25.0)).as_matrix()
-    wrist0 = np.einsum("tij,j->ti", A_grasp, posed_hand(model, betas, grasp.pose)[1][0, 0])
-    hand_A = np.einsum("tij,tjk->tik", turn, A_grasp)
-    # Turn about the wrist (not the canonical origin) so the hand swings naturally.
-    hand_b = np.einsum("tij,tj->ti", turn, b_grasp - (wrist0 + b_grasp)) + (wrist0 + b_grasp)
-    hand_b = hand_b + offset
     closed = np.clip(ph.grasp - ph.release, 0.0, 1.0)
-    hand_pose = grasp.pose_at(closed)
+    hand_A, hand_b, hand_pose = _follow_object(
+        model, betas, grasp, object_R, object_t, R_obj, d, away, closed
+    )
 
     # Cameras around the object's mean position (scene frame), then world = first camera.
     target = c_t.mean(0) + np.array([0, 0, 0.01])
-    R_cs, t_cs = camera_path(
-        rng, n, cfg.camera, target, distance=cfg.camera_distance, azimuth_deg=az, elevation_deg=el
+    Rw, tw, R_wc, t_wc = _cameras(rng, cfg, target, az, el)
+    placement = (model, betas, hand_A, hand_b, hand_pose, ph.label)
+    return _world_scene(
+        cfg, obj, Rw, tw, R_wc, t_wc, object_R, object_t, {cfg.hand_side: placement}
     )
-    Rw, tw = R_cs[0], t_cs[0]  # scene -> world (first camera)
-    R_wc = np.einsum("tij,kj->tik", R_cs, Rw)
-    t_wc = t_cs - np.einsum("tij,j->ti", R_wc, tw)
-    object_R_w = np.einsum("ij,tjk->tik", Rw, object_R)
-    object_t_w = object_t @ Rw.T + tw
-    hand_A_w = np.einsum("ij,tjk->tik", Rw, hand_A)
-    hand_b_w = hand_b @ Rw.T + tw
-    orient, transl = _hand_params(model, betas, hand_A_w, hand_b_w)
-    hv, joints = posed_hand(model, betas, hand_pose, orient, transl)
 
-    # True contact from the geometry: hand vertices in the object frame against its surface.
-    sdf = MeshSDF(obj.vertices, obj.faces)
-    local = np.einsum("tji,tvj->tvi", object_R_w, hv - object_t_w[:, None])
-    min_d = sdf(local).min(axis=1)
-    contact = (min_d < CONTACT_THRESHOLD).astype(np.float32)
 
-    fx = cfg.focal_scale * cfg.width
-    K = np.array([[fx, 0, (cfg.width - 1) / 2], [0, fx, (cfg.height - 1) / 2], [0, 0, 1.0]])
-    # Backdrop: a wall 0.45 m behind the object, facing the first camera.
-    obj_w = Rw @ c0 + tw
-    normal = -obj_w / np.linalg.norm(obj_w)
-    backdrop = Backdrop(point=obj_w - 0.45 * normal, normal=normal)
-    return SynthScene(
-        config=cfg,
-        obj=obj,
-        hand_model=model,
-        K=np.tile(K, (n, 1, 1)),
-        R_wc=R_wc,
-        t_wc=t_wc,
-        object_R=object_R_w,
-        object_t=object_t_w,
-        hand_pose=hand_pose,
-        hand_global_orient=orient,
-        hand_transl=transl,
-        hand_betas=betas,
-        hand_vertices=hv,
-        joints3d=joints,
-        contact=contact,
-        min_distance=min_d,
-        phase=ph.label,
-        backdrop=backdrop,
-        object_normals=vertex_normals(obj.vertices, obj.faces),
-    )
+#: Smallest clearance between the two hands' held grasps (m); closer placements are retried.
+HAND_CLEARANCE = 0.005
+
+
+def _two_hand_grasps(models, betas, obj, rng, twist_angle):
+    """Each hand's grasp on an end of the object's longest axis (the right hand's palm on the
+    negative end, the left's on the positive), retried with new seeds until the two held hands
+    keep `HAND_CLEARANCE` apart (at every angle of the right hand's turn of ``twist_angle``
+    radians about the long axis)."""
+    from ..hand import posed_hand
+
+    centre, axes, _ = principal_axes(obj.vertices)
+    best = None
+    for _ in range(4):
+        grasps, held = {}, {}
+        for side, sign in (("right", 1.0), ("left", -1.0)):
+            grasps[side] = synthesize_grasp(
+                models[side],
+                betas,
+                obj.vertices,
+                obj.faces,
+                seed=int(rng.integers(2**31)),
+                lateral_axis=1,
+                normal_axis=0,
+                normal_sign=sign,
+            )
+            g = grasps[side]
+            held[side] = np.asarray(posed_hand(models[side], betas, g.pose[None])[0])[0]
+            held[side] = held[side] @ g.R.T + g.b  # object coordinates
+        turns = Rotation.from_rotvec(np.outer(np.linspace(0.0, 1.0, 4), axes[0]) * twist_angle)
+        right = np.stack([r.apply(held["right"] - centre) + centre for r in turns])
+        left = np.repeat(held["left"][None], len(right), axis=0)
+        gap = float(mesh_distance(right, models["right"].faces, left, models["left"].faces).min())
+        if best is None or gap > best[0]:
+            best = (gap, grasps)
+        if gap >= HAND_CLEARANCE:
+            break
+    return best[1]
+
+
+def _build_bimanual_scene(cfg: SynthConfig) -> SynthScene:
+    """Two hands on the object's two ends, following ``cfg.scenario`` (`bimanual_schedule`).
+
+    The object's long axis lies across the image (``heavy`` occlusion: turned towards the
+    camera, the right hand in front), the right hand on the image's right. Hands that hold it
+    move rigidly with it; in ``twist`` the object turns about its long axis in the left hand's
+    grip: the left hand stays put, its palm on the end face the object turns about, and its
+    fingers re-close on the turning surface each frame (`close_on_surface`).
+    """
+    from ..hand import load_hand_model
+
+    rng = np.random.default_rng([cfg.seed, 3])
+    n = cfg.num_frames
+    obj = load_object(cfg.object, seed=cfg.seed)
+    models = {side: load_hand_model(cfg.hand_model, side) for side in ("left", "right")}
+    betas = np.clip(rng.normal(size=10) * 0.5, -1.5, 1.5)  # one person: one shape
+    sched = bimanual_schedule(cfg.scenario, n)
+    angle = np.radians(cfg.rotation_deg)
+    grasps = _two_hand_grasps(models, betas, obj, rng, angle if cfg.scenario == "twist" else 0.0)
+    centre_local, axes, _ = principal_axes(obj.vertices)
+
+    az, el, cam_dir, right = _view(rng)
+    d = -right if cfg.occlusion == "light" else (-right - cam_dir) / np.sqrt(2.0)
+    R0, d = _rest_rotation(rng, grasps["right"], d)
+    up = np.array([0.0, 0.0, 1.0])
+    m = sched.motion
+    if cfg.scenario == "twist":
+        # About the object's own long axis, in place.
+        axis = R0 @ axes[0]
+        c_t = np.zeros((n, 3))
+    else:
+        axis = rng.normal(size=3)
+        axis[2] += 1.5
+        axis /= np.linalg.norm(axis)
+        # handover carries the object towards the left hand; carry moves it anywhere.
+        carry = np.cross(up, d) * rng.uniform(-0.04, 0.04) + d * rng.uniform(0.0, 0.06)
+        if cfg.scenario == "carry":
+            carry = np.cross(up, d) * rng.uniform(-0.06, 0.06) + d * rng.uniform(-0.05, 0.05)
+        c_t = np.outer(np.sin(np.pi * m) * cfg.lift, up) + np.outer(m, carry)
+    R_move = Rotation.from_rotvec(np.outer(m, axis) * angle).as_matrix()
+    object_R = R_move @ R0
+    object_t = c_t - np.einsum("tij,j->ti", object_R, centre_local)
+
+    placements = {}
+    for side in cfg.sides:
+        g, s = grasps[side], sched.hands[side]
+        d_side = R0 @ g.palm_normal_obj
+        if side == sched.holder:
+            # The holder keeps its rest placement; the object turns in its grip.
+            rest_R, rest_t = np.repeat(R0[None], n, 0), np.repeat(object_t[:1], n, 0)
+            hand_A, hand_b, _ = _follow_object(
+                models[side], betas, g, rest_R, rest_t, rest_R @ R0.T, d_side, s.away, s.closed
+            )
+            # Canonical hand -> object coordinates, per frame.
+            rel_R = np.einsum("tji,tjk->tik", object_R, hand_A)
+            rel_b = np.einsum("tji,tj->ti", object_R, hand_b - object_t)
+            pose = close_on_surface(models[side], betas, g, obj.vertices, obj.faces, rel_R, rel_b)
+        else:
+            hand_A, hand_b, pose = _follow_object(
+                models[side], betas, g, object_R, object_t, R_move, d_side, s.away, s.closed
+            )
+        placements[side] = (models[side], betas, hand_A, hand_b, pose, s.label)
+
+    target = c_t.mean(0) + np.array([0, 0, 0.01])
+    Rw, tw, R_wc, t_wc = _cameras(rng, cfg, target, az, el)
+    return _world_scene(cfg, obj, Rw, tw, R_wc, t_wc, object_R, object_t, placements)
 
 
 def render_frame(scene: SynthScene, i: int, *, width: int | None = None, height: int | None = None):
-    """Render frame ``i`` of a scene (object label 1, hand label 2)."""
+    """Render frame ``i`` of a scene (object label 1, each hand its `HandTrack.label`: 2 for
+    ``hand_side``'s, 3 for the other), every mesh in one z-buffer."""
     cfg = scene.config
     obj = scene.obj
     verts = obj.vertices @ scene.object_R[i].T + scene.object_t[i]
     normals = scene.object_normals @ scene.object_R[i].T
     meshes = [
-        RenderMesh(verts, obj.faces, OBJECT_LABEL, uv=obj.uv, texture=obj.texture, normals=normals),
-        RenderMesh(scene.hand_vertices[i], scene.hand_model.faces, HAND_LABEL, color=SKIN),
+        RenderMesh(verts, obj.faces, OBJECT_LABEL, uv=obj.uv, texture=obj.texture, normals=normals)
+    ] + [
+        RenderMesh(h.vertices[i], h.model.faces, h.label, color=SKIN) for h in scene.hands.values()
     ]
     return render_scene(
         meshes,
@@ -295,11 +543,63 @@ def _project(K, R_wc, t_wc, X):
     return uv, z > 1e-6
 
 
+def _observe_hand(rng, level: NoiseLevel, scene: SynthScene, hand: HandTrack, object_init):
+    """One hand's Stage 1-2 inputs from its truth: its initialisation (`perturb_hand`, with the
+    object's initialisation ``object_init``), its ground-truth state, the true and detected 2D
+    joints and the observed contact flags; every draw from ``rng``, in this order."""
+    from ..formats import HandObjectState
+
+    R_i, t_i, s_i, gt_scale = object_init
+    cam_fwd = scene.R_wc[:, 2, :]
+    pose_i, orient_i, transl_i, betas_i = perturb_hand(
+        rng, level, hand.pose, hand.global_orient, hand.transl, hand.betas, cam_fwd
+    )
+    init = HandObjectState(
+        object_R=R_i,
+        object_t=t_i,
+        object_scale=s_i,
+        hand_pose=pose_i,
+        hand_global_orient=orient_i,
+        hand_transl=transl_i,
+        hand_betas=betas_i,
+        hand_scale=float(1.0 + rng.uniform(-0.01, 0.01) * (level.hand_betas_sigma > 0)),
+    )
+    gt = HandObjectState(
+        object_R=scene.object_R,
+        object_t=scene.object_t,
+        object_scale=gt_scale,
+        hand_pose=hand.pose,
+        hand_global_orient=hand.global_orient,
+        hand_transl=hand.transl,
+        hand_betas=hand.betas,
+        hand_scale=1.0,
+        joints3d=hand.joints3d,
+        contact=hand.contact,
+    )
+    uv, vis = _project(scene.K, scene.R_wc, scene.t_wc, hand.joints3d)
+    j2d, conf = perturb_joints2d(rng, level, uv, vis)
+    contact_obs = perturb_contact(rng, level, hand.contact)
+    return {
+        "init": init,
+        "gt": gt,
+        "uv": uv,
+        "visible": vis,
+        "joints2d": j2d,
+        "conf": conf,
+        "contact": contact_obs,
+    }
+
+
 def generate_sequence(
     config: SynthConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False
 ) -> Path:
-    """Build, render, corrupt and write a sequence to ``out_dir``; returns its path."""
-    from ..formats import GaussianCloud, HandObjectState, SequenceMeta, SequenceWriter
+    """Build, render, corrupt and write a sequence to ``out_dir``; returns its path.
+
+    With two hands each hand gets its own Stage 1-2 errors at the same level, drawn
+    independently: ``hand_side``'s from the same stream as a single hand's, the other's from a
+    generator of its own (so adding a hand changes nothing of the first hand's draws).
+    """
+    from ..formats import GaussianCloud, SequenceMeta, SequenceWriter
     from ..sog import gaussian_cloud_from_mesh
 
     cfg = config
@@ -307,6 +607,7 @@ def generate_sequence(
     scene = build_scene(cfg)
     n = cfg.num_frames
     rng = np.random.default_rng([cfg.seed, 1])
+    two = cfg.hands == "both"
 
     # The Gaussian asset is the true shape at a x its size (a generated asset's size is only
     # roughly right), so the scale that maps it to the true object is 1 / a.
@@ -327,41 +628,22 @@ def generate_sequence(
         axes,
         asset_size * centre_local,
     )
-    cam_fwd = scene.R_wc[:, 2, :]
-    pose_i, orient_i, transl_i, betas_i = perturb_hand(
-        rng,
-        level,
-        scene.hand_pose,
-        scene.hand_global_orient,
-        scene.hand_transl,
-        scene.hand_betas,
-        cam_fwd,
-    )
-    init = HandObjectState(
-        object_R=R_i,
-        object_t=t_i,
-        object_scale=s_i,
-        hand_pose=pose_i,
-        hand_global_orient=orient_i,
-        hand_transl=transl_i,
-        hand_betas=betas_i,
-        hand_scale=float(1.0 + rng.uniform(-0.01, 0.01) * (level.hand_betas_sigma > 0)),
-    )
-    gt = HandObjectState(
-        object_R=scene.object_R,
-        object_t=scene.object_t,
-        object_scale=gt_scale,
-        hand_pose=scene.hand_pose,
-        hand_global_orient=scene.hand_global_orient,
-        hand_transl=scene.hand_transl,
-        hand_betas=scene.hand_betas,
-        hand_scale=1.0,
-        joints3d=scene.joints3d,
-        contact=scene.contact,
-    )
-    uv, vis = _project(scene.K, scene.R_wc, scene.t_wc, scene.joints3d)
-    j2d, conf = perturb_joints2d(rng, level, uv, vis)
-    contact_obs = perturb_contact(rng, level, scene.contact)
+    obs = {
+        side: _observe_hand(
+            rng if k == 0 else np.random.default_rng([cfg.seed, 2]),
+            level,
+            scene,
+            scene.hands[side],
+            (R_i, t_i, s_i, gt_scale),
+        )
+        for k, side in enumerate(cfg.sides)
+    }
+
+    def per_hand(value):
+        """A per-hand value as the writer takes it: a mapping with two hands, else the value."""
+        values = {side: value(side) for side in cfg.sides}
+        return values if two else values[cfg.hand_side]
+
     depth_scale = 1.0 + level.depth_scale_error * rng.choice([-1.0, 1.0])
 
     cloud = gaussian_cloud_from_mesh(
@@ -376,6 +658,23 @@ def generate_sequence(
         rotations=np.asarray(cloud.rotations),
     )
 
+    source = {
+        "generator": "grag_jax.synth",
+        "config": cfg.to_json(),
+        "object": scene.obj.name,
+        "flipped_init_frames": np.nonzero(flipped)[0].tolist(),
+        "depth_scale": depth_scale,
+        "asset_size": asset_size,
+        "phase": per_hand(lambda side: scene.hands[side].phase.tolist()),
+        "gt_min_hand_object_distance_m": per_hand(
+            lambda side: [round(float(x), 6) for x in scene.hands[side].min_distance]
+        ),
+    }
+    if two:
+        source["scenario"] = cfg.scenario
+        source["gt_min_hand_hand_distance_m"] = [
+            round(float(x), 6) for x in scene.hand_hand_distance
+        ]
     meta = SequenceMeta(
         num_frames=n,
         fps=cfg.fps,
@@ -384,40 +683,39 @@ def generate_sequence(
         hand_side=cfg.hand_side,
         hand_model=cfg.hand_model,
         gt_object_mesh="gt/object_mesh.obj",
-        source={
-            "generator": "grag_jax.synth",
-            "config": cfg.to_json(),
-            "object": scene.obj.name,
-            "flipped_init_frames": np.nonzero(flipped)[0].tolist(),
-            "depth_scale": depth_scale,
-            "asset_size": asset_size,
-            "phase": scene.phase.tolist(),
-            "gt_min_hand_object_distance_m": [round(float(x), 6) for x in scene.min_distance],
-        },
+        source=source,
+        hands=tuple(sorted(cfg.sides)) if two else None,
     )
     out_dir = Path(out_dir)
     with SequenceWriter(out_dir, meta, overwrite=overwrite) as writer:
         for i in range(n):
             r = render_frame(scene, i)
             depth_obs = perturb_depth(rng, level, r.depth, depth_scale)
-            writer.write_frame(i, r.rgb, r.label == OBJECT_LABEL, r.label == HAND_LABEL, depth_obs)
+            hand_masks = per_hand(lambda side, r=r: r.label == scene.hands[side].label)
+            writer.write_frame(i, r.rgb, r.label == OBJECT_LABEL, hand_masks, depth_obs)
             if progress:
                 print(f"frame {i + 1}/{n}", flush=True)
         writer.write_cameras(scene.K, scene.R_wc, scene.t_wc)
-        writer.write_joints2d(j2d, conf)
-        writer.write_contact(flags=contact_obs)
-        writer.write_init(init)
-        writer.write_gaussians(asset)
-        writer.write_ground_truth(gt, scene.hand_vertices)
-        scene.obj.write_obj(writer.path / "gt" / "object_mesh.obj")
-        # Noise-free observations, for tests and for separating error sources.
-        np.savez(
-            writer.path / "gt" / "observations.npz",
-            joints2d=uv.astype(np.float32),
-            joints2d_visible=vis,
-            contact_observed=contact_obs,
-            init_flipped=flipped,
+        writer.write_joints2d(
+            per_hand(lambda side: obs[side]["joints2d"]), per_hand(lambda side: obs[side]["conf"])
         )
+        writer.write_contact(flags=per_hand(lambda side: obs[side]["contact"]))
+        writer.write_init(per_hand(lambda side: obs[side]["init"]))
+        writer.write_gaussians(asset)
+        writer.write_ground_truth(
+            per_hand(lambda side: obs[side]["gt"]),
+            per_hand(lambda side: scene.hands[side].vertices),
+        )
+        scene.obj.write_obj(writer.path / "gt" / "object_mesh.obj")
+        # Noise-free observations, for tests and for separating error sources (with two
+        # hands each hand's under its prefix, as in joints2d.npz).
+        observations = {}
+        for side in cfg.sides:
+            prefix = f"{side}_" if two else ""
+            observations[prefix + "joints2d"] = obs[side]["uv"].astype(np.float32)
+            observations[prefix + "joints2d_visible"] = obs[side]["visible"]
+            observations[prefix + "contact_observed"] = obs[side]["contact"]
+        np.savez(writer.path / "gt" / "observations.npz", **observations, init_flipped=flipped)
         (writer.path / "gt" / "README.txt").write_text(
             "Ground truth of a grag_jax synthetic sequence; the config is in meta.json "
             "source.config.\n" + json.dumps({"object": scene.obj.name}) + "\n"

@@ -12,6 +12,10 @@ The construction is geometric and deterministic given a seed:
    first contact, then a bisection); the thumb swings across the palm (opposition) as it
    closes. A finger that wraps past a thin object without touching closes fully.
 
+`close_on_surface` re-closes a grasp's fingers frame by frame on an object that turns in the
+hand (a two-hand twist): each finger stops at its first contact along the grasp's closing path,
+so the fingers slide on the surface instead of entering it.
+
 Distances to the object use :class:`MeshSDF`: the exact distance to the triangles, signed by the
 generalised winding number, so the palm bisection starts from a correctly "inside" palm and the
 fingers stop at the true surface.
@@ -29,6 +33,7 @@ from ._mesh_sdf import MeshSDF
 
 __all__ = [
     "Grasp",
+    "close_on_surface",
     "synthesize_grasp",
     "hand_frame",
     "principal_axes",
@@ -122,6 +127,9 @@ def synthesize_grasp(
     twist_deg: float = 15.0,
     open_fraction: float = 0.1,
     attempts: int = 8,
+    lateral_axis: int = 0,
+    normal_axis: int = 2,
+    normal_sign: float | None = None,
 ) -> Grasp:
     """A power grasp of the object mesh (object-local ``vertices``, ``faces``) by ``model``.
 
@@ -147,6 +155,12 @@ def synthesize_grasp(
             of the way from fully extended to its final flexion.
         attempts: seeded placements (axis signs, twist) tried until one touches with at least
             two fingers and does not penetrate.
+        lateral_axis, normal_axis: the object's principal axes (0 longest, 2 shortest) laid
+            along the knuckle line and the palm normal: the default wraps the fingers around
+            the thinnest section; ``normal_axis=0`` puts the palm on an end of the longest axis
+            (a second hand's grasp, clear of the first).
+        normal_sign: which side the palm comes from (+1: the palm normal runs along the
+            axis, so the hand sits on its negative side); None draws it with the seed.
     """
     import jax.numpy as jnp
 
@@ -211,7 +225,7 @@ def synthesize_grasp(
     def attempt(signs: np.ndarray, twist: float):
         """One grasp for one choice of axis signs and twist: (R_oh, b_oh, angles, touching)."""
         # Object placement in the canonical hand frame.
-        a_lat, a_nrm = signs[0] * axes[0], signs[1] * axes[2]
+        a_lat, a_nrm = signs[0] * axes[lateral_axis], signs[1] * axes[normal_axis]
         # (lat, f, n) is right-handed for a right hand and left-handed for a left one.
         a_f = np.cross(a_nrm, a_lat) * (1.0 if side == "right" else -1.0)
         obj_frame = np.stack([a_lat, a_f, a_nrm])  # rows in object coordinates
@@ -272,6 +286,8 @@ def synthesize_grasp(
     best = None
     for _ in range(attempts):
         signs = rng.choice([-1.0, 1.0], size=2)
+        if normal_sign is not None:
+            signs[1] = normal_sign
         twist = float(np.radians(rng.uniform(-twist_deg, twist_deg)))
         R_oh, b_oh, angles, touching = attempt(signs, twist)
         pose = articulation(angles[None])[0]
@@ -304,3 +320,65 @@ def synthesize_grasp(
         palm_normal_obj=R @ nrm,
         lateral_obj=R @ lat,
     )
+
+
+def close_on_surface(
+    model,
+    betas: np.ndarray,
+    grasp: Grasp,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    R: np.ndarray,
+    b: np.ndarray,
+    *,
+    contact_gap: float = 0.002,
+    steps: int = 24,
+    refine_steps: int = 10,
+) -> np.ndarray:
+    """Poses [T, 45] of a hand whose fingers rest on an object that moves in its grip.
+
+    Per frame the hand is placed by ``R`` [T, 3, 3], ``b`` [T, 3] (canonical hand coordinates
+    to the object's: ``x_obj = R @ x_canon + b``) and each finger closes independently along
+    ``grasp``'s closing path (``grasp.pose_at``) to its first point within ``contact_gap`` of
+    the surface (a scan of ``steps`` closures, then a bisection), at most to the grasp's own
+    closure: where the object still sits as grasped the pose is ``grasp.pose``, where it has
+    turned the fingers open just enough to slide over it.
+    """
+    import jax.numpy as jnp
+
+    from ..hand import FINGER_JOINTS, posed_hand
+
+    sdf = MeshSDF(vertices, faces)
+    betas = np.asarray(betas, dtype=np.float64)
+    fingers = _finger_vertex_sets(model.weights)
+    slots = np.zeros((len(FINGER_JOINTS), 45), bool)
+    for k, joints in enumerate(FINGER_JOINTS):
+        for q in joints:
+            slots[k, 3 * (q - 1) : 3 * q] = True
+
+    def poses(closure: np.ndarray) -> np.ndarray:
+        """Poses [B, 45] with finger k at closure[:, k] along the closing path."""
+        out = np.zeros((len(closure), 45))
+        for k in range(len(FINGER_JOINTS)):
+            out[:, slots[k]] = grasp.pose_at(closure[:, k])[:, slots[k]]
+        return out
+
+    def finger_distances(closure: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """Closest distance of each finger [B, 5] at ``closure`` [B, 5] in ``frames`` [B]."""
+        verts = np.asarray(posed_hand(model, betas, jnp.asarray(poses(closure)))[0])
+        local = np.einsum("bij,bvj->bvi", R[frames], verts) + b[frames][:, None]
+        d = sdf(local)
+        return np.stack([d[:, ids].min(axis=1) for ids in fingers], axis=1)
+
+    n, k = len(R), len(FINGER_JOINTS)
+    grid = np.linspace(0.0, 1.0, steps)
+    frames = np.repeat(np.arange(n), steps)
+    closure = np.repeat(np.tile(grid, n)[:, None], k, axis=1)
+    touching = (finger_distances(closure, frames) < contact_gap).reshape(n, steps, k)
+    first = np.where(touching.any(axis=1), np.argmax(touching, axis=1), -1)  # [T, 5]
+    lo, hi = grid[np.maximum(first - 1, 0)], grid[np.maximum(first, 0)]
+    for _ in range(refine_steps):
+        mid = 0.5 * (lo + hi)
+        free = finger_distances(mid, np.arange(n)) >= contact_gap
+        lo, hi = np.where(free, mid, lo), np.where(free, hi, mid)
+    return poses(np.where(first > 0, lo, np.where(first < 0, 1.0, 0.0)))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MeshSDF"]
+__all__ = ["MeshSDF", "mesh_distance"]
 
 
 class MeshSDF:
@@ -66,3 +66,17 @@ class MeshSDF:
     def __call__(self, query: np.ndarray) -> np.ndarray:
         """Signed distance [...] of query points [..., 3]."""
         return self.closest(query)[0]
+
+
+def mesh_distance(
+    vertices_a: np.ndarray, faces_a: np.ndarray, vertices_b: np.ndarray, faces_b: np.ndarray
+) -> np.ndarray:
+    """Smallest signed distance [T] between two meshes posed per frame ([T, V, 3] each).
+
+    The closest vertex of either mesh to the other's surface (`MeshSDF` both ways), negative
+    when they interpenetrate: the hand-hand clearance of a two-hand sequence.
+    """
+    out = np.empty(len(vertices_a))
+    for t, (va, vb) in enumerate(zip(vertices_a, vertices_b, strict=True)):
+        out[t] = min(MeshSDF(va, faces_a)(vb).min(), MeshSDF(vb, faces_b)(va).min())
+    return out

@@ -4,6 +4,9 @@ Phases, as fractions of the sequence: reach (the hand approaches, the object res
 fingers close), manipulate (hand and object move rigidly together, rotating and translating),
 release (the fingers open and the hand withdraws, the object rests at its new pose). Every
 motion is eased with a smoothstep so velocities are continuous, as in real manipulation.
+
+Two hands follow one of :data:`SCENARIOS` (`bimanual_schedule`): each hand's distance from its
+grasp and its finger closure per frame, and the progress of the object's motion.
 """
 
 from __future__ import annotations
@@ -13,7 +16,22 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Phases", "phase_schedule", "smoothstep", "look_at", "camera_path"]
+__all__ = [
+    "SCENARIOS",
+    "BimanualSchedule",
+    "HandSchedule",
+    "Phases",
+    "bimanual_schedule",
+    "phase_schedule",
+    "smoothstep",
+    "look_at",
+    "camera_path",
+]
+
+#: The two-hand scenarios: ``handover`` (the right hand holds, the left takes the object over),
+#: ``carry`` (both hands hold it throughout while it moves), ``twist`` (the left hand holds, the
+#: right grasps the other end and turns the object about its long axis in the left's grip).
+SCENARIOS = ("handover", "carry", "twist")
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
@@ -50,6 +68,72 @@ def phase_schedule(
     prog[0] = np.clip(t / max(edges[1], 1e-9), 0.0, 1.0)
     prog[3] = np.clip((t - edges[3]) / max(1.0 - edges[3], 1e-9), 0.0, 1.0)
     return Phases(*(smoothstep(p) for p in prog), label=label)
+
+
+def _ramp(t: np.ndarray, start: float, end: float) -> np.ndarray:
+    """Smoothstep from 0 at ``start`` to 1 at ``end`` (fractions of the sequence)."""
+    return smoothstep((t - start) / (end - start))
+
+
+@dataclass(frozen=True)
+class HandSchedule:
+    """One hand's part in a two-hand scenario, per frame.
+
+    ``away``: 0 at its grasp, 1 at its approach / withdrawal offset; ``closed``: its finger
+    closure along the grasp's closing path (0 open, 1 closed).
+    """
+
+    away: np.ndarray
+    closed: np.ndarray
+
+    @property
+    def label(self) -> np.ndarray:
+        """Per frame 0 reach, 1 grasp, 2 hold, 3 release (the single-hand phase labels)."""
+        held = (self.away == 0.0) & (self.closed >= 1.0)
+        if not held.any():
+            return np.zeros(len(held), np.int64)
+        idx = np.arange(len(held))
+        first, last = idx[held][0], idx[held][-1]
+        before = np.where(self.away > 0.0, 0, 1)
+        return np.where(held, 2, np.where(idx < first, before, np.where(idx > last, 3, 2)))
+
+
+@dataclass(frozen=True)
+class BimanualSchedule:
+    """A two-hand scenario per frame: each hand's `HandSchedule`, the object's motion progress
+    (0 at rest, 1 at the end of its motion) and the hand whose grip the object turns in
+    (``twist``: its fingers follow the turning surface; None otherwise)."""
+
+    hands: dict[str, HandSchedule]
+    motion: np.ndarray
+    holder: str | None
+
+
+def bimanual_schedule(scenario: str, num_frames: int) -> BimanualSchedule:
+    """The per-frame schedule of a two-hand scenario (one of :data:`SCENARIOS`).
+
+    handover: the right hand holds from the first frame; the left approaches (8-32 % of the
+    sequence) and closes (32-44 %); both hold; the right opens (60-72 %) and withdraws
+    (72-92 %); the object moves throughout. carry: both hold throughout while the object
+    moves. twist: the left holds throughout; the right approaches (0-22 %), closes (22-36 %),
+    turns the object (38-68 %), opens (70-82 %) and withdraws (84-100 %). As in the single-hand
+    release, fingers open before a hand withdraws.
+    """
+    if scenario not in SCENARIOS:
+        raise ValueError(f"scenario {scenario!r}: expected one of {', '.join(SCENARIOS)}")
+    t = np.arange(num_frames) / max(num_frames - 1, 1)
+    holding = HandSchedule(away=np.zeros(num_frames), closed=np.ones(num_frames))
+    if scenario == "handover":
+        right = HandSchedule(away=_ramp(t, 0.72, 0.92), closed=1.0 - _ramp(t, 0.60, 0.72))
+        left = HandSchedule(away=1.0 - _ramp(t, 0.08, 0.32), closed=_ramp(t, 0.32, 0.44))
+        return BimanualSchedule({"left": left, "right": right}, smoothstep(t), None)
+    if scenario == "carry":
+        return BimanualSchedule({"left": holding, "right": holding}, smoothstep(t), None)
+    right = HandSchedule(
+        away=1.0 - _ramp(t, 0.0, 0.22) + _ramp(t, 0.84, 1.0),
+        closed=_ramp(t, 0.22, 0.36) - _ramp(t, 0.70, 0.82),
+    )
+    return BimanualSchedule({"left": holding, "right": right}, _ramp(t, 0.38, 0.68), "left")
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -48,7 +48,7 @@ def _independent_sdf(vertices, faces, query, samples=200_000, seed=0):
 def _check_object(name: str, seed: int):
     scene = build_scene(SynthConfig(object=name, num_frames=20, seed=seed, noise="none"))
     obj = scene.obj
-    local = np.einsum("tji,tvj->tvi", scene.object_R, scene.hand_vertices - scene.object_t[:, None])
+    local = np.einsum("tji,tvj->tvi", scene.object_R, scene.hand.vertices - scene.object_t[:, None])
     d_gen = MeshSDF(obj.vertices, obj.faces)(local)
     # Independent distances at each frame's 32 closest vertices (the minimum is among them).
     near = np.argsort(d_gen, axis=1)[:, :32]
@@ -56,8 +56,8 @@ def _check_object(name: str, seed: int):
     d_ind = _independent_sdf(obj.vertices, obj.faces, q)
     np.testing.assert_allclose(d_ind, np.take_along_axis(d_gen, near, 1), atol=1e-3)
     min_d = d_ind.min(axis=1)
-    contact = scene.contact.astype(bool)
-    phase = scene.phase
+    contact = scene.hand.contact.astype(bool)
+    phase = scene.hand.phase
 
     # The flag is the true distance against the threshold (up to the sampling tolerance).
     clear = np.abs(min_d - CONTACT_THRESHOLD) > 1e-3
@@ -75,7 +75,7 @@ def _check_object(name: str, seed: int):
     # gap).
     from grag_jax.hand._model import FINGER_JOINTS
 
-    owner = np.argmax(np.asarray(scene.hand_model.weights), axis=1)
+    owner = np.argmax(np.asarray(scene.hand.model.weights), axis=1)
     held = np.nonzero(phase == 2)[0]
     touching = [
         np.abs(d_gen[held][:, np.isin(owner, joints)].min(axis=1) - CONTACT_GAP) < 0.5e-3
