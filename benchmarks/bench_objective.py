@@ -101,6 +101,7 @@ def build_window(frames=8, num_object=2000, num_image=1024, k=64, height=480, wi
         neighbour_table=jnp.asarray(np.stack(tables)),
         object_sdt=f32(osdt),
         hand_sdt=f32(hsdt),
+        occluder_mask=jnp.asarray(np.stack(hsdt) < 0),
         mask_pixels=f32(np.full((frames, 2), 1000.0)),
         depth_median=f32(np.tile([0.45, 0.47], (frames, 1))),
         depth_valid=jnp.ones((frames, 2), bool),

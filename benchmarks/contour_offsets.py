@@ -51,7 +51,7 @@ def offsets(seq: Path, config, grids: list[int]) -> dict[int, dict]:
                 for g in grids:
                     # The silhouette term's own points and residuals.
                     keep, depth = object_outline(
-                        uv[f], front[f], d.hand_sdt[f], g, visibility_gate=gate
+                        uv[f], front[f], d.occluder_mask[f], g, visibility_gate=gate
                     )
                     phi = outline_offset(d.object_sdt[f], uv[f], depth)
                     found[g].append(np.asarray(phi)[np.asarray(keep)])

@@ -24,8 +24,11 @@ __all__ = ["WindowData", "pointmap_median_depths", "preprocess_window", "signed_
 class WindowData(eqx.Module):
     """Preprocessed per-frame arrays of one window (leading axis T = frames).
 
-    Masks are not stored: a pixel is inside mask x exactly when ``Phi^x < 0`` (see
-    :func:`signed_distance_transform`), which is how the visibility gate reads the hand mask.
+    The object and hand masks are not stored: a pixel is inside mask x exactly when
+    ``Phi^x < 0`` (see :func:`signed_distance_transform`). ``occluder_mask`` marks where a
+    hand may hide the object: the tracked hand's mask and, in a two-hand sequence, the other
+    hand's (a hand the window does not model still covers the object); the visibility gate
+    reads it.
     """
 
     intrinsics: Float[Array, "T 3 3"]
@@ -35,6 +38,7 @@ class WindowData(eqx.Module):
     neighbour_table: Int[Array, "T GY GX k"]
     object_sdt: Float[Array, "T H W"]
     hand_sdt: Float[Array, "T H W"]
+    occluder_mask: Bool[Array, "T H W"]  # the tracked hand's mask | every other hand's
     mask_pixels: Float[Array, "T 2"]  # (object, hand) mask pixel counts
     depth_median: Float[Array, "T 2"]  # pointmap median depth in the (object, hand) masks
     depth_valid: Bool[Array, "T 2"]
@@ -117,7 +121,9 @@ def preprocess_window(
 ) -> WindowData:
     """Preprocess a window of frames (a ``FrameBatch`` or a dict with its field names).
 
-    ``frames`` carries rgb [T,H,W,3] uint8, object_mask and hand_mask [T,H,W] bool, depth
+    ``frames`` carries rgb [T,H,W,3] uint8, object_mask and hand_mask [T,H,W] bool, optionally
+    other_hand_mask [T,H,W] bool (the hand a two-hand sequence has besides the tracked one;
+    None or absent: no other hand), depth
     [T,H,W] (metres, 0 = invalid), K, R_wc, t_wc, joints2d [T,21,2], joints2d_conf [T,21] and
     contact [T]. ``object_rotation_ref`` / ``hand_orient_ref`` are the rotations around which
     the window's rotation variables are deltas (normally the initial poses). ``frozen`` marks
@@ -129,12 +135,23 @@ def preprocess_window(
     rgb = _field(frames, "rgb")
     obj_mask = _field(frames, "object_mask").astype(bool)
     hand_mask = _field(frames, "hand_mask").astype(bool)
+    other = (
+        frames.get("other_hand_mask")
+        if isinstance(frames, dict)
+        else getattr(frames, "other_hand_mask", None)
+    )
+    other_mask = np.zeros_like(hand_mask) if other is None else np.asarray(other, bool)
     depth = _field(frames, "depth")
     t = rgb.shape[0]
     if rgb.ndim != 4 or rgb.shape[-1] != 3:
         raise ValueError(f"preprocess_window: rgb must be (T, H, W, 3), got {rgb.shape}")
     h, w = rgb.shape[1:3]
-    for name, arr in (("object_mask", obj_mask), ("hand_mask", hand_mask), ("depth", depth)):
+    for name, arr in (
+        ("object_mask", obj_mask),
+        ("hand_mask", hand_mask),
+        ("other_hand_mask", other_mask),
+        ("depth", depth),
+    ):
         if arr.shape != (t, h, w):
             raise ValueError(f"preprocess_window: {name} must be ({t}, {h}, {w}), got {arr.shape}")
     length = t if window_length is None else int(window_length)
@@ -200,6 +217,7 @@ def preprocess_window(
         neighbour_table=jnp.asarray(pad(tables)),
         object_sdt=f(obj_sdt),
         hand_sdt=f(hand_sdt),
+        occluder_mask=jnp.asarray(pad(hand_mask | other_mask)),
         mask_pixels=f(mask_pixels),
         depth_median=f(depth_median),
         depth_valid=jnp.asarray(pad(depth_valid)),

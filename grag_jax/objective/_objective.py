@@ -146,7 +146,8 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             anisotropic=cfg.anisotropic and cfg.use_sog,
         )
         inside = in_image(uv, height, width)
-        hand_occ = inside & (pixel_lookup(d.hand_sdt, uv) < 0)
+        # Hidden by a hand: the tracked one or, in a two-hand sequence, the other.
+        hand_occ = inside & pixel_lookup(d.occluder_mask, uv)
         gate = in_front & ~hand_occ if cfg.use_visibility_gate else in_front
         if cfg.use_sog or cfg.use_depth:
             cam = transform_points(d.rotation_wc, d.translation_wc, pts)
@@ -180,7 +181,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         contour, depth = object_outline(
             uv,
             in_front,
-            d.hand_sdt,
+            d.occluder_mask,
             cfg.contour_grid,
             offset=cfg.contour_offset,
             visibility_gate=cfg.use_visibility_gate,

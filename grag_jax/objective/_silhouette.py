@@ -159,7 +159,7 @@ def _depth_in_cells(uv: Array, ok: Array, grid: int, ij: Array, closed: Array) -
 def object_outline(
     uv: Float[ArrayLike, "N 2"],
     in_front: Bool[ArrayLike, " N"],
-    hand_sdt: Float[ArrayLike, "H W"],
+    occluded: Bool[ArrayLike, "H W"],
     grid: int,
     *,
     offset: bool = True,
@@ -169,19 +169,20 @@ def object_outline(
 
     The contour of the footprint of the projected Gaussians in front of the camera
     (`contour_and_depth`; without ``offset`` `object_contour` and depth 0), kept where the
-    nearest pixel is in the image and, with the visibility gate, outside the hand mask
-    (``hand_sdt >= 0``: under the hand the object's outline is hidden). The one definition
-    for the objective and for diagnostics that measure the outline against the mask.
+    nearest pixel is in the image and, with the visibility gate, not ``occluded`` (a hand's
+    mask, `WindowData.occluder_mask`: under a hand the object's outline is hidden). The one
+    definition for the objective and for diagnostics that measure the outline against the
+    mask.
     """
     uv = jnp.asarray(uv)
     if offset:
         contour, depth = contour_and_depth(uv, in_front, grid)
     else:
         contour, depth = object_contour(uv, in_front, grid), 0.0
-    hand_sdt = jnp.asarray(hand_sdt)
-    contour = contour & in_image(uv, *hand_sdt.shape)
+    occluded = jnp.asarray(occluded, bool)
+    contour = contour & in_image(uv, *occluded.shape)
     if visibility_gate:
-        contour = contour & ~(pixel_lookup(hand_sdt, uv) < 0)
+        contour = contour & ~pixel_lookup(occluded, uv)
     return contour, depth
 
 

@@ -242,7 +242,8 @@ def test_object_outline_keeps_the_visible_contour_the_term_compares():
     vv, uu = np.mgrid[0:h, 0:w]
     hand_sdt = jnp.asarray(uu - 30.5, jnp.float64)  # the hand covers columns 0-30
     contour, depth = contour_and_depth(uv, front, 32)
-    keep, keep_depth = object_outline(uv, front, hand_sdt, 32)
+    hand_mask = hand_sdt < 0
+    keep, keep_depth = object_outline(uv, front, hand_mask, 32)
     col = np.round(np.asarray(uv[:, 0]))
     keep, contour = np.asarray(keep), np.asarray(contour)
     visible = contour & (col > 30) & (col <= w - 1)
@@ -251,9 +252,9 @@ def test_object_outline_keeps_the_visible_contour_the_term_compares():
     assert (contour & (col > w - 1)).sum() > 0
     np.testing.assert_array_equal(np.asarray(keep_depth), np.asarray(depth))
     # Without the gate the contour under the hand counts too; without the offset depth is 0.
-    ungated, _ = object_outline(uv, front, hand_sdt, 32, visibility_gate=False)
+    ungated, _ = object_outline(uv, front, hand_mask, 32, visibility_gate=False)
     np.testing.assert_array_equal(np.asarray(ungated), contour & (col <= w - 1))
-    plain, zero = object_outline(uv, front, hand_sdt, 32, offset=False)
+    plain, zero = object_outline(uv, front, hand_mask, 32, offset=False)
     np.testing.assert_array_equal(
         np.asarray(plain), np.asarray(object_contour(uv, front, 32)) & (col > 30) & (col <= w - 1)
     )

@@ -37,12 +37,27 @@ def test_fully_occluded_object(window):
     occluded = _set(
         args,
         hand_sdt=jnp.full_like(d.hand_sdt, -5.0),
+        occluder_mask=jnp.ones_like(d.occluder_mask),
         object_sdt=jnp.zeros_like(d.object_sdt),
         mask_pixels=d.mask_pixels.at[:, 0].set(0.0),
         depth_valid=d.depth_valid.at[:, 0].set(False),
     )
     _, terms, _ = _assert_finite(y, occluded)
     assert float(terms["sog"]) == 0.0  # every object Gaussian is gated out
+
+
+def test_a_hand_the_window_does_not_track_hides_the_object(window):
+    # A two-hand sequence's other hand covering the whole image (its mask in occluder_mask,
+    # the tracked hand's own mask unchanged): the object is hidden from the image terms as
+    # under the tracked hand, and the hand's own terms are as before.
+    y, args, _ = window
+    d = args.data
+    _, before, _ = _assert_finite(y, args)
+    covered = _set(args, occluder_mask=jnp.ones_like(d.occluder_mask))
+    _, terms, _ = _assert_finite(y, covered)
+    assert float(before["sog"]) < 0.0
+    assert float(terms["sog"]) == 0.0
+    assert float(terms["joints2d"]) == float(before["joints2d"])
 
 
 def test_empty_object_mask_and_no_image_gaussians(window):
@@ -66,6 +81,7 @@ def test_empty_hand_mask(window):
     no_hand = _set(
         args,
         hand_sdt=jnp.zeros_like(d.hand_sdt),
+        occluder_mask=jnp.zeros_like(d.occluder_mask),
         mask_pixels=d.mask_pixels.at[:, 1].set(0.0),
         depth_valid=d.depth_valid.at[:, 1].set(False),
         joints2d_conf=jnp.zeros_like(d.joints2d_conf),
@@ -112,3 +128,22 @@ def test_padded_window_ignores_invalid_frames(window):
     g = objective_grad(y, padded)
     assert np.all(np.asarray(g.hand_pose[2]) == 0) and np.all(np.asarray(g.object_rotation[2]) == 0)
     assert all(np.isfinite(float(v)) for v in v_full.values())
+
+
+def test_preprocessing_marks_both_hands_as_occluders(window):
+    from grag_jax.objective import preprocess_window
+
+    _, args, frames = window
+    d = args.data
+    np.testing.assert_array_equal(np.asarray(d.occluder_mask), frames["hand_mask"])
+    other = np.zeros_like(frames["hand_mask"])
+    other[:, :10, :12] = True
+    refs = (np.asarray(d.object_rotation_ref), np.asarray(d.hand_orient_ref))
+    two = preprocess_window(
+        {**frames, "other_hand_mask": other}, *refs, max_image_gaussians=256, num_neighbours=32
+    )
+    np.testing.assert_array_equal(np.asarray(two.occluder_mask), frames["hand_mask"] | other)
+    # The tracked hand's own data are unchanged by the other hand.
+    np.testing.assert_array_equal(np.asarray(two.hand_sdt), np.asarray(d.hand_sdt))
+    with pytest.raises(ValueError, match="other_hand_mask must be"):
+        preprocess_window({**frames, "other_hand_mask": other[:, :5]}, *refs)

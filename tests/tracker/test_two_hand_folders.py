@@ -1,6 +1,6 @@
-"""A two-hand folder is tracked and scored for its ``hand_side`` hand exactly as the same data
-in a single-hand folder: the second hand's files are read and validated, and change nothing
-yet (tracking both hands is not built)."""
+"""A two-hand folder is tracked and scored for its ``hand_side`` hand as the same data in a
+single-hand folder, but for the other hand's mask, which hides the object from the image terms
+(tracking both hands is not built)."""
 
 import dataclasses
 
@@ -103,12 +103,20 @@ def _window_tasks(seq, config):
 
 
 def test_a_two_hand_folder_gives_the_tracker_its_hand_sides_windows(folders):
+    import equinox as eqx
+
     assert formats.check_sequence(folders["two"]).problems == []
     config = load_config(overrides=TINY)
     single, two = (_window_tasks(folders[n], config) for n in ("single", "two"))
     assert len(single) == len(two) == 2
     for a, b in zip(single, two, strict=True):
-        # Every input of the window solve (data, initial variables, asset, shape, bounds).
+        # The other hand is an occluder of the object (the visibility gate sees both masks):
+        # the tracked hand's mask and more.
+        occ_a, occ_b = np.asarray(a.data.occluder_mask), np.asarray(b.data.occluder_mask)
+        assert np.all(occ_b[occ_a]) and occ_b.sum() > occ_a.sum()
+        b = eqx.tree_at(lambda t: t.data.occluder_mask, b, a.data.occluder_mask)
+        # Every other input of the window solve (data, initial variables, asset, shape,
+        # bounds) is the single-hand folder's.
         leaves_a, tree_a = jax.tree_util.tree_flatten(a)
         leaves_b, tree_b = jax.tree_util.tree_flatten(b)
         assert tree_a == tree_b
