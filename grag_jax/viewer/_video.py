@@ -33,8 +33,12 @@ __all__ = [
 OVERLAY_ALPHA = 0.8
 #: Splats drawn per object in the video (the most opaque; keeps a frame fast to rasterise).
 VIDEO_SPLATS = 4000
-#: Labels of the returned label image: the layer's own hand, the object, its other hand.
-HAND_LABEL, OBJECT_LABEL, OTHER_HAND_LABEL = 1, 2, 3
+#: Label of the layer's own hand in the label image `overlay_panel` returns (0: background).
+HAND_LABEL = 1
+#: Label of the object in the label image `overlay_panel` returns.
+OBJECT_LABEL = 2
+#: Label of the layer's other hand (a two-hand estimate) in the label image.
+OTHER_HAND_LABEL = 3
 
 
 def overlay_panel(
