@@ -6,10 +6,17 @@
     python benchmarks/suite.py --out DIR --results RESULTS_DIR --track [--mode parallel]
                                                                     # track first, then score
     python benchmarks/suite.py --out DIR_EXACT --noise none ...     # the exact-inputs variant
+    python benchmarks/suite.py --bimanual --out DIR_BI ...          # the two-hand suite
 
 Sequences are written to ``DIR/<name>`` only when missing (the suite is deterministic: a seed per
 sequence), never committed. YCB entries need ``../shared/assets/ycb`` and are skipped, with a
 note, when it is absent. ``--results`` expects ``RESULTS_DIR/<name>/result.npz``.
+
+``--bimanual`` runs the two-hand suite instead (`grag-jax synth --hands both`: a handover, a
+two-hand carry and a hold-and-twist): every metric per hand and combined, plus the MRRPE
+between the hands (`grag_jax.evaluation.evaluate_hands`). A single-hand result (what the
+tracker gives today: the ``hand_side`` hand, the other hand's mask hiding the object) is
+scored for its hand, the other hand's row keeping the initialisation's figures.
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ class SuiteEntry:
     noise: str
     seed: int
     ycb: bool = False
+    scenario: str | None = None  # two hands (`SynthConfig.scenario`) when set
 
 
 #: The fixed suite: procedural and YCB objects, short (30) and long (120 frames = 12 s at
@@ -56,6 +64,27 @@ SUITE: tuple[SuiteEntry, ...] = (
     SuiteEntry("banana_orbit_heavy", "011_banana", 30, "orbit", "heavy", "medium", 205, True),
 )
 
+#: The two-hand suite: each bimanual scenario on procedural objects and YCB scans, static and
+#: moving cameras, light and heavy occlusion.
+BIMANUAL_SUITE: tuple[SuiteEntry, ...] = (
+    SuiteEntry("handover_bottle", "bottle", 30, "orbit", "light", "medium", 301, False, "handover"),
+    SuiteEntry("carry_box", "printed_box", 30, "static", "heavy", "medium", 302, False, "carry"),
+    SuiteEntry(
+        "twist_mustard", "006_mustard_bottle", 30, "handheld", "light", "medium", 303, True, "twist"
+    ),
+    SuiteEntry(
+        "handover_cracker",
+        "003_cracker_box",
+        30,
+        "static",
+        "heavy",
+        "medium",
+        304,
+        True,
+        "handover",
+    ),
+)
+
 
 def generate(
     entry: SuiteEntry, out: Path, *, width: int, height: int, frames_div: int, noise: str | None
@@ -74,8 +103,50 @@ def generate(
         occlusion=entry.occlusion,
         noise=entry.noise if noise is None else noise,
         seed=entry.seed,
+        hands=None if entry.scenario is None else "both",
+        scenario=entry.scenario,
     )
     return generate_sequence(cfg, path)
+
+
+def score(seq: Path, result: Path | None, icp_starts: int) -> dict:
+    """The evaluation report of ``result`` (None: the initialisation) on ``seq``.
+
+    A two-hand sequence is scored per hand (`evaluate_hands`); a single-hand result on it
+    counts for its ``hand_side`` hand, the other hand keeping its initialisation.
+    """
+    from grag_jax.evaluation import (
+        evaluate_hands,
+        evaluate_sequence,
+        load_hand_results,
+        load_result,
+        result_from_initialisation,
+        results_from_initialisation,
+    )
+    from grag_jax.formats import open_sequence
+
+    reader = open_sequence(seq)
+    if len(reader.hands) == 1:
+        state = result_from_initialisation(seq) if result is None else load_result(result)
+        return evaluate_sequence(state, seq, icp_random_starts=icp_starts)
+    states = results_from_initialisation(seq)
+    if result is not None:
+        tracked = load_hand_results(result, side=reader.meta.hand_side)
+        # A single-hand result moved the object: the other hand's row sees the tracked object.
+        obj = next(iter(tracked.values()))
+        shared = {k: getattr(obj, k) for k in ("object_R", "object_t", "object_scale")}
+        states = {
+            s: replace(st, **shared, object_points=obj.object_points) for s, st in states.items()
+        }
+        states.update(tracked)
+    return evaluate_hands(states, seq, icp_random_starts=icp_starts)
+
+
+def report_rows(label: str, report: dict) -> dict:
+    """Table rows of one report: its summary, and each hand's first for a two-hand one."""
+    rows = {f"{label} [{s}]": r for s, r in report.get("per_hand", {}).items()}
+    rows[f"{label} [combined]" if rows else label] = report["summary"]
+    return rows
 
 
 def track_into(
@@ -134,19 +205,16 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--cpu-devices", type=int, default=1, help="host devices for --track (see README)"
     )
+    parser.add_argument(
+        "--bimanual", action="store_true", help="the two-hand suite instead (BIMANUAL_SUITE)"
+    )
     args = parser.parse_args(argv)
 
     if args.cpu_devices != 1:
         from grag_jax.runtime import use_cpu_devices
 
         use_cpu_devices(args.cpu_devices)
-    from grag_jax.evaluation import (
-        evaluate_sequence,
-        format_table,
-        load_result,
-        result_from_initialisation,
-        summarise,
-    )
+    from grag_jax.evaluation import format_table, summarise
     from grag_jax.formats import validate_sequence
     from grag_jax.synth import ycb_object_ids
 
@@ -154,7 +222,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     width, height, div = (320, 240, 3) if args.quick else (640, 480, 1)
     have_ycb = set(ycb_object_ids())
-    entries = [e for e in SUITE if args.only is None or e.name in args.only]
+    suite = BIMANUAL_SUITE if args.bimanual else SUITE
+    entries = [e for e in suite if args.only is None or e.name in args.only]
     rows, reports = {}, {"init": [], "result": []}
     for e in entries:
         if e.ycb and e.object not in have_ycb:
@@ -167,20 +236,21 @@ def main(argv=None) -> int:
             print(f"{e.name}: invalid sequence: {problems[:3]}")
             return 1
         t_gen = time.perf_counter() - t0
-        rep = evaluate_sequence(
-            result_from_initialisation(seq), seq, icp_random_starts=args.icp_starts
-        )
+        rep = score(seq, None, args.icp_starts)
         reports["init"].append(rep)
-        rows[f"{e.name} init"] = rep["summary"]
+        rows.update(report_rows(f"{e.name} init", rep))
+        scored = [rep]
         if args.results is not None:
             rpath = Path(args.results) / e.name
             if args.track:
                 track_into(seq, rpath, args.mode, args.overrides, args.preset)
             if (rpath / "result.npz").is_file():
-                r2 = evaluate_sequence(load_result(rpath), seq, icp_random_starts=args.icp_starts)
-                reports["result"].append(r2)
-                rows[f"{e.name} result"] = r2["summary"]
-        print(f"{e.name}: {rep['num_frames']} frames, ready in {t_gen:.1f} s", flush=True)
+                scored.append(score(seq, rpath, args.icp_starts))
+                reports["result"].append(scored[-1])
+                rows.update(report_rows(f"{e.name} result", scored[-1]))
+        between = " -> ".join(f"{r['mrrpe_hands_mm']:.1f}" for r in scored if "mrrpe_hands_mm" in r)
+        extra = f", MRRPE between the hands {between} mm" if between else ""
+        print(f"{e.name}: {rep['num_frames']} frames, ready in {t_gen:.1f} s{extra}", flush=True)
     if reports["init"]:
         rows["mean init"] = summarise(reports["init"])
     if reports["result"]:
