@@ -11,7 +11,8 @@ The public face:
   frame) and `stage3_frame_smoothness` (the smoothness terms each frame takes part in).
 - Its arguments: `ObjectiveArgs`; `ObjectiveConfig` (static switches) and `LossWeights`
   (dynamic weights); `WindowVariables` (what is optimised) and `window_parameters` (them,
-  from a window's initial estimates).
+  from a window's initial estimates); `HandVariables` and `HandData`, the second hand of a
+  two-hand window (docs/OBJECTIVE.md, "Two hands").
 - A window's data: `WindowData`, built by `preprocess_window` from a window's frames, with
   `signed_distance_transform`, `pointmap_median_depths` and `build_neighbour_table` for
   callers that assemble it themselves (the online tracker).
@@ -31,6 +32,7 @@ Everything else (the per-frame pieces of each term, sampling, order statistics) 
 
 from ._config import LossWeights, ObjectiveConfig
 from ._data import (
+    HandData,
     WindowData,
     pointmap_median_depths,
     preprocess_window,
@@ -49,10 +51,12 @@ from ._objective import (
 from ._overlap import isotropic_overlap
 from ._silhouette import object_outline, outline_offset
 from ._sog_term import sog_energy
-from ._variables import WindowVariables, hand_world, object_pose, window_parameters
+from ._variables import HandVariables, WindowVariables, hand_world, object_pose, window_parameters
 
 __all__ = [
     "TERM_NAMES",
+    "HandData",
+    "HandVariables",
     "LossWeights",
     "ObjectShape",
     "ObjectiveArgs",

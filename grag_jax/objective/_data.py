@@ -18,7 +18,34 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from ..sog import ImageSoG, build_image_sogs, colour_features
 from ._neighbours import build_neighbour_table
 
-__all__ = ["WindowData", "pointmap_median_depths", "preprocess_window", "signed_distance_transform"]
+__all__ = [
+    "HandData",
+    "WindowData",
+    "pointmap_median_depths",
+    "preprocess_window",
+    "signed_distance_transform",
+]
+
+
+class HandData(eqx.Module):
+    """Preprocessed per-frame arrays of the second hand of a two-hand window (axis T).
+
+    The tracked hand's arrays stay in `WindowData`'s fields (its entries ``[..., 1]`` of
+    ``mask_pixels``, ``depth_median``, ``depth_valid``); these are the same arrays for the other
+    hand. ``present`` says whether the hand is in the frame: a missing hand's frame contributes
+    nothing to any term and no gradient (masked, so windows with and without it share one
+    compiled program).
+    """
+
+    hand_sdt: Float[Array, "T H W"]
+    mask_pixels: Float[Array, " T"]
+    depth_median: Float[Array, " T"]  # pointmap median depth in its mask
+    depth_valid: Bool[Array, " T"]
+    joints2d: Float[Array, "T 21 2"]
+    joints2d_conf: Float[Array, "T 21"]
+    contact: Float[Array, " T"]
+    orient_ref: Float[Array, "T 3"]
+    present: Bool[Array, " T"]
 
 
 class WindowData(eqx.Module):
@@ -51,6 +78,8 @@ class WindowData(eqx.Module):
     object_rotation_ref: Float[Array, "T 3 3"]
     hand_orient_ref: Float[Array, "T 3"]
     neighbour_cell: int = eqx.field(static=True, default=8)
+    # The second hand of a two-hand window (None: a single-hand window, today's program).
+    other_hand: HandData | None = None
 
     @property
     def num_frames(self) -> int:
@@ -95,6 +124,11 @@ def pointmap_median_depths(depth: ArrayLike, mask: ArrayLike) -> tuple[float, bo
     return float(np.median(depth[sel])), True
 
 
+def _optional_field(frames, name):
+    value = frames.get(name) if isinstance(frames, dict) else getattr(frames, name, None)
+    return None if value is None else np.asarray(value)
+
+
 def _field(frames, name):
     if isinstance(frames, dict):
         if name not in frames:
@@ -117,6 +151,7 @@ def preprocess_window(
     neighbour_cell: int = 8,
     quadtree_kwargs: dict | None = None,
     colour_space: str = "rgb",
+    other_hand_orient_ref: Float[ArrayLike, "T 3"] | None = None,
     dtype=np.float32,
 ) -> WindowData:
     """Preprocess a window of frames (a ``FrameBatch`` or a dict with its field names).
@@ -131,15 +166,18 @@ def preprocess_window(
     frame shared with the previous window; see docs/OBJECTIVE.md). ``colour_space`` maps the
     image Gaussians' colours (``grag_jax.sog.colour_features``); the object SoG's colours must
     have gone through the same map (the tracker does both from ``sog.colour_space``).
+
+    Two hands: ``other_hand_mask`` alone only hides the object (``occluder_mask``). With
+    ``other_hand_orient_ref`` [T,3] (the other hand's reference orientation, normally its
+    initial one) the window also models the other hand (``WindowData.other_hand``, a
+    `HandData`); the frames must then carry ``other_hand_mask``, ``other_joints2d`` [T,21,2],
+    ``other_joints2d_conf`` [T,21] and ``other_contact`` [T], and may carry
+    ``other_hand_present`` [T] bool (absent: the hand is in every frame).
     """
     rgb = _field(frames, "rgb")
     obj_mask = _field(frames, "object_mask").astype(bool)
     hand_mask = _field(frames, "hand_mask").astype(bool)
-    other = (
-        frames.get("other_hand_mask")
-        if isinstance(frames, dict)
-        else getattr(frames, "other_hand_mask", None)
-    )
+    other = _optional_field(frames, "other_hand_mask")
     other_mask = np.zeros_like(hand_mask) if other is None else np.asarray(other, bool)
     depth = _field(frames, "depth")
     t = rgb.shape[0]
@@ -190,6 +228,25 @@ def preprocess_window(
     depth_valid = np.array([[ok for _, ok in row] for row in med])
     mask_pixels = np.stack([obj_mask.sum(axis=(1, 2)), hand_mask.sum(axis=(1, 2))], axis=-1)
     depth_map = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0)
+    other_fields = None
+    if other_hand_orient_ref is not None:
+        if other is None:
+            raise ValueError("preprocess_window: other_hand_orient_ref needs other_hand_mask")
+        present = _optional_field(frames, "other_hand_present")
+        other_fields = {
+            "joints2d": (_field(frames, "other_joints2d"), (21, 2)),
+            "joints2d_conf": (_field(frames, "other_joints2d_conf"), (21,)),
+            "contact": (_field(frames, "other_contact"), ()),
+            "orient_ref": (np.asarray(other_hand_orient_ref), (3,)),
+            "present": (np.ones(t, bool) if present is None else present.astype(bool), ()),
+        }
+        for name, (arr, shape) in other_fields.items():
+            if arr.shape != (t, *shape):
+                raise ValueError(
+                    f"preprocess_window: the other hand's {name} must be {(t, *shape)}, "
+                    f"got {arr.shape}"
+                )
+        other_med = [pointmap_median_depths(depth[i], other_mask[i]) for i in range(t)]
     frozen_arr = np.zeros(t, bool) if frozen is None else np.asarray(frozen, bool)[:t]
     if frozen_arr.shape != (t,):
         raise ValueError(f"preprocess_window: frozen must have {t} entries, got {frozen_arr.shape}")
@@ -203,6 +260,19 @@ def preprocess_window(
     valid = np.concatenate([np.ones(t, bool), np.zeros(length - t, bool)])
     # device_put, not jnp.asarray: the latter compiles a small program per new shape.
     f = lambda a: jax.device_put(pad(a).astype(dtype))
+    other_data = None
+    if other_fields is not None:
+        other_data = HandData(
+            hand_sdt=f(np.stack([signed_distance_transform(m) for m in other_mask])),
+            mask_pixels=f(other_mask.sum(axis=(1, 2))),
+            depth_median=f(np.array([v for v, _ in other_med])),
+            depth_valid=jnp.asarray(pad(np.array([ok for _, ok in other_med], bool))),
+            joints2d=f(other_fields["joints2d"][0]),
+            joints2d_conf=f(other_fields["joints2d_conf"][0]),
+            contact=f(other_fields["contact"][0]),
+            orient_ref=f(other_fields["orient_ref"][0]),
+            present=jnp.asarray(pad(other_fields["present"][0])),
+        )
     return WindowData(
         intrinsics=f(fields["intrinsics"][0]),
         rotation_wc=f(fields["rotation_wc"][0]),
@@ -230,4 +300,5 @@ def preprocess_window(
         object_rotation_ref=f(fields["object_rotation_ref"][0]),
         hand_orient_ref=f(fields["hand_orient_ref"][0]),
         neighbour_cell=int(neighbour_cell),
+        other_hand=other_data,
     )

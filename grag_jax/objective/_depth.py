@@ -157,14 +157,18 @@ def depth_frame_loss(
     pm_valid: Bool[ArrayLike, " 2"],
     contact,
     depth_scale=1.0,
+    with_object: bool = True,
 ) -> Float[Array, ""]:
     """One frame's L_depth given rendered medians (object, hand) and pointmap medians (read
-    as ``depth_scale`` times their values)."""
+    as ``depth_scale`` times their values). ``with_object`` (static) False leaves out the
+    object's own term: the hand's term and its coupling, for a window's second hand."""
     pm_median = depth_scale * jax.lax.stop_gradient(jnp.asarray(pm_median))
     pm_valid = jnp.asarray(pm_valid, bool)
     obj = jnp.where(has_object & pm_valid[0], (z_object - pm_median[0]) ** 2, 0.0)
     hand = jnp.where(has_hand & pm_valid[1], (z_hand - pm_median[1]) ** 2, 0.0)
     couple = jnp.where(has_object & has_hand, contact * (z_object - z_hand) ** 2, 0.0)
+    if not with_object:
+        return hand + couple
     return obj + hand + couple
 
 
@@ -210,6 +214,7 @@ def depth_residual_frame_loss(
     contact,
     window: float = 0.0,
     depth_scale=1.0,
+    with_object: bool = True,
 ) -> Float[Array, ""]:
     """One frame's unbiased L_depth (see the module docstring).
 
@@ -217,7 +222,8 @@ def depth_residual_frame_loss(
     (0 = invalid; no derivative flows into them, nor through their pixel lookup),
     ``visible_*`` which points are visible and inside their own mask; ``window`` as in
     `surface_residual_median`, for the hand (0: plain medians); the depth map is read as
-    ``depth_scale * d``.
+    ``depth_scale * d``. ``with_object`` (static) False leaves out the object's own term (as
+    in `depth_frame_loss`).
     """
     d_object = jax.lax.stop_gradient(jnp.asarray(d_object))
     d_hand = jax.lax.stop_gradient(jnp.asarray(d_hand))
@@ -232,4 +238,6 @@ def depth_residual_frame_loss(
     obj = jnp.where(has_o, r_o * r_o, 0.0)
     hand = jnp.where(has_h, r_h * r_h, 0.0)
     couple = jnp.where(has_o & has_h, contact * (r_o - r_h) ** 2, 0.0)
+    if not with_object:
+        return hand + couple
     return obj + hand + couple

@@ -10,6 +10,11 @@ static models and the dynamic :class:`LossWeights`; its ``config`` is static, so
 switch is a compile-time choice and every weight a runtime value. The signature is
 optimistix's, and ``eqx.filter_value_and_grad(stage3_objective)(y, args)`` is the intended
 use; both arguments may carry a leading window axis under ``jax.vmap``.
+
+A two-hand window (``other_hand`` set in the variables, the data and the model arguments)
+adds the second hand's terms, computed by the same per-hand function as the tracked hand's,
+and the hands' mutual penetration (docs/OBJECTIVE.md, "Two hands"); a single-hand window
+compiles the program it always did.
 """
 
 from __future__ import annotations
@@ -42,14 +47,19 @@ from ._contact import (
     object_sdf_world,
     penetration,
 )
-from ._data import WindowData
+from ._data import HandData, WindowData
 from ._depth import depth_frame_loss, depth_residual_frame_loss, rendered_median_depth
 from ._frames import map_frames, resolve_frame_loop, split_frames
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
 from ._silhouette import boundary_mean_abs, object_contour, object_outline
-from ._smoothness import smoothness_by_frame, smoothness_loss
+from ._smoothness import (
+    smoothness_by_frame,
+    smoothness_loss,
+    translation_smoothness,
+    translation_smoothness_by_frame,
+)
 from ._sog_term import (
     image_planes,
     project_object_gaussians,
@@ -57,6 +67,7 @@ from ._sog_term import (
     sog_neighbours,
 )
 from ._variables import (
+    HandVariables,
     WindowVariables,
     freeze_frames,
     hand_world,
@@ -87,6 +98,10 @@ class ObjectiveArgs(eqx.Module):
     hand_betas: Float[Array, " 10"]
     weights: LossWeights = eqx.field(default_factory=LossWeights)
     config: ObjectiveConfig = eqx.field(static=True, default_factory=ObjectiveConfig)
+    # The second hand of a two-hand window: its model (the left one for a left hand) and
+    # shape; None with one hand.
+    other_hand_model: HandModel | None = None
+    other_hand_betas: Float[Array, " 10"] | None = None
 
     def replace(self, **changes) -> ObjectiveArgs:
         """A copy with some fields replaced (also the static ``config``)."""
@@ -127,14 +142,154 @@ def _hand_occluders(verts, hand: HandModel, d) -> tuple[Array, Array, Array, Arr
     return uv, z, in_front, spacing
 
 
+def _hand_frame_terms(
+    cfg: ObjectiveConfig, hand_vars, hd: HandData, obj_view, d, hand: HandModel, weights, cover
+) -> tuple[dict[str, Array], object]:
+    """Unweighted values of one hand's data terms in one frame (a dict of scalars).
+
+    Both hands of a window run this one function, each with its own model and data:
+    ``hand_vars`` = (vertices, joints, held-form translation shift), ``hd`` the hand's
+    `HandData` of this frame (the tracked hand's taken from `WindowData`), ``obj_view`` what
+    the terms read of the object (its depth inputs, its contact pose, and whether the object
+    enters the depth term itself: only with the tracked hand), ``cover`` the other hand's
+    signed distance map and presence (None: no other hand), whose mask may hide this hand's
+    contour. ``"silhouette"`` is the hand's half of the term, ``"depth"`` the hand's depth
+    term and its coupling with the object, ``"contact"`` its contact and penetration (gated by
+    its own flag). Returns the terms and the hand's capsules (None without the contact
+    term), for the hand-hand penetration.
+    """
+    verts, joints, hand_shift = hand_vars
+    object_depth, (rot, trans, scale, pts), with_object, shape, depth_scale = obj_view
+    caps = None
+    height, width = d.object_sdt.shape
+    out = {}
+    if cfg.use_silhouette or cfg.use_depth:
+        uvh, zh, fronth = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, verts)
+        insideh = in_image(uvh, height, width)
+        obj_occ = insideh & (pixel_lookup(d.object_sdt, uvh) < 0)
+    if cfg.use_silhouette:
+        sil_w = silhouette_weights(verts, hand, d.rotation_wc, d.translation_wc)
+        # Contour-generator vertices include inner contours (a finger over the palm); keeping
+        # those on the outline of the projected vertex footprint leaves the outer silhouette.
+        keep = fronth & insideh & object_contour(uvh, fronth, cfg.hand_contour_grid)
+        if cfg.use_visibility_gate:
+            keep = keep & ~obj_occ
+            if cover is not None:
+                # The other hand may cover this one: its contour there is not this hand's.
+                cover_sdt, cover_present = cover
+                keep = keep & ~(insideh & (pixel_lookup(cover_sdt, uvh) < 0) & cover_present)
+        l_hand = boundary_mean_abs(hd.hand_sdt, uvh, jnp.where(keep, sil_w, 0.0))
+        out["silhouette"] = jnp.where(hd.mask_pixels > 0, l_hand, 0.0)
+    if cfg.use_depth:
+        camh = transform_points(d.rotation_wc, d.translation_wc, jax.lax.stop_gradient(verts))
+        # Normals for the front-facing test only: no gradient.
+        nh = vertex_normals(jax.lax.stop_gradient(verts), hand.faces) @ d.rotation_wc.T
+        facingh = jnp.sum(nh * camh, axis=-1) < 0
+        hand_in_mask = insideh & (pixel_lookup(hd.hand_sdt, uvh) < 0)
+        hand_seen = fronth & facingh & hand_in_mask
+        if cfg.self_occlusion:
+            # A point under a nearer part of its own shape (a finger behind a finger) reads
+            # that part's depth in the map: leave it out.
+            hand_seen = hand_seen & ~_covered_by_own_shape(
+                uvh,
+                zh,
+                *_hand_occluders(verts, hand, d),
+                mean_focal(d.intrinsics),
+                cfg.occlusion_margin,
+            )
+        # The flags gate the coupling unless it is switched off (then no contact frame).
+        coupling = hd.contact if cfg.depth_coupling else jnp.zeros_like(hd.contact)
+        if cfg.depth_mode == "paper":
+            z_o, has_o, pm_object, pm_object_valid = object_depth
+            z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
+            out["depth"] = depth_frame_loss(
+                z_o,
+                has_o,
+                z_h,
+                has_h,
+                jnp.stack([pm_object, hd.depth_median]),
+                jnp.stack([pm_object_valid, hd.depth_valid]),
+                coupling,
+                depth_scale,
+                with_object=with_object,
+            )
+        else:
+            z_depth, d_object, object_seen = object_depth
+            uvh_depth, zh_depth = uvh, zh
+            if not cfg.depth_articulation:
+                # The same vertices, moved only by the translation: the term moves the hand
+                # along the ray, but the finger holding its median vertex does not bend.
+                held = jax.lax.stop_gradient(verts) + hand_shift
+                uvh_depth, zh_depth, _ = project_points(
+                    d.intrinsics, d.rotation_wc, d.translation_wc, held
+                )
+            out["depth"] = depth_residual_frame_loss(
+                z_depth,
+                d_object,
+                object_seen,
+                zh_depth,
+                pixel_lookup(d.depth_map, uvh_depth),
+                hand_seen,
+                coupling,
+                cfg.depth_window,
+                depth_scale,
+                with_object=with_object,
+            )
+    if cfg.use_joints2d:
+        out["joints2d"] = joints2d_frame_loss(
+            joints, d.intrinsics, d.rotation_wc, d.translation_wc, hd.joints2d, hd.joints2d_conf
+        )
+    if cfg.use_contact:
+        ids = hand.contact_ids
+        if len(ids) == 0:
+            near = jnp.zeros((), pts.dtype)
+        else:
+            zone = verts[jnp.asarray(ids)]
+            if cfg.exact_contact_distance:
+                d2 = near_distance_sq(zone, pts, trans)
+            else:
+                d2 = object_sdf_world(shape, rot, trans, scale, zone) ** 2
+            near = closest_mean(beyond_margin_sq(d2, weights.contact_margin), cfg.contact_fraction)
+        pen_hand = penetration(object_sdf_world(shape, rot, trans, scale, verts))
+        caps = hand_capsules(hand, HandOutput(vertices=verts, joints=joints))
+        pen_obj = penetration(hand_sdf(caps, pts))
+        out["contact"] = hd.contact * (near + weights.penetration * (pen_hand + pen_obj))
+    return out, caps
+
+
+def hand_hand_penetration(verts_a, caps_a, verts_b, caps_b) -> Array:
+    """``mean_v max(0, -phi_B(v))^2`` of hand A's vertices in hand B's capsules plus the same
+    for B in A (metres^2): two hands never interpenetrate."""
+    return penetration(hand_sdf(caps_b, verts_a)) + penetration(hand_sdf(caps_a, verts_b))
+
+
+def _main_hand_data(d: WindowData) -> HandData:
+    """The tracked hand's arrays of one frame in `HandData` form."""
+    return HandData(
+        hand_sdt=d.hand_sdt,
+        mask_pixels=d.mask_pixels[1],
+        depth_median=d.depth_median[1],
+        depth_valid=d.depth_valid[1],
+        joints2d=d.joints2d,
+        joints2d_conf=d.joints2d_conf,
+        contact=d.contact,
+        orient_ref=d.hand_orient_ref,
+        present=jnp.ones((), bool),
+    )
+
+
 def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[str, Array]:
-    """Unweighted values of one frame's data terms (a dict of scalars)."""
-    rot, trans, scale, pts, verts, joints, hand_shift, depth_scale = variables
+    """Unweighted values of one frame's data terms (a dict of scalars).
+
+    The object's terms, then each hand's (`_hand_frame_terms`; the second hand's only in a
+    two-hand window, where it is present) and, with two hands present, their penetration.
+    """
+    rot, trans, scale, pts, verts, joints, hand_shift, depth_scale, other_vars = variables
     d, planes, neighbours = frame_data
-    sog, shape, hand, weights = shared
+    sog, shape, hand, weights, other_model = shared
+    other = d.other_hand
     height, width = d.object_sdt.shape
     need_object_view = cfg.use_sog or cfg.use_silhouette or cfg.use_depth
-    need_hand_view = cfg.use_silhouette or cfg.use_depth
     out = {}
     if need_object_view:
         uv, footprint, z, in_front = project_object_gaussians(
@@ -153,10 +308,6 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             cam = transform_points(d.rotation_wc, d.translation_wc, pts)
             normals = jax.lax.stop_gradient(shape.normals @ (d.rotation_wc @ rot).T)
             facing = jnp.sum(normals * jax.lax.stop_gradient(cam), axis=-1) < 0
-    if need_hand_view:
-        uvh, zh, fronth = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, verts)
-        insideh = in_image(uvh, height, width)
-        obj_occ = insideh & (pixel_lookup(d.object_sdt, uvh) < 0)
     if cfg.use_sog:
         energy, e_self = sog_energy_from_planes(
             uv,
@@ -177,6 +328,51 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             count = jnp.sum(planes[2] > 0).astype(energy.dtype)
             energy = jnp.where(e_self > 0, energy * count / jnp.maximum(e_self, 1e-12), 0.0)
         out["sog"] = energy
+    object_depth = None
+    if cfg.use_depth:
+        obj_in_mask = inside & (pixel_lookup(d.object_sdt, uv) < 0)
+        object_seen = gate & facing & obj_in_mask
+        if cfg.self_occlusion:
+            # A mug's far inner wall reads its near wall's depth in the map: leave it out.
+            # The object's Gaussians overlap their neighbours: their radius is the spacing.
+            object_spacing = jax.lax.stop_gradient(scale * jnp.mean(sog.radii))
+            object_seen = object_seen & ~_covered_by_own_shape(
+                uv,
+                z,
+                uv,
+                z,
+                in_front,
+                object_spacing,
+                mean_focal(d.intrinsics),
+                cfg.occlusion_margin,
+            )
+        z_depth = z
+        if not cfg.depth_rotation:
+            # The same depths with the rotation held: the term moves the object along the
+            # ray and scales it, but the lever arm of its median point does not turn it.
+            held = transform_points(jax.lax.stop_gradient(rot), trans, scale * sog.means)
+            z_depth = transform_points(d.rotation_wc, d.translation_wc, held)[..., 2]
+        if cfg.depth_mode == "paper":
+            z_o, has_o = rendered_median_depth(z_depth, gate & facing, obj_in_mask)
+            object_depth = (z_o, has_o, d.depth_median[0], d.depth_valid[0])
+        else:
+            object_depth = (z_depth, pixel_lookup(d.depth_map, uv), object_seen)
+    contact_pose = (rot, trans, scale, pts)
+    if cfg.use_contact and not cfg.contact_moves_object:
+        # The object held in this term: contact and penetration move the hand only.
+        contact_pose = jax.lax.stop_gradient(contact_pose)
+    view = lambda with_object: (object_depth, contact_pose, with_object, shape, depth_scale)
+    cover = None if other is None else (other.hand_sdt, other.present)
+    main, main_caps = _hand_frame_terms(
+        cfg, (verts, joints, hand_shift), _main_hand_data(d), view(True), d, hand, weights, cover
+    )
+    second = {}
+    if other is not None:
+        second, second_caps = _hand_frame_terms(
+            cfg, other_vars, other, view(False), d, other_model, weights, (d.hand_sdt, True)
+        )
+        # A missing hand's frame contributes nothing (its variables are at a safe pose).
+        second = {name: jnp.where(other.present, v, 0.0) for name, v in second.items()}
     if cfg.use_silhouette:
         contour, depth = object_outline(
             uv,
@@ -187,82 +383,15 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             visibility_gate=cfg.use_visibility_gate,
         )
         l_obj = boundary_mean_abs(d.object_sdt, uv, contour.astype(uv.dtype), depth)
-        sil_w = silhouette_weights(verts, hand, d.rotation_wc, d.translation_wc)
-        # Contour-generator vertices include inner contours (a finger over the palm); keeping
-        # those on the outline of the projected vertex footprint leaves the outer silhouette.
-        keep = fronth & insideh & object_contour(uvh, fronth, cfg.hand_contour_grid)
-        if cfg.use_visibility_gate:
-            keep = keep & ~obj_occ
-        l_hand = boundary_mean_abs(d.hand_sdt, uvh, jnp.where(keep, sil_w, 0.0))
-        out["silhouette"] = jnp.where(d.mask_pixels[0] > 0, l_obj, 0.0) + jnp.where(
-            d.mask_pixels[1] > 0, l_hand, 0.0
-        )
+        out["silhouette"] = jnp.where(d.mask_pixels[0] > 0, l_obj, 0.0) + main["silhouette"]
     if cfg.use_depth:
-        obj_in_mask = inside & (pixel_lookup(d.object_sdt, uv) < 0)
-        camh = transform_points(d.rotation_wc, d.translation_wc, jax.lax.stop_gradient(verts))
-        # Normals for the front-facing test only: no gradient.
-        nh = vertex_normals(jax.lax.stop_gradient(verts), hand.faces) @ d.rotation_wc.T
-        facingh = jnp.sum(nh * camh, axis=-1) < 0
-        hand_in_mask = insideh & (pixel_lookup(d.hand_sdt, uvh) < 0)
-        hand_seen = fronth & facingh & hand_in_mask
-        object_seen = gate & facing & obj_in_mask
-        if cfg.self_occlusion:
-            # A point under a nearer part of its own shape (a finger behind a finger, a mug's
-            # far inner wall) reads that part's depth in the map: leave it out.
-            focal = mean_focal(d.intrinsics)
-            hand_seen = hand_seen & ~_covered_by_own_shape(
-                uvh, zh, *_hand_occluders(verts, hand, d), focal, cfg.occlusion_margin
-            )
-            # The object's Gaussians overlap their neighbours: their radius is the spacing.
-            object_spacing = jax.lax.stop_gradient(scale * jnp.mean(sog.radii))
-            object_seen = object_seen & ~_covered_by_own_shape(
-                uv, z, uv, z, in_front, object_spacing, focal, cfg.occlusion_margin
-            )
-        z_depth = z
-        if not cfg.depth_rotation:
-            # The same depths with the rotation held: the term moves the object along the
-            # ray and scales it, but the lever arm of its median point does not turn it.
-            held = transform_points(jax.lax.stop_gradient(rot), trans, scale * sog.means)
-            z_depth = transform_points(d.rotation_wc, d.translation_wc, held)[..., 2]
-        # The flags gate the coupling unless it is switched off (then no contact frame).
-        coupling = d.contact if cfg.depth_coupling else jnp.zeros_like(d.contact)
-        if cfg.depth_mode == "paper":
-            z_o, has_o = rendered_median_depth(z_depth, gate & facing, obj_in_mask)
-            z_h, has_h = rendered_median_depth(zh, fronth & facingh, hand_in_mask)
-            out["depth"] = depth_frame_loss(
-                z_o,
-                has_o,
-                z_h,
-                has_h,
-                d.depth_median,
-                d.depth_valid,
-                coupling,
-                depth_scale,
-            )
-        else:
-            uvh_depth, zh_depth = uvh, zh
-            if not cfg.depth_articulation:
-                # The same vertices, moved only by the translation: the term moves the hand
-                # along the ray, but the finger holding its median vertex does not bend.
-                held = jax.lax.stop_gradient(verts) + hand_shift
-                uvh_depth, zh_depth, _ = project_points(
-                    d.intrinsics, d.rotation_wc, d.translation_wc, held
-                )
-            out["depth"] = depth_residual_frame_loss(
-                z_depth,
-                pixel_lookup(d.depth_map, uv),
-                object_seen,
-                zh_depth,
-                pixel_lookup(d.depth_map, uvh_depth),
-                hand_seen,
-                coupling,
-                cfg.depth_window,
-                depth_scale,
-            )
+        out["depth"] = main["depth"]
     if cfg.use_joints2d:
-        out["joints2d"] = joints2d_frame_loss(
-            joints, d.intrinsics, d.rotation_wc, d.translation_wc, d.joints2d, d.joints2d_conf
-        )
+        out["joints2d"] = main["joints2d"]
+    for name, value in second.items():
+        # Each term's value sums both hands (the contact term's is added below).
+        if name != "contact":
+            out[name] = out[name] + value
     if cfg.image_units == "normalised":
         # Normalised image coordinates: distances / W, squared residuals / W^2.
         if "silhouette" in out:
@@ -270,23 +399,12 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         if "joints2d" in out:
             out["joints2d"] = out["joints2d"] / (width * width)
     if cfg.use_contact:
-        if not cfg.contact_moves_object:
-            # The object held in this term: contact and penetration move the hand only.
-            rot, trans, scale, pts = jax.lax.stop_gradient((rot, trans, scale, pts))
-        ids = hand.contact_ids
-        if len(ids) == 0:
-            near = jnp.zeros((), pts.dtype)
-        else:
-            zone = verts[jnp.asarray(ids)]
-            if cfg.exact_contact_distance:
-                d2 = near_distance_sq(zone, pts, trans)
-            else:
-                d2 = object_sdf_world(shape, rot, trans, scale, zone) ** 2
-            near = closest_mean(beyond_margin_sq(d2, weights.contact_margin), cfg.contact_fraction)
-        pen_hand = penetration(object_sdf_world(shape, rot, trans, scale, verts))
-        caps = hand_capsules(hand, HandOutput(vertices=verts, joints=joints))
-        pen_obj = penetration(hand_sdf(caps, pts))
-        out["contact"] = d.contact * (near + weights.penetration * (pen_hand + pen_obj))
+        out["contact"] = main["contact"]
+        if other is not None:
+            # Two hands never interpenetrate: not gated by the contact flags.
+            both = hand_hand_penetration(verts, main_caps, other_vars[0], second_caps)
+            pair = jnp.where(other.present, weights.penetration * both, 0.0)
+            out["contact"] = out["contact"] + second["contact"] + pair
     return out
 
 
@@ -327,10 +445,46 @@ def _window_neighbours(cfg: ObjectiveConfig, d: WindowData, planes, pts, object_
     return jax.vmap(one)(xs)
 
 
+def _other_hand(y: WindowVariables, args: ObjectiveArgs):
+    """The second hand's variables with a safe pose in the frames where it is missing, and
+    its reference orientations; None in a single-hand window.
+
+    A missing hand's frames take the rest pose at the tracked hand's place (no gradient), so
+    every term computed for them is finite and their zero weight gives a zero gradient, also
+    to the shared scale and the object, whatever the variables hold there.
+    """
+    d = args.data
+    if (y.other_hand is None) != (d.other_hand is None) or (
+        d.other_hand is not None and args.other_hand_model is None
+    ):
+        raise ValueError(
+            "two-hand objective: WindowVariables.other_hand, WindowData.other_hand and "
+            "ObjectiveArgs.other_hand_model must all be given or all be None"
+        )
+    if y.other_hand is None:
+        return None
+    h, present = y.other_hand, d.other_hand.present[:, None]
+    safe = HandVariables(
+        pose=jnp.where(present, h.pose, 0.0),
+        orient=jnp.where(present, h.orient, 0.0),
+        translation=jnp.where(present, h.translation, jax.lax.stop_gradient(y.hand_translation)),
+        scale=h.scale,
+    )
+    return safe, jnp.where(present, d.other_hand.orient_ref, d.hand_orient_ref)
+
+
+def _other_betas(args: ObjectiveArgs):
+    if args.other_hand_betas is None:
+        return jnp.zeros_like(args.hand_betas)
+    return args.other_hand_betas
+
+
 def _window_pass(y: WindowVariables, args: ObjectiveArgs):
-    """Per-frame weighted data loss [T], per-frame weighted terms, and the posed window."""
+    """Per-frame weighted data loss [T], per-frame weighted terms, the posed window and the
+    second hand's (safe) variables, None with one hand."""
     cfg, d, w = args.config, args.data, args.weights
     y = freeze_frames(y, d.frozen)
+    other = _other_hand(y, args)
     rot, trans, scale = object_pose(y, d.object_rotation_ref)
     pts = object_points_world(rot, trans, scale, args.object_sog.means)
     need_hand = cfg.use_silhouette or cfg.use_depth or cfg.use_joints2d or cfg.use_contact
@@ -344,6 +498,18 @@ def _window_pass(y: WindowVariables, args: ObjectiveArgs):
     hand_shift = None
     if need_hand and not cfg.depth_articulation:
         hand_shift = y.hand_translation - jax.lax.stop_gradient(y.hand_translation)
+    other_vars = None
+    if other is not None:
+        other_vars = (verts, joints, None)
+        if need_hand:
+            oh, ref = other
+            other_verts, other_joints = hand_world(
+                oh, ref, args.other_hand_model, _other_betas(args)
+            )
+            other_shift = None
+            if not cfg.depth_articulation:
+                other_shift = oh.translation - jax.lax.stop_gradient(oh.translation)
+            other_vars = (other_verts, other_joints, other_shift)
     variables = (
         rot,
         trans,
@@ -353,8 +519,9 @@ def _window_pass(y: WindowVariables, args: ObjectiveArgs):
         joints,
         hand_shift,
         jnp.broadcast_to(y.depth_scale, d.valid.shape),
+        other_vars,
     )
-    shared = (args.object_sog, args.object_shape, args.hand, w)
+    shared = (args.object_sog, args.object_shape, args.hand, w, args.other_hand_model)
     img = d.image_sog
     planes = image_planes(img.means, img.sigmas, img.colors, img.valid)
     per_frame, weighted = split_frames(
@@ -363,7 +530,7 @@ def _window_pass(y: WindowVariables, args: ObjectiveArgs):
         shared,
         devices=cfg.frame_devices,
     )
-    return per_frame, weighted, (y, rot, trans)
+    return per_frame, weighted, (y, rot, trans), other
 
 
 def _frames_pass(cfg: ObjectiveConfig, variables, d: WindowData, planes, shared):
@@ -393,13 +560,16 @@ def stage3_objective_with_terms(
     whole window.
     """
     cfg, d, w = args.config, args.data, args.weights
-    per_frame, weighted, (y, rot, trans) = _window_pass(y, args)
+    per_frame, weighted, (y, rot, trans), other = _window_pass(y, args)
     zero = jnp.zeros((), per_frame.dtype)
     terms = {name: jnp.sum(weighted[name]) if name in weighted else zero for name in TERM_NAMES}
     if cfg.use_smoothness:
-        smooth = w.smoothness * smoothness_loss(
-            y.hand_translation, trans, rot, d.valid, w.rotation_smoothness
-        )
+        smooth = smoothness_loss(y.hand_translation, trans, rot, d.valid, w.rotation_smoothness)
+        if other is not None:
+            # The second hand's translation, over the valid frames where it is present.
+            present = d.valid & d.other_hand.present
+            smooth = smooth + translation_smoothness(other[0].translation, present)
+        smooth = w.smoothness * smooth
     else:
         smooth = zero
     terms["smoothness"] = jax.lax.stop_gradient(smooth)
@@ -429,9 +599,12 @@ def stage3_frame_smoothness(y: WindowVariables, args: ObjectiveArgs) -> Float[Ar
         return jnp.zeros(d.valid.shape, jnp.result_type(float))
     y = freeze_frames(y, d.frozen)
     rot, trans, _ = object_pose(y, d.object_rotation_ref)
-    return w.smoothness * smoothness_by_frame(
-        y.hand_translation, trans, rot, d.valid, w.rotation_smoothness
-    )
+    per = smoothness_by_frame(y.hand_translation, trans, rot, d.valid, w.rotation_smoothness)
+    other = _other_hand(y, args)
+    if other is not None:
+        present = d.valid & d.other_hand.present
+        per = per + translation_smoothness_by_frame(other[0].translation, present)
+    return w.smoothness * per
 
 
 def stage3_objective(y: WindowVariables, args: ObjectiveArgs) -> Float[Array, ""]:

@@ -6,7 +6,9 @@
 consecutive quaternions induce); its first difference is the angular acceleration, the
 rotational counterpart of D2 tau (the paper's "object angular acceleration"). A difference is
 counted only when all frames it involves are valid; frozen frames take part (with no gradient
-of their own), which is what ties a window to the previous one.
+of their own), which is what ties a window to the previous one. The second hand of a
+two-hand window adds its own translation's ``|D2 tau^h'_t|^2`` over the frames where it is
+present (`translation_smoothness`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,12 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..geometry import so3_log
 
-__all__ = ["smoothness_by_frame", "smoothness_loss"]
+__all__ = [
+    "smoothness_by_frame",
+    "smoothness_loss",
+    "translation_smoothness",
+    "translation_smoothness_by_frame",
+]
 
 
 def _second_difference(x: Array) -> Array:
@@ -68,7 +75,39 @@ def smoothness_by_frame(
     if n < 3:
         return jnp.zeros(n, jnp.result_type(float))
     per = _differences(hand_translation, object_translation, object_rotation, valid, lambda_r)
+    return _spread_to_frames(per)
+
+
+def _spread_to_frames(per: Array) -> Array:
+    """[T] sums of the [T-2] second-difference terms each frame takes part in."""
     pad = jnp.zeros(2, per.dtype)
     # Frame t takes part in the differences centred on t-1, t and t+1: per[t-2..t].
     padded = jnp.concatenate([pad, per, pad])
     return padded[2:] + padded[1:-1] + padded[:-2]
+
+
+def _translation_differences(translation, valid) -> Array:
+    """[T-2] squared second differences of one translation (0 where a frame is not valid)."""
+    valid = jnp.asarray(valid, bool)
+    ok = valid[2:] & valid[1:-1] & valid[:-2]
+    return jnp.where(ok, jnp.sum(_second_difference(jnp.asarray(translation)) ** 2, -1), 0.0)
+
+
+def translation_smoothness(
+    translation: Float[ArrayLike, "T 3"], valid: Bool[ArrayLike, " T"]
+) -> Float[Array, ""]:
+    """``sum_t |D2 tau_t|^2`` over the differences whose frames are all ``valid`` (the second
+    hand of a two-hand window: valid frames where it is present)."""
+    if jnp.shape(valid)[0] < 3:
+        return jnp.zeros((), jnp.result_type(float))
+    return jnp.sum(_translation_differences(translation, valid))
+
+
+def translation_smoothness_by_frame(
+    translation: Float[ArrayLike, "T 3"], valid: Bool[ArrayLike, " T"]
+) -> Float[Array, " T"]:
+    """Per frame, the `translation_smoothness` terms it takes part in."""
+    n = jnp.shape(valid)[0]
+    if n < 3:
+        return jnp.zeros(n, jnp.result_type(float))
+    return _spread_to_frames(_translation_differences(translation, valid))

@@ -35,6 +35,7 @@ from ..geometry import so3_exp, so3_log, transform_points
 from ..hand import hand_forward
 
 __all__ = [
+    "HandVariables",
     "WindowVariables",
     "freeze_frames",
     "hand_world",
@@ -42,6 +43,36 @@ __all__ = [
     "object_points_world",
     "window_parameters",
 ]
+
+
+class HandVariables(eqx.Module):
+    """One hand's variables in a window: the second hand of a two-hand window (the tracked
+    hand keeps `WindowVariables`' flat ``hand_*`` fields; `WindowVariables.main_hand` gives
+    them in this form)."""
+
+    pose: Float[Array, "T 45"]  # MANO articulation, axis-angle, flat-hand convention
+    orient: Float[Array, "T 3"]  # tangent delta around HandData.orient_ref
+    translation: Float[Array, "T 3"]
+    scale: Float[Array, ""]
+
+    @classmethod
+    def initial(cls, pose, translation, scale, dtype=None) -> HandVariables:
+        """Variables at the reference orientation (zero orientation deltas)."""
+        dtype = dtype or jnp.result_type(float)
+        translation = jnp.asarray(translation, dtype)
+        t = translation.shape[0]
+        pose = jnp.asarray(pose, dtype)
+        if pose.shape != (t, 45) or translation.shape != (t, 3):
+            raise ValueError(
+                f"HandVariables.initial: pose must be ({t}, 45) and translation ({t}, 3), "
+                f"got {pose.shape} and {translation.shape}"
+            )
+        return cls(
+            pose=pose,
+            orient=jnp.zeros((t, 3), dtype),
+            translation=translation,
+            scale=jnp.asarray(scale, dtype),
+        )
 
 
 class WindowVariables(eqx.Module):
@@ -55,6 +86,15 @@ class WindowVariables(eqx.Module):
     hand_translation: Float[Array, "T 3"]
     hand_scale: Float[Array, ""]
     depth_scale: Float[Array, ""]  # the factor the depth map is read with (1: metric)
+    # The second hand of a two-hand window (None: a single-hand window, today's program).
+    other_hand: HandVariables | None = None
+
+    @property
+    def main_hand(self) -> HandVariables:
+        """The tracked hand's variables as a `HandVariables`."""
+        return HandVariables(
+            self.hand_pose, self.hand_orient, self.hand_translation, self.hand_scale
+        )
 
     @classmethod
     def initial(
@@ -100,7 +140,7 @@ def freeze_frames(y: WindowVariables, frozen: Bool[ArrayLike, " T"]) -> WindowVa
         mask = frozen.reshape((-1,) + (1,) * (a.ndim - 1))
         return jnp.where(mask, jax.lax.stop_gradient(a), a)
 
-    return eqx.tree_at(
+    y = eqx.tree_at(
         lambda v: (
             v.object_rotation,
             v.object_translation,
@@ -111,6 +151,13 @@ def freeze_frames(y: WindowVariables, frozen: Bool[ArrayLike, " T"]) -> WindowVa
         y,
         replace_fn=per_frame,
     )
+    if y.other_hand is not None:
+        y = eqx.tree_at(
+            lambda v: (v.other_hand.pose, v.other_hand.orient, v.other_hand.translation),
+            y,
+            replace_fn=per_frame,
+        )
+    return y
 
 
 def object_pose(y: WindowVariables, rotation_ref: Float[ArrayLike, "T 3 3"]):
@@ -124,18 +171,26 @@ def object_points_world(rotation, translation, scale, points_local: Float[ArrayL
     return transform_points(rotation, translation, scale * jnp.asarray(points_local)[None])
 
 
-def hand_world(y: WindowVariables, orient_ref: Float[ArrayLike, "T 3"], hand, betas):
-    """Posed hand vertices [T,V,3] and joints [T,21,3] in the world frame."""
+def hand_world(
+    y: WindowVariables | HandVariables, orient_ref: Float[ArrayLike, "T 3"], hand, betas
+):
+    """Posed hand vertices [T,V,3] and joints [T,21,3] in the world frame.
+
+    ``y`` is a window's variables (its tracked hand) or one hand's `HandVariables` (the other
+    hand of a two-hand window, with its own model, e.g. the left one, and betas): both hands
+    are posed by this one function.
+    """
+    h = y.main_hand if isinstance(y, WindowVariables) else y
 
     def one(pose, ref, transl, delta):
-        out = hand_forward(hand, betas, pose, ref, transl, y.hand_scale)
+        out = hand_forward(hand, betas, pose, ref, transl, h.scale)
         wrist = out.joints[0]
         rot = so3_exp(delta)
         verts = (out.vertices - wrist) @ rot.T + wrist
         joints = (out.joints - wrist) @ rot.T + wrist
         return verts, joints
 
-    return jax.vmap(one)(y.hand_pose, jnp.asarray(orient_ref), y.hand_translation, y.hand_orient)
+    return jax.vmap(one)(h.pose, jnp.asarray(orient_ref), h.translation, h.orient)
 
 
 def window_parameters(y: WindowVariables, rotation_ref, orient_ref) -> dict[str, np.ndarray]:

@@ -257,3 +257,72 @@ def make_window(
         config=config or ObjectiveConfig(num_neighbours=32),
     )
     return y, args, frames
+
+
+def add_other_hand(
+    window, offset=(-0.11, 0.0, 0.05), orient=(0.35, 0.25, -1.45), contact=1.0, present=None
+):
+    """Extend a `make_window` result by a second (left) hand placed at ``offset`` from the
+    object, rendered the way `make_window` renders the tracked hand (its mask cut out of the
+    object's, its depth, its true joints).
+
+    Returns ``(y, args, frames, single)``: the two-hand window and, from the same frames
+    preprocessed without the other hand's fields, the single-hand window's ``(y, args)``
+    (its ``other_hand_mask`` still hides the object, as today).
+    """
+    from grag_jax.hand import default_hand, hand_forward
+    from grag_jax.objective import HandVariables, preprocess_window
+
+    y, args, frames = window
+    d = args.data
+    dtype = np.asarray(d.object_sdt).dtype
+    left = default_hand("left")
+    betas = jnp.zeros(10, dtype)
+    t, height, width = d.object_sdt.shape
+    obj_t = np.asarray(y.object_translation)
+    orient = np.tile(np.asarray(orient, float), (t, 1))
+    rest = hand_forward(left, betas, jnp.zeros(45), jnp.asarray(orient[0]), jnp.zeros(3))
+    wrist = np.asarray(rest.joints[0])
+    pose = np.zeros((t, 45))
+    transl = np.stack([obj_t[i] + np.asarray(offset) - wrist for i in range(t)])
+    frames = {k: np.array(v) for k, v in frames.items()}
+    masks, joints = [], []
+    for i in range(t):
+        k, r_wc, t_wc = frames["K"][i], frames["R_wc"][i], frames["t_wc"][i]
+        out = hand_forward(
+            left, betas, jnp.asarray(pose[i]), jnp.asarray(orient[i]), jnp.asarray(transl[i])
+        )
+        mask = rasterise_mesh_mask(
+            np.asarray(out.vertices), left.faces, k, r_wc, t_wc, height, width
+        )
+        frames["object_mask"][i] &= ~mask
+        frames["depth"][i][mask] = float(np.median(np.asarray(out.vertices)[:, 2]))
+        j = np.asarray(out.joints)
+        joints.append(j[:, :2] / j[:, 2:3] * np.diag(k)[:2] + k[:2, 2])
+        masks.append(mask)
+    frames["other_hand_mask"] = np.stack(masks)
+    frames["other_joints2d"] = np.stack(joints)
+    frames["other_joints2d_conf"] = np.ones((t, 21))
+    frames["other_contact"] = np.full(t, contact)
+    if present is not None:
+        frames["other_hand_present"] = np.asarray(present, bool)
+    kw = dict(max_image_gaussians=256, num_neighbours=32, dtype=dtype)
+    refs = (np.asarray(d.object_rotation_ref), np.asarray(d.hand_orient_ref))
+    data = preprocess_window(frames, *refs, other_hand_orient_ref=orient, **kw)
+    single_frames = {k: v for k, v in frames.items() if not k.startswith("other_j")}
+    single_data = preprocess_window(single_frames, *refs, **kw)
+    other = HandVariables.initial(pose, transl, 1.0, dtype=dtype)
+    two = args.replace(data=data, other_hand_model=left, other_hand_betas=betas)
+    return (
+        eqx_replace(y, other_hand=other),
+        two,
+        frames,
+        (y, args.replace(data=single_data)),
+    )
+
+
+def eqx_replace(module, **changes):
+    """A copy of an equinox module with some fields replaced."""
+    import dataclasses
+
+    return dataclasses.replace(module, **changes)
