@@ -83,6 +83,8 @@ def _window_shares(task, models, weights, objective_config):
         hand_betas=task.hand_betas,
         weights=weights,
         config=objective_config,
+        other_hand_model=models.other_hand,
+        other_hand_betas=task.other_hand_betas,
     )
     grad_of, breakdown = _jitted()
     _, terms = breakdown(task.y0, args)

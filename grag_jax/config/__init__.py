@@ -3,6 +3,7 @@
 from ._config import (
     LR_SCHEDULES,
     PRESETS,
+    WINDOW_HANDS,
     ConfigError,
     GragConfig,
     OnlineConfig,
@@ -23,6 +24,7 @@ from ._config import (
 __all__ = [
     "LR_SCHEDULES",
     "PRESETS",
+    "WINDOW_HANDS",
     "ConfigError",
     "GragConfig",
     "OnlineConfig",

@@ -38,7 +38,14 @@ class WindowConfig:
     """A frame takes another candidate pose when its data loss drops by more than this."""
     jump_threshold_deg: float = 15.0
     """A frame this far from both neighbours (which agree) is offered the candidates."""
+    hands: str = "all"
+    """Which hands of a two-hand folder the windows model (ours; ``WINDOW_HANDS``): "all"
+    tracks both (docs/OBJECTIVE.md "Two hands"), "hand_side" only ``meta.hand_side``'s, the
+    other hand's mask still hiding the object. A single-hand folder is the same either way."""
 
+
+#: Values of `WindowConfig.hands`: every hand of the folder, or ``meta.hand_side``'s alone.
+WINDOW_HANDS = ("all", "hand_side")
 
 #: Learning-rate schedules of the AdamW window solve (`OptimizerConfig.lr_schedule`).
 LR_SCHEDULES = ("constant", "cosine")
@@ -379,6 +386,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("stride", "between 1 and window.size"))
         if config.steps < 1:
             problems.append(("steps", "at least 1"))
+        if config.hands not in WINDOW_HANDS:
+            problems.append(("hands", "one of " + ", ".join(f'"{s}"' for s in WINDOW_HANDS)))
     if isinstance(config, OptimizerConfig):
         if config.solver not in ("adamw", "bfgs", "nonlinear_cg"):
             problems.append(("solver", 'one of "adamw", "bfgs", "nonlinear_cg"'))

@@ -24,6 +24,7 @@ __all__ = [
     "loss_weights",
     "object_models",
     "objective_config",
+    "other_hand_side",
 ]
 
 
@@ -35,6 +36,10 @@ class SequenceModels:
     object_shape: ObjectShape
     hand: HandModel
     hand_betas: jnp.ndarray
+    other_hand: HandModel | None = None
+    """The second hand's model of a two-hand sequence tracked with ``window.hands = "all"``
+    (the left model for a right ``hand_side``); None: the windows model one hand."""
+    other_hand_betas: jnp.ndarray | None = None
 
 
 def objective_config(config: GragConfig) -> ObjectiveConfig:
@@ -150,16 +155,38 @@ def _posed_world_hand(hand, betas, pose, orient, transl, scale):
     return hand_forward(hand, betas, pose, orient, transl, scale)
 
 
+def other_hand_side(reader: SequenceReader, config: GragConfig) -> str | None:
+    """The hand the windows model besides ``meta.hand_side``: the folder's other hand when it
+    holds two and ``window.hands`` is "all", else None (one hand, today's program)."""
+    if config.window.hands != "all":
+        return None
+    others = [side for side in reader.hands if side != reader.meta.hand_side]
+    return others[0] if others else None
+
+
 def load_sequence_models(
     reader: SequenceReader, config: GragConfig, hand: HandModel | None = None
 ) -> SequenceModels:
-    """Object SoG (FPS of the asset), object shape (SDF grid), hand model and betas."""
+    """Object SoG (FPS of the asset), object shape (SDF grid), hand model and betas, and the
+    other hand's model and betas when the windows model two hands (`other_hand_side`)."""
     sog, shape = object_models(read_gaussian_ply(reader.gaussians_path), config)
     if hand is None:
         hand = load_hand_model(reader.meta.hand_model, reader.meta.hand_side, root=reader.root)
     dtype = jnp.result_type(float)
     betas = jnp.asarray(reader.init().hand_betas, dtype)
-    return SequenceModels(object_sog=sog, object_shape=shape, hand=hand, hand_betas=betas)
+    other, other_betas = None, None
+    side = other_hand_side(reader, config)
+    if side is not None:
+        other = load_hand_model(reader.meta.hand_model, side, root=reader.root)
+        other_betas = jnp.asarray(reader.hand_view(side).init().hand_betas, dtype)
+    return SequenceModels(
+        object_sog=sog,
+        object_shape=shape,
+        hand=hand,
+        hand_betas=betas,
+        other_hand=other,
+        other_hand_betas=other_betas,
+    )
 
 
 def object_models(cloud, config: GragConfig) -> tuple[ObjectSoG, ObjectShape]:

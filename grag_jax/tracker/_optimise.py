@@ -19,7 +19,7 @@ import optax
 from jaxtyping import Array, Float
 
 from ..config import LR_SCHEDULES, OptimizerConfig
-from ..objective import ObjectiveArgs, WindowVariables, stage3_objective
+from ..objective import HandVariables, ObjectiveArgs, WindowVariables, stage3_objective
 
 __all__ = [
     "WINDOW_STATUSES",
@@ -33,8 +33,12 @@ __all__ = [
 
 
 class ScaleBounds(eqx.Module):
-    """Clamp ranges of the shared scales (absolute values; the object's and the hand's
-    computed from their initial values, the depth map's around 1, its metric reading)."""
+    """Clamp ranges of the shared scales (absolute values; the object's and the hands'
+    computed from their initial values, the depth map's around 1, its metric reading).
+
+    ``other_hand``: the (low, high) of a two-hand window's second hand, from its own initial
+    scale and the tracked hand's clamp factors (None: a single-hand window, whose bounds and
+    program are as before two hands existed)."""
 
     object_low: Float[Array, ""]
     object_high: Float[Array, ""]
@@ -42,16 +46,24 @@ class ScaleBounds(eqx.Module):
     hand_high: Float[Array, ""]
     depth_low: Float[Array, ""]
     depth_high: Float[Array, ""]
+    other_hand: tuple[Float[Array, ""], Float[Array, ""]] | None = None
 
     @classmethod
-    def around(cls, object_scale, hand_scale, config: OptimizerConfig) -> ScaleBounds:
-        """``[low, high] x initial`` for each scale, as the paper clamps them."""
+    def around(
+        cls, object_scale, hand_scale, config: OptimizerConfig, other_hand_scale=None
+    ) -> ScaleBounds:
+        """``[low, high] x initial`` for each scale, as the paper clamps them (the second
+        hand's, when ``other_hand_scale`` is given, with the hand's factors)."""
         ol, oh = config.object_scale_clamp
         hl, hh = config.hand_scale_clamp
         dl, dh = config.depth_scale_clamp
         object_scale = jnp.asarray(object_scale)
         hand_scale = jnp.asarray(hand_scale)
         one = jnp.ones_like(object_scale)
+        other = None
+        if other_hand_scale is not None:
+            other_hand_scale = jnp.asarray(other_hand_scale)
+            other = (hl * other_hand_scale, hh * other_hand_scale)
         return cls(
             ol * object_scale,
             oh * object_scale,
@@ -59,10 +71,11 @@ class ScaleBounds(eqx.Module):
             hh * hand_scale,
             dl * one,
             dh * one,
+            other,
         )
 
     def apply(self, y: WindowVariables) -> WindowVariables:
-        return eqx.tree_at(
+        y = eqx.tree_at(
             lambda v: (v.object_scale, v.hand_scale, v.depth_scale),
             y,
             (
@@ -71,6 +84,12 @@ class ScaleBounds(eqx.Module):
                 jnp.clip(y.depth_scale, self.depth_low, self.depth_high),
             ),
         )
+        if y.other_hand is None:
+            return y
+        if self.other_hand is None:
+            raise ValueError("ScaleBounds: a two-hand window needs the other hand's bounds")
+        low, high = self.other_hand
+        return eqx.tree_at(lambda v: v.other_hand.scale, y, jnp.clip(y.other_hand.scale, low, high))
 
 
 def learning_rates(
@@ -91,10 +110,21 @@ def learning_rates(
     gets a few pushes' steps (`OnlineConfig.object_lr_factor`); both measured in README.
     ``depth_factor`` multiplies the depth map's scale rate, for the same reason (a parallel
     window estimates it afresh, as it does the object's scale).
+
+    A two-hand window's second hand (``like.other_hand``) takes the tracked hand's rates,
+    group by group: articulation, orientation, translation and scale.
     """
     dtype = like.object_translation.dtype
     lr = lambda value: jnp.asarray(value, dtype)
     rotation, translation, scale = object_factors
+    other = None
+    if like.other_hand is not None:
+        other = HandVariables(
+            pose=lr(config.lr_hand_articulation),
+            orient=lr(config.lr_hand_orientation),
+            translation=lr(config.lr_hand_translation),
+            scale=lr(config.lr_hand_scale),
+        )
     return WindowVariables(
         object_rotation=lr(rotation * config.lr_object_rotation),
         object_translation=lr(translation * config.lr_object_translation),
@@ -104,6 +134,7 @@ def learning_rates(
         hand_translation=lr(config.lr_hand_translation),
         hand_scale=lr(config.lr_hand_scale),
         depth_scale=lr(depth_factor * config.lr_depth_scale),
+        other_hand=other,
     )
 
 

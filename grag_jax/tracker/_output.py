@@ -1,7 +1,8 @@
 """The tracker's output folder: results, loss history, timings and the exact config.
 
 ``OUT/result.npz`` holds the tracked sequence in the sequence format's conventions (the keys
-of ``init.npz`` plus ``joints3d``, ``loss_history`` and ``window_starts``); ``OUT/result.json``
+of ``init.npz`` plus ``joints3d``, ``loss_history`` and ``window_starts``; a two-hand run's
+as `grag_jax.evaluation.save_result` writes both hands, plus the same two); ``OUT/result.json``
 a summary with timings; ``OUT/config.toml`` the exact config used; ``OUT/meshes/`` optional
 posed meshes. See docs/OUTPUT.md.
 
@@ -35,6 +36,7 @@ from ..formats import (
     SUMMARY_FILE,
     file_sha256,
     read_json,
+    read_npz,
     write_json,
     write_npz,
 )
@@ -61,9 +63,12 @@ class NonFiniteResultError(ValueError):
 
 
 def check_finite_result(result, window_starts=None) -> None:
-    """Refuse a result with a non-finite value, naming the field, the frame and the window."""
+    """Refuse a result with a non-finite value, naming the field, the frame and the window
+    (a two-hand result's fields by their stored names: ``left_hand_pose``)."""
     state = result.state
     arrays = state.to_arrays()
+    for side, hand_state in (getattr(result, "hand_results", None) or {}).items():
+        arrays.update({f"{side}_{k}": v for k, v in hand_state.to_arrays().items()})
     arrays["loss_history"] = np.asarray(result.loss_history, np.float64)
     starts = np.asarray(result.window_starts if window_starts is None else window_starts)
     for key, value in arrays.items():
@@ -90,7 +95,20 @@ def check_finite_result(result, window_starts=None) -> None:
 
 
 def _write_result_files(folder: Path, result, config: GragConfig, extra: dict | None) -> None:
-    arrays = result.state.to_arrays()
+    hands = getattr(result, "hand_results", None)
+    if hands is None:
+        arrays = result.state.to_arrays()
+        two_hand = {}
+    else:
+        from ..evaluation import save_result
+
+        # A two-hand result.npz as `save_result` writes one (the object once, each hand's
+        # keys prefixed), with the tracker's arrays added.
+        arrays = read_npz(save_result(folder / RESULT_FILE, hands))
+        two_hand = {
+            "hands": sorted(hands),
+            "hand_scales": {side: float(s.hand_scale) for side, s in sorted(hands.items())},
+        }
     arrays["loss_history"] = np.asarray(result.loss_history, np.float64)
     arrays["window_starts"] = np.asarray(result.window_starts, np.int64)
     write_npz(folder / RESULT_FILE, arrays)
@@ -109,6 +127,7 @@ def _write_result_files(folder: Path, result, config: GragConfig, extra: dict | 
         "window_status": getattr(result, "window_status", None)
         or [window_status(h) for h in history],
         "timings": result.timings,
+        **two_hand,
         **(extra or {}),
     }
     write_json(folder / SUMMARY_FILE, summary)

@@ -81,6 +81,9 @@ class WindowTask(eqx.Module):
     object_shape: ObjectShape
     hand_betas: jax.Array
     bounds: ScaleBounds
+    # A two-hand window's second hand's betas (its model is `solve_tasks`' ``other_hand``);
+    # None in a single-hand window, whose program is then the one before two hands existed.
+    other_hand_betas: jax.Array | None = None
 
 
 def stack_tasks(tasks: Sequence[WindowTask], size: int | None = None) -> WindowTask:
@@ -104,7 +107,8 @@ def stack_tasks(tasks: Sequence[WindowTask], size: int | None = None) -> WindowT
     return _stack(tasks)
 
 
-def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
+def _solve_one(task: WindowTask, hands, weights, rates, objective_config, opt):
+    hand, other_hand = hands
     args = ObjectiveArgs(
         data=task.data,
         object_sog=task.object_sog,
@@ -113,6 +117,8 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
         hand_betas=task.hand_betas,
         weights=weights,
         config=objective_config,
+        other_hand_model=other_hand,
+        other_hand_betas=task.other_hand_betas,
     )
     y0 = task.y0
     if opt["pose_candidates"]:
@@ -137,42 +143,42 @@ def _solve_one(task: WindowTask, hand, weights, rates, objective_config, opt):
 
 
 @functools.partial(eqx.filter_jit, donate="none")
-def _solve_batch(tasks, hand, weights, rates, objective_config, opt_items):
+def _solve_batch(tasks, hands, weights, rates, objective_config, opt_items):
     """Every task of the batch side by side (``vmap``): accelerators."""
     opt = dict(opt_items)
-    solve = lambda t: _solve_one(t, hand, weights, rates, objective_config, opt)
+    solve = lambda t: _solve_one(t, hands, weights, rates, objective_config, opt)
     return jax.vmap(solve)(tasks)
 
 
-def _solve_single_traced(task, hand, weights, rates, objective_config, opt_items):
-    return _solve_one(task, hand, weights, rates, objective_config, dict(opt_items))
+def _solve_single_traced(task, hands, weights, rates, objective_config, opt_items):
+    return _solve_one(task, hands, weights, rates, objective_config, dict(opt_items))
 
 
-def _solve_single(task, hand, weights, rates, objective_config, opt_items):
+def _solve_single(task, hands, weights, rates, objective_config, opt_items):
     """One task (no batch axis): the CPU program, called once per window.
 
     Kept as a stored program (`grag_jax.runtime.stored_program_call`): a rerun of the same
     shapes and settings loads it instead of tracing the objective again.
     """
-    args = (task, hand, weights, rates, objective_config, opt_items)
+    args = (task, hands, weights, rates, objective_config, opt_items)
     out_tree = jax.tree.structure((task.y0, 0))  # (variables, loss history)
     return stored_program_call("window_solve", _solve_single_traced, args, out_tree)
 
 
-def _solve_per_device(tasks, hand, weights, rates, objective_config, opt_items, devices):
+def _solve_per_device(tasks, hands, weights, rates, objective_config, opt_items, devices):
     """One task per host device (a batch of ``devices`` tasks), side by side (``shard_map``).
 
     A stored program, as `_solve_single`.
     """
-    args = (tasks, hand, weights, rates, objective_config, opt_items, devices)
+    args = (tasks, hands, weights, rates, objective_config, opt_items, devices)
     out_tree = jax.tree.structure((tasks.y0, 0))
     return stored_program_call("window_solve_devices", _solve_per_device_traced, args, out_tree)
 
 
-def _solve_per_device_traced(tasks, hand, weights, rates, objective_config, opt_items, devices):
+def _solve_per_device_traced(tasks, hands, weights, rates, objective_config, opt_items, devices):
     opt = dict(opt_items)
     mesh = Mesh(np.asarray(jax.devices()[:devices]), ("batch",))
-    arrays, static = eqx.partition((tasks, hand, weights, rates), eqx.is_array)
+    arrays, static = eqx.partition((tasks, hands, weights, rates), eqx.is_array)
     batch_spec = jax.tree.map(lambda _: PartitionSpec("batch"), arrays[0])
     rest_spec = jax.tree.map(lambda _: PartitionSpec(), arrays[1:])
 
@@ -247,8 +253,13 @@ def solve_tasks(
     *,
     count: int | None = None,
     object_lr_factors: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    other_hand: HandModel | None = None,
 ) -> tuple[WindowVariables, jax.Array]:
     """Solve a stacked batch of tasks; returns stacked variables and loss histories.
+
+    ``other_hand``: the second hand's model of two-hand tasks (their ``y0.other_hand``,
+    ``data.other_hand`` and ``other_hand_betas`` set), e.g. the left model; None for
+    single-hand tasks.
 
     ``object_lr_factors``: the object's (rotation, translation, scale) rates times these
     (`learning_rates`; values, so another choice does not compile again); the depth map's
@@ -278,12 +289,13 @@ def solve_tasks(
     )
     batch = int(tasks.hand_betas.shape[0])
     devices = jax.devices()
+    hands = (hand, other_hand)
     objective_config = frame_split(objective_config, int(tasks.data.valid.shape[-1]), batch)
     strategy, per_call = solve_layout(batch)
     if strategy == "vmap":
         if per_call > 1:
             tasks = _shard(tasks, per_call)
-        y, history = _solve_batch(tasks, hand, weights, rates, objective_config, opt_items)
+        y, history = _solve_batch(tasks, hands, weights, rates, objective_config, opt_items)
         return jax.block_until_ready((y, history))
     # Padding tasks (``stack_tasks`` repeats the last one) are not solved on the CPU: their
     # results are copies of the last real task's.
@@ -296,13 +308,13 @@ def solve_tasks(
             if objective_config.frame_devices > 1:
                 # Frames split over the devices: the program runs on all of them.
                 one = _shard(one, objective_config.frame_devices, replicated=True)
-            outputs.append(_solve_single(one, hand, weights, rates, objective_config, opt_items))
+            outputs.append(_solve_single(one, hands, weights, rates, objective_config, opt_items))
         else:
             idx = np.minimum(np.arange(c, c + per_call), count - 1)
             chunk = _shard(take_rows(tasks, idx), per_call)
             outputs.append(
                 _solve_per_device(
-                    chunk, hand, weights, rates, objective_config, opt_items, per_call
+                    chunk, hands, weights, rates, objective_config, opt_items, per_call
                 )
             )
     outputs = [jax.device_put(o, devices[0]) for o in outputs]
@@ -312,9 +324,13 @@ def solve_tasks(
     return jax.block_until_ready((y, history))
 
 
-def scale_bounds(config: GragConfig, object_scale: float, hand_scale: float) -> ScaleBounds:
-    """Clamp bounds around the sequence's *initial* scales (paper: x initialisation)."""
+def scale_bounds(
+    config: GragConfig, object_scale: float, hand_scale: float, other_hand_scale=None
+) -> ScaleBounds:
+    """Clamp bounds around the sequence's *initial* scales (paper: x initialisation); the
+    second hand's too when ``other_hand_scale`` is given (a two-hand sequence)."""
     dtype = jnp.result_type(float)
+    other = None if other_hand_scale is None else jnp.asarray(other_hand_scale, dtype)
     return ScaleBounds.around(
-        jnp.asarray(object_scale, dtype), jnp.asarray(hand_scale, dtype), config.optimizer
+        jnp.asarray(object_scale, dtype), jnp.asarray(hand_scale, dtype), config.optimizer, other
     )

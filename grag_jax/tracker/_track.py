@@ -52,7 +52,7 @@ from ..formats import (
     window_starts,
 )
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
-from ..objective import WindowVariables, preprocess_window, window_parameters
+from ..objective import HandVariables, WindowVariables, preprocess_window, window_parameters
 from ..stages import filter_contact
 from ._candidates import agreeing_estimate, consensus_frame
 from ._checkpoint import (
@@ -68,6 +68,7 @@ from ._models import (
     load_sequence_models,
     loss_weights,
     objective_config,
+    other_hand_side,
     quadtree_options,
     world_hand,
 )
@@ -87,6 +88,10 @@ __all__ = [
 #: Window orders: one after another (the paper's) or all at once (docs/OBJECTIVE.md).
 MODES = ("sequential", "parallel")
 _PER_FRAME_KEYS = ("object_R", "object_t", "hand_pose", "hand_global_orient", "hand_transl")
+#: A hand's per-frame keys; a two-hand window's second hand stores them with ``_OTHER``
+#: before them in its checkpoint (``other_hand_pose``...), and its scale as ``other_hand_scale``.
+_HAND_KEYS = ("hand_pose", "hand_global_orient", "hand_transl")
+_OTHER = "other_"
 
 
 @dataclasses.dataclass
@@ -105,6 +110,10 @@ class SequenceResult:
     depth_scale: float = 1.0
     """The factor the depth map was read with (the tracked depths over the map's; 1: taken as
     metric). Sequential mode: the last window's; parallel mode: the median over windows."""
+    hand_results: dict[str, HandObjectState] | None = None
+    """A two-hand run (``window.hands = "all"`` on a two-hand folder): one state per side,
+    each the shared object and that hand (``state`` is the ``hand_side`` one); None when one
+    hand was tracked."""
 
 
 class WindowDivergedError(RuntimeError):
@@ -118,6 +127,12 @@ def _carry_orientation(anchor_estimate, anchor_init, new_init):
     """New frames' hand orientations moved by the anchor frame's correction (axis-angle)."""
     correction = so3_exp(anchor_estimate) @ so3_exp(anchor_init).T
     return so3_log(correction @ so3_exp(new_init))
+
+
+@jax.jit
+def _absolute_orientation(delta, orient_ref):
+    """Axis-angle orientations ``log(exp(delta) exp(ref))`` of a hand's tangent deltas."""
+    return so3_log(so3_exp(delta) @ so3_exp(orient_ref))
 
 
 @jax.jit
@@ -176,7 +191,30 @@ class SequenceTracker:
         self.hand_scale = float(self.init.hand_scale)
         # The depth map's scale (WindowVariables.depth_scale): metric until a window says.
         self.depth_scale = 1.0
-        self.bounds = scale_bounds(config, self.init.object_scale, self.init.hand_scale)
+        # A two-hand folder with window.hands = "all": the other hand's view, initialisation,
+        # contact flags (filtered like the tracked hand's), estimates and scale.
+        self.other_side = other_hand_side(self.reader, config)
+        self.other_reader = self.other_init = self.other_contact = self.other_estimate = None
+        other_scale = None
+        if self.other_side is not None:
+            if self.models.other_hand is None:
+                raise ValueError(
+                    f'{self.reader.root}: window.hands = "all" on a two-hand folder needs the '
+                    "models of both hands (load_sequence_models with this config)"
+                )
+            self.other_reader = self.reader.hand_view(self.other_side)
+            self.other_init = self.other_reader.init()
+            self.other_contact = filter_contact(
+                self.other_reader.contact, config.terms.contact_filter
+            )
+            self.other_estimate = {
+                k: np.array(getattr(self.other_init, k), np.float64) for k in _HAND_KEYS
+            }
+            other_scale = float(self.other_init.hand_scale)
+        self.other_hand_scale = other_scale
+        self.bounds = scale_bounds(
+            config, self.init.object_scale, self.init.hand_scale, other_scale
+        )
         self.histories: dict[int, np.ndarray] = {}
         self.statuses: dict[int, str] = {}
         self._parallel_results: dict[int, dict[str, np.ndarray]] = {}
@@ -238,20 +276,9 @@ class SequenceTracker:
         d_rot = est["object_R"][ref] @ init.object_R[ref].T
         est["object_R"][new] = d_rot @ init.object_R[new]
         est["object_t"][new] = init.object_t[new] + (est["object_t"][ref] - init.object_t[ref])
-        est["hand_transl"][new] = init.hand_transl[new] + (
-            est["hand_transl"][anchor] - init.hand_transl[anchor]
-        )
-        # The articulation is not carried: a finger's correction in one frame says little
-        # about the frames after it, and carried over every window's small pull at the
-        # truth added up (exact inputs: the articulation drifted 0.03 rad per window).
-        est["hand_pose"][new] = init.hand_pose[new]
-        est["hand_global_orient"][new] = np.asarray(
-            _carry_orientation(
-                est["hand_global_orient"][anchor],
-                init.hand_global_orient[anchor],
-                init.hand_global_orient[new],
-            )
-        )
+        _warm_start_hand(est, init, anchor, new)
+        if self.other_side is not None:
+            _warm_start_hand(self.other_estimate, self.other_init, anchor, new)
 
     def _object_reference(self, k: int) -> int:
         """The frame of window k-1 whose object correction window k's new frames take."""
@@ -268,6 +295,18 @@ class SequenceTracker:
         t = sl.stop - sl.start
         frozen = None if from_init or k == 0 else np.arange(t) == 0
         frames = dataclasses.replace(self.reader.frames(sl.start, t), contact=self.contact[sl])
+        other_ref = None
+        if self.other_side is not None:
+            # The other hand's mask is the frames' other_hand_mask; its joints and contact are
+            # its view's (the tracked hand's images are not read twice).
+            view = self.other_reader
+            frames = {
+                **{f.name: getattr(frames, f.name) for f in dataclasses.fields(frames)},
+                "other_joints2d": view.joints2d[sl],
+                "other_joints2d_conf": view.joints2d_conf[sl],
+                "other_contact": self.other_contact[sl],
+            }
+            other_ref = np.asarray(self.other_init.hand_global_orient, np.float64)[sl]
         return preprocess_window(
             frames,
             np.asarray(self.init.object_R, np.float64)[sl],
@@ -278,6 +317,7 @@ class SequenceTracker:
             num_neighbours=self.config.sog.num_neighbours,
             quadtree_kwargs=quadtree_options(self.config),
             colour_space=self.config.sog.colour_space,
+            other_hand_orient_ref=other_ref,
             dtype=np.dtype(jnp.result_type(float)),
         )
 
@@ -303,16 +343,22 @@ class SequenceTracker:
         t = sl.stop - sl.start
         pending = self._prepared.pop(k, None)
         data = pending.result() if pending is not None else self._preprocess(k, from_init)
+        other_src = other_scale = None
         if from_init:
             src = {key: np.asarray(getattr(self.init, key), np.float64) for key in _PER_FRAME_KEYS}
             object_scale, hand_scale = float(self.init.object_scale), float(self.init.hand_scale)
             depth_scale = 1.0
+            if self.other_side is not None:
+                init = self.other_init
+                other_src = {key: np.asarray(getattr(init, key), np.float64) for key in _HAND_KEYS}
+                other_scale = float(init.hand_scale)
         else:
             if k > 0:
                 self._warm_start(k)
             src = self.estimate
             object_scale, hand_scale = self.object_scale, self.hand_scale
             depth_scale = self.depth_scale
+            other_src, other_scale = self.other_estimate, self.other_hand_scale
         pad = lambda a: np.concatenate([a, np.repeat(a[-1:], size - t, axis=0)]) if t < size else a
         if not from_init:
             # The rotation variables are deltas around the warm-started estimate.
@@ -325,6 +371,12 @@ class SequenceTracker:
                     jnp.asarray(pad(src["hand_global_orient"][sl]), dtype),
                 ),
             )
+            if other_src is not None:
+                data = eqx.tree_at(
+                    lambda d: d.other_hand.orient_ref,
+                    data,
+                    jnp.asarray(pad(other_src["hand_global_orient"][sl]), dtype),
+                )
         y0 = WindowVariables.initial(
             pad(src["object_t"][sl]),
             object_scale,
@@ -333,6 +385,11 @@ class SequenceTracker:
             hand_scale,
             depth_scale=depth_scale,
         )
+        if other_src is not None:
+            other = HandVariables.initial(
+                pad(other_src["hand_pose"][sl]), pad(other_src["hand_transl"][sl]), other_scale
+            )
+            y0 = dataclasses.replace(y0, other_hand=other)
         return WindowTask(
             y0=y0,
             data=data,
@@ -340,6 +397,7 @@ class SequenceTracker:
             object_shape=self.models.object_shape,
             hand_betas=self.models.hand_betas,
             bounds=self.bounds,
+            other_hand_betas=self.models.other_hand_betas,
         )
 
     # -- results ----------------------------------------------------------------------------
@@ -352,6 +410,13 @@ class SequenceTracker:
         out["object_scale"] = np.asarray(params["object_scale"])
         out["hand_scale"] = np.asarray(params["hand_scale"])
         out["depth_scale"] = np.asarray(params["depth_scale"])
+        if y.other_hand is not None:
+            other = y.other_hand
+            orient = _absolute_orientation(other.orient, data.other_hand.orient_ref)
+            out[_OTHER + "hand_pose"] = np.asarray(other.pose)[:t]
+            out[_OTHER + "hand_global_orient"] = np.asarray(orient)[:t]
+            out[_OTHER + "hand_transl"] = np.asarray(other.translation)[:t]
+            out[_OTHER + "hand_scale"] = np.asarray(other.scale)
         history = np.asarray(history, np.float64)
         status = window_status(history)
         out["status"] = np.asarray(WINDOW_STATUSES.index(status), np.int64)
@@ -379,12 +444,21 @@ class SequenceTracker:
                 f"{sl.start}; rerun with --restart to discard the checkpoints"
             )
         self._check_finite(k, arrays)
+        if self.other_side is not None and _OTHER + "hand_scale" not in arrays:
+            raise CheckpointError(
+                f"checkpoint of window {k} holds one hand, this run tracks two; rerun with "
+                "--restart to discard the checkpoints"
+            )
         if self.mode == "sequential":
             for key in _PER_FRAME_KEYS:
                 self.estimate[key][sl] = arrays[key]
             self.object_scale = float(arrays["object_scale"])
             self.hand_scale = float(arrays["hand_scale"])
             self.depth_scale = float(arrays["depth_scale"])
+            if self.other_side is not None:
+                for key in _HAND_KEYS:
+                    self.other_estimate[key][sl] = arrays[_OTHER + key]
+                self.other_hand_scale = float(arrays[_OTHER + "hand_scale"])
         self.histories[k] = arrays["loss_history"]
         if "status" in arrays:
             self.statuses[k] = WINDOW_STATUSES[int(arrays["status"])]
@@ -461,6 +535,10 @@ class SequenceTracker:
         self.object_scale = float(np.median([results[k]["object_scale"] for k in voters]))
         self.hand_scale = float(np.median([results[k]["hand_scale"] for k in voters]))
         self.depth_scale = float(np.median([results[k]["depth_scale"] for k in voters]))
+        two = self.other_side is not None
+        if two:
+            scales = [results[k][_OTHER + "hand_scale"] for k in voters]
+            self.other_hand_scale = float(np.median(scales))
         covered = np.zeros(self.reader.num_frames, bool)
         for k in results:
             if ok[k]:
@@ -469,6 +547,9 @@ class SequenceTracker:
         sums = {key: np.zeros_like(self.estimate[key]) for key in _PER_FRAME_KEYS}
         quats = np.zeros((n, 4))
         hand_quats = np.zeros((n, 4))
+        # The second hand's sums (its orientation as quaternions).
+        widths = {"hand_pose": 45, "hand_global_orient": 4, "hand_transl": 3}
+        other_sums = {key: np.zeros((n, widths[key])) for key in _HAND_KEYS}
         counts = np.zeros(n)
         for k in sorted(results):
             sl = self.window_slice(k)
@@ -478,8 +559,17 @@ class SequenceTracker:
             for key in ("object_t", "hand_pose", "hand_transl"):
                 sums[key][sl] += w * arr[key]
             q, qh = map(np.asarray, _quaternions(arr["object_R"], arr["hand_global_orient"]))
+            pairs = [(quats, q), (hand_quats, qh)]
+            if two:
+                # The second hand is averaged as the tracked one (its orientation in
+                # other_sums["hand_global_orient"], as quaternions).
+                for key in ("hand_pose", "hand_transl"):
+                    other_sums[key][sl] += w * arr[_OTHER + key]
+                orient = arr[_OTHER + "hand_global_orient"]
+                qo = np.asarray(_quaternions(arr["object_R"], orient)[1])
+                pairs.append((other_sums["hand_global_orient"], qo))
             # Align signs with what is accumulated so far (q and -q are one rotation).
-            for acc, qq in ((quats, q), (hand_quats, qh)):
+            for acc, qq in pairs:
                 sign = np.where(np.sum(acc[sl] * qq, axis=1, keepdims=True) < 0, -1.0, 1.0)
                 acc[sl] += w * sign * qq
             counts[sl] += w[:, 0]
@@ -492,6 +582,15 @@ class SequenceTracker:
         )
         self.estimate["object_R"] = np.asarray(rot)
         self.estimate["hand_global_orient"] = np.asarray(orient)
+        if two:
+            for key in ("hand_pose", "hand_transl"):
+                self.other_estimate[key] = other_sums[key] / c
+            qo = other_sums["hand_global_orient"]
+            _, other_orient = _from_quaternions(
+                quats / np.linalg.norm(quats, axis=1, keepdims=True),
+                qo / np.linalg.norm(qo, axis=1, keepdims=True),
+            )
+            self.other_estimate["hand_global_orient"] = np.asarray(other_orient)
         self._settle_disputed_overlaps(results, ok, covered)
 
     def _settle_disputed_overlaps(self, results, ok, covered) -> None:
@@ -524,37 +623,47 @@ class SequenceTracker:
             self.estimate["object_t"][f] = results[k]["object_t"][i]
         self.estimate["object_R"] = settled
 
-    def result(self, timings: dict) -> SequenceResult:
-        """The whole sequence's result, with 3D joints from the hand model."""
-        est = self.estimate
-        betas = self.models.hand_betas
-
+    def _hand_state(self, est, hand, betas, hand_scale) -> HandObjectState:
+        """The object's estimate and one hand's (``est``: its per-frame arrays), with the
+        hand's 3D joints from ``hand`` (its model) and ``betas``."""
         joints = np.concatenate(
             [
                 np.asarray(
                     world_hand(
-                        self.models.hand,
+                        hand,
                         betas,
                         est["hand_pose"][i : i + 256],
                         est["hand_global_orient"][i : i + 256],
                         est["hand_transl"][i : i + 256],
-                        self.hand_scale,
+                        hand_scale,
                     ).joints
                 )
                 for i in range(0, self.reader.num_frames, 256)
             ]
         )
-        state = HandObjectState(
-            object_R=est["object_R"],
-            object_t=est["object_t"],
+        return HandObjectState(
+            object_R=self.estimate["object_R"],
+            object_t=self.estimate["object_t"],
             object_scale=self.object_scale,
             hand_pose=est["hand_pose"],
             hand_global_orient=est["hand_global_orient"],
             hand_transl=est["hand_transl"],
             hand_betas=np.asarray(betas, np.float64),
-            hand_scale=self.hand_scale,
+            hand_scale=hand_scale,
             joints3d=joints,
         )
+
+    def result(self, timings: dict) -> SequenceResult:
+        """The whole sequence's result, with 3D joints from the hand models (both hands'
+        states in ``hand_results`` when the windows modelled two)."""
+        m = self.models
+        state = self._hand_state(self.estimate, m.hand, m.hand_betas, self.hand_scale)
+        hand_results = None
+        if self.other_side is not None:
+            other = self._hand_state(
+                self.other_estimate, m.other_hand, m.other_hand_betas, self.other_hand_scale
+            )
+            hand_results = {self.reader.meta.hand_side: state, self.other_side: other}
         history = np.stack([self.histories[k] for k in range(self.num_windows)])
         return SequenceResult(
             state=state,
@@ -563,7 +672,28 @@ class SequenceTracker:
             timings=timings,
             window_status=[self.status_of(k) for k in range(self.num_windows)],
             depth_scale=self.depth_scale,
+            hand_results=hand_results,
         )
+
+
+def _warm_start_hand(est: dict, init: HandObjectState, anchor: int, new: np.ndarray) -> None:
+    """A hand's new frames moved by its correction at the shared frame ``anchor`` (see
+    `SequenceTracker._warm_start`): translation and orientation carried, articulation from
+    the initialisation. ``est``: the hand's per-frame estimates, updated in place."""
+    est["hand_transl"][new] = init.hand_transl[new] + (
+        est["hand_transl"][anchor] - init.hand_transl[anchor]
+    )
+    # The articulation is not carried: a finger's correction in one frame says little
+    # about the frames after it, and carried over every window's small pull at the
+    # truth added up (exact inputs: the articulation drifted 0.03 rad per window).
+    est["hand_pose"][new] = init.hand_pose[new]
+    est["hand_global_orient"][new] = np.asarray(
+        _carry_orientation(
+            est["hand_global_orient"][anchor],
+            init.hand_global_orient[anchor],
+            init.hand_global_orient[new],
+        )
+    )
 
 
 def track_sequences(
@@ -587,7 +717,14 @@ def track_sequences(
     if len(modes) != 1:
         raise ValueError("all sequences of a batch must use the same mode")
     mode = modes.pop()
+    others = {t.other_side for t in trackers}
+    if len(others) != 1:
+        raise ValueError(
+            "all sequences of a batch must model the same hands (two-hand folders with "
+            'window.hands = "all" apart from single-hand ones); track them in separate runs'
+        )
     hand = trackers[0].models.hand
+    other_hand = trackers[0].models.other_hand
     weights = loss_weights(config)
     ocfg = objective_config(config)
     if ocfg.frame_devices > 1:
@@ -604,7 +741,14 @@ def track_sequences(
         t0 = time.perf_counter()
         stacked = stack_tasks(batch_tasks, size)
         y, hist = solve_tasks(
-            stacked, hand, weights, config, ocfg, count=len(batch_tasks), object_lr_factors=factors
+            stacked,
+            hand,
+            weights,
+            config,
+            ocfg,
+            count=len(batch_tasks),
+            object_lr_factors=factors,
+            other_hand=other_hand,
         )
         timings["solve_seconds"].append(time.perf_counter() - t0)
         return stacked, y, hist

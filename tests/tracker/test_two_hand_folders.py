@@ -1,6 +1,6 @@
-"""A two-hand folder is tracked and scored for its ``hand_side`` hand as the same data in a
-single-hand folder, but for the other hand's mask, which hides the object from the image terms
-(tracking both hands is not built)."""
+"""With ``window.hands = "hand_side"`` a two-hand folder is tracked and scored for its
+``hand_side`` hand as the same data in a single-hand folder, but for the other hand's mask,
+which hides the object from the image terms (both hands: test_two_hand_tracking.py)."""
 
 import dataclasses
 
@@ -106,7 +106,7 @@ def test_a_two_hand_folder_gives_the_tracker_its_hand_sides_windows(folders):
     import equinox as eqx
 
     assert formats.check_sequence(folders["two"]).problems == []
-    config = load_config(overrides=TINY)
+    config = load_config(overrides=[*TINY, 'window.hands="hand_side"'])
     single, two = (_window_tasks(folders[n], config) for n in ("single", "two"))
     assert len(single) == len(two) == 2
     for a, b in zip(single, two, strict=True):
