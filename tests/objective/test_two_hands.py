@@ -203,8 +203,18 @@ def test_hand_hand_penetration():
         assert np.isfinite(float(value(touching)))
         assert np.all(np.isfinite(np.asarray(grad(touching))))
     fd_check(_pair_penetration, overlap, num_dirs=3, eps=1e-6, rtol=1e-5, atol=1e-9)
+    # float32, the tracker's dtype: the gradient against float64 central differences.
+    g32 = np.asarray(jax.grad(_pair_penetration)(overlap.astype(jnp.float32)), np.float64)
+    for direction in np.random.default_rng(4).normal(size=(3, 3)):
+        step = 1e-6 * direction / np.linalg.norm(direction)
+        fd = (float(value(overlap + step)) - float(value(overlap - step))) / 2e-6
+        np.testing.assert_allclose(g32 @ (step / 1e-6), fd, rtol=2e-2, atol=1e-6)
 
 
+# The per-hand terms are the single-hand term functions, FD-checked in float64 and float32 in
+# test_objective.py; the new hand-hand term is checked below and in test_hand_hand_penetration.
+# This integration check of the whole two-hand objective compiles another configuration.
+@pytest.mark.slow
 def test_two_hand_objective_finite_differences(windows):
     """The two-hand objective's gradient against central differences (float64) along random
     directions, at a perturbed point, in the paper's forms of contact and depth (the defaults
@@ -241,6 +251,7 @@ def test_two_hand_objective_finite_differences(windows):
     assert any(abs(ad) > 1e-3 for ad, _ in pairs)
 
 
+@pytest.mark.slow  # another full compile, in float32 (the terms' float32 checks: above)
 def test_two_hand_gradient_in_float32(windows):
     """The float32 gradient (the tracker's dtype) of the two-hand objective against the
     float64 one along random directions (looser tolerance, as the single-hand test)."""
