@@ -24,13 +24,24 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def bench_sequence(folder: Path, obj: str, frames: int, width: int, height: int) -> Path:
-    """The benchmark's synthetic sequence (seed 7) in ``folder``, generated when missing."""
+def bench_sequence(
+    folder: Path, obj: str, frames: int, width: int, height: int, hands: str = "right"
+) -> Path:
+    """The benchmark's synthetic sequence (seed 7) in ``folder``, generated when missing
+    (``hands="both"``: the two-hand handover)."""
     from grag_jax.synth import SynthConfig, generate_sequence
 
-    seq = folder / f"{obj}_{frames}_{width}x{height}"
+    both = hands == "both"
+    seq = folder / f"{obj}_{frames}_{width}x{height}{'_two_hands' if both else ''}"
     if not (seq / "meta.json").is_file():
-        config = SynthConfig(object=obj, num_frames=frames, width=width, height=height, seed=7)
+        config = SynthConfig(
+            object=obj,
+            num_frames=frames,
+            width=width,
+            height=height,
+            seed=7,
+            hands="both" if both else None,
+        )
         generate_sequence(config, seq)
     return seq
 
@@ -41,6 +52,12 @@ def main(argv=None) -> int:
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--object", default="printed_box")
+    parser.add_argument(
+        "--hands",
+        default="right",
+        choices=("right", "both"),
+        help="both: a two-hand handover (window.hands decides whether both are modelled)",
+    )
     parser.add_argument("--mode", default="sequential", choices=("sequential", "parallel"))
     parser.add_argument("--solver", default="adamw", choices=("adamw", "bfgs", "nonlinear_cg"))
     parser.add_argument("--parallel-chunk", type=int, default=8)
@@ -63,7 +80,7 @@ def main(argv=None) -> int:
     from grag_jax.config import load_config, preset_path
     from grag_jax.tracker import track_sequence
 
-    seq = bench_sequence(args.dir, args.object, args.frames, args.width, args.height)
+    seq = bench_sequence(args.dir, args.object, args.frames, args.width, args.height, args.hands)
     config = load_config(
         preset_path(args.preset), [f"optimizer.solver={args.solver}", *args.overrides]
     )
@@ -85,6 +102,8 @@ def main(argv=None) -> int:
         "devices": len(jax.devices()),
         "platform": jax.devices()[0].platform,
         "frames": args.frames,
+        "hands": args.hands,
+        "hands_modelled": 1 if result.hand_results is None else len(result.hand_results),
         "image_size": [args.width, args.height],
         "mode": args.mode,
         "preset": args.preset,
