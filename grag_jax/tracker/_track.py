@@ -300,11 +300,16 @@ class SequenceTracker:
             # The other hand's mask is the frames' other_hand_mask; its joints and contact are
             # its view's (the tracked hand's images are not read twice).
             view = self.other_reader
+            conf = view.joints2d_conf[sl]
             frames = {
                 **{f.name: getattr(frames, f.name) for f in dataclasses.fields(frames)},
                 "other_joints2d": view.joints2d[sl],
-                "other_joints2d_conf": view.joints2d_conf[sl],
+                "other_joints2d_conf": conf,
                 "other_contact": self.other_contact[sl],
+                # A frame with neither a pixel nor a detected joint of the other hand (it left
+                # the view, or Stage 1 lost it) is masked out of that hand's terms.
+                "other_hand_present": frames.other_hand_mask.any(axis=(1, 2))
+                | (conf > 0).any(axis=1),
             }
             other_ref = np.asarray(self.other_init.hand_global_orient, np.float64)[sl]
         return preprocess_window(

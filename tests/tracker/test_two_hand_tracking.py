@@ -136,3 +136,25 @@ def test_hand_side_and_single_hand_folders_model_one_hand(folders):  # noqa: F81
             # Up to the last bit of float32 distance transforms, which differ by that between
             # two reads of the same folder too (test_two_hand_folders).
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=0, atol=1e-5)
+
+
+def test_a_frame_without_the_other_hand_is_masked_out(folders, tmp_path):  # noqa: F811
+    # Frame 3 loses the left hand (no mask pixel, no detected joint): its window marks the
+    # hand absent there and present elsewhere.
+    import shutil
+
+    from grag_jax.formats import write_png
+
+    seq = shutil.copytree(folders["two"], tmp_path / "seq")
+    reader = formats.open_sequence(seq)
+    write_png(seq / "masks" / "hand_left" / "000003.png", np.zeros((48, 64), np.uint8))
+    joints = dict(np.load(seq / "joints2d.npz"))
+    joints["left_conf"][3] = 0.0
+    np.savez(seq / "joints2d.npz", **joints)
+    assert reader.num_frames == 9
+    tracker = SequenceTracker(seq, None, ALL, mode="parallel")
+    try:
+        present = np.asarray(tracker.task(0, from_init=True).data.other_hand.present)
+    finally:
+        tracker.close()
+    np.testing.assert_array_equal(present, np.arange(8) != 3)
