@@ -215,6 +215,10 @@ class SoGConfig:
     """Isotropic radius factor: rho = gamma * mean of the three asset scales."""
     num_neighbours: int = 64
     """Nearest image Gaussians each projected object Gaussian is matched against."""
+    neighbour_margin: float = 4.0
+    """The neighbour table is computed for the pixel blocks within this many of the frame's
+    largest image-Gaussian sigmas of the image SoG's extent; farther blocks take the nearest
+    computed block's list (host time; 0: every block; ours, docs/OBJECTIVE.md)."""
     sigma_color: float = 0.15
     """Colour-kernel bandwidth sigma_c (RGB in [0, 1])."""
     max_image_gaussians: int = 1024
@@ -423,6 +427,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("colour_space", 'one of "rgb", "chromaticity"'))
         if config.num_neighbours < 1 or config.num_neighbours > config.max_image_gaussians:
             problems.append(("num_neighbours", "between 1 and max_image_gaussians"))
+        if not config.neighbour_margin >= 0:
+            problems.append(("neighbour_margin", "at least 0 (0: every block)"))
     if isinstance(config, OnlineConfig):
         if config.window < 2:
             problems.append(("window", "at least 2"))

@@ -139,6 +139,14 @@ def _field(frames, name):
     return np.asarray(getattr(frames, name))
 
 
+def _table_margin(sigmas, valid, sigmas_out: float) -> float | None:
+    """The neighbour table's margin in pixels: ``sigmas_out`` of the frame's largest image
+    Gaussian (``build_neighbour_table``); 0 (or no valid Gaussian): every block."""
+    if sigmas_out <= 0 or not np.any(valid):
+        return None
+    return float(sigmas_out * np.max(np.asarray(sigmas)[np.asarray(valid, bool)]))
+
+
 def preprocess_window(
     frames,
     object_rotation_ref: Float[ArrayLike, "T 3 3"],
@@ -149,6 +157,7 @@ def preprocess_window(
     max_image_gaussians: int = 1024,
     num_neighbours: int = 64,
     neighbour_cell: int = 8,
+    neighbour_margin: float = 0.0,
     quadtree_kwargs: dict | None = None,
     colour_space: str = "rgb",
     other_hand_orient_ref: Float[ArrayLike, "T 3"] | None = None,
@@ -214,7 +223,13 @@ def preprocess_window(
     tables = np.stack(
         [
             build_neighbour_table(
-                sogs.means[i], sogs.valid[i], h, w, k=num_neighbours, cell=neighbour_cell
+                sogs.means[i],
+                sogs.valid[i],
+                h,
+                w,
+                k=num_neighbours,
+                cell=neighbour_cell,
+                margin=_table_margin(sogs.sigmas[i], sogs.valid[i], neighbour_margin),
             )
             for i in range(t)
         ]

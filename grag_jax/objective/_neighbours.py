@@ -13,6 +13,14 @@ from the block centre, and every image Gaussian in its own block is in its list 
 block alone holds more than k), so only the farthest members of a 64-element set can differ
 from the exact k-NN, where overlaps are small. Queries outside the image use the nearest
 border block. ``knn_mode="exact"`` (``ObjectiveConfig``) recomputes the true k-NN instead.
+
+Most of the image is far from every image Gaussian (they cover the object's mask), and the
+table's k-d tree queries were most of a window's host preprocessing (40 ms of 55 per 640 x 480
+frame). With ``margin`` the lists are computed only for the blocks within ``margin`` pixels
+of the image Gaussians' bounding box; a block beyond takes the list of the nearest computed
+block, the way a query outside the image takes the border block's. A point out there is at
+least ``margin`` from every image Gaussian, so its overlaps are all in the Gaussians' far
+tails, and the nearest computed block's list holds the image Gaussians nearest to it too.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ def build_neighbour_table(
     k: int = 64,
     cell: int = 8,
     workers: int = 1,
+    margin: float | None = None,
 ) -> Int[np.ndarray, "GY GX k"]:
     """Host-side table of ``k`` valid image Gaussians for each ``cell`` x ``cell`` block.
 
@@ -44,7 +53,9 @@ def build_neighbour_table(
     Entries beyond the number of valid Gaussians point at an invalid (padding) slot, so their
     contributions are masked by the image SoG's ``valid`` flag; with no valid Gaussian at all
     every entry is 0 (invalid too, or the only slot). ``k`` is clipped to ``M``. ``workers``
-    is the k-d tree query's thread count. The order of a list is arbitrary.
+    is the k-d tree query's thread count. The order of a list is arbitrary. ``margin``
+    (pixels; None: every block) limits the computed blocks to those within ``margin`` of the
+    valid Gaussians' bounding box, the others copying the nearest computed block's list.
     """
     means = np.asarray(means, np.float64)
     valid = np.asarray(valid, bool)
@@ -64,14 +75,15 @@ def build_neighbour_table(
         return table
     invalid = np.flatnonzero(~valid)
     filler = int(invalid[0]) if invalid.size else 0
-    cu = (np.arange(gx) + 0.5) * cell - 0.5
-    cv = (np.arange(gy) + 0.5) * cell - 0.5
+    pts = means[idx_valid]
+    rows, cols = _computed_blocks(pts, gy, gx, cell, margin)
+    cu = (np.arange(cols.start, cols.stop) + 0.5) * cell - 0.5
+    cv = (np.arange(rows.start, rows.stop) + 0.5) * cell - 0.5
     centres = np.stack(np.meshgrid(cu, cv, indexing="xy"), axis=-1).reshape(-1, 2)
     kk = min(k, idx_valid.size)
     # Candidates nearest to the block centre, ranked by distance to the block itself: an image
     # Gaussian inside the block (distance 0) is never dropped for one just outside it.
     kc = min(2 * k, idx_valid.size)
-    pts = means[idx_valid]
     _, cand = cKDTree(pts).query(centres, k=kc, workers=workers)
     cand = np.asarray(cand).reshape(-1, kc)
     half = cell / 2.0
@@ -90,10 +102,27 @@ def build_neighbour_table(
     key = np.where(to_block > 0, to_block + cell * cell, to_centre)
     order = np.argpartition(key, kk - 1, axis=-1)[:, :kk] if kk < kc else np.arange(kc)[None]
     nn = np.take_along_axis(cand, np.broadcast_to(order, (cand.shape[0], kk)), axis=-1)
-    nn = nn.reshape(gy, gx, kk)
-    table[..., :kk] = idx_valid[nn]
+    nn = nn.reshape(rows.stop - rows.start, cols.stop - cols.start, kk)
+    # Blocks outside the computed ones take the nearest computed block's list.
+    near_rows = np.clip(np.arange(gy), rows.start, rows.stop - 1) - rows.start
+    near_cols = np.clip(np.arange(gx), cols.start, cols.stop - 1) - cols.start
+    table[..., :kk] = idx_valid[nn[near_rows[:, None], near_cols[None, :]]]
     table[..., kk:] = filler
     return table
+
+
+def _computed_blocks(pts, gy: int, gx: int, cell: int, margin) -> tuple[slice, slice]:
+    """The rows and columns of blocks within ``margin`` px of the points' bounding box."""
+    if margin is None:
+        return slice(0, gy), slice(0, gx)
+    lo = pts.min(axis=0) - margin
+    hi = pts.max(axis=0) + margin
+    # Block c covers pixel centres [c * cell - 0.5, (c + 1) * cell - 0.5).
+    first = np.floor((lo + 0.5) / cell).astype(int)
+    last = np.floor((hi + 0.5) / cell).astype(int)
+    c0, r0 = np.clip(first, 0, [gx - 1, gy - 1])
+    c1, r1 = np.clip(last, 0, [gx - 1, gy - 1])
+    return slice(int(r0), int(r1) + 1), slice(int(c0), int(c1) + 1)
 
 
 def lookup_neighbours(

@@ -352,6 +352,7 @@ class OnlineTracker:
             upstream["hand_global_orient"][None],
             max_image_gaussians=self.config.sog.max_image_gaussians,
             num_neighbours=self.config.sog.num_neighbours,
+            neighbour_margin=self.config.sog.neighbour_margin,
             neighbour_cell=self.config.online.neighbour_cell,
             quadtree_kwargs=quadtree_options(self.config),
             colour_space=self.config.sog.colour_space,

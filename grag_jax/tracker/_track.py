@@ -320,6 +320,7 @@ class SequenceTracker:
             frozen=frozen,
             max_image_gaussians=self.config.sog.max_image_gaussians,
             num_neighbours=self.config.sog.num_neighbours,
+            neighbour_margin=self.config.sog.neighbour_margin,
             quadtree_kwargs=quadtree_options(self.config),
             colour_space=self.config.sog.colour_space,
             other_hand_orient_ref=other_ref,

@@ -125,6 +125,35 @@ def test_neighbour_table_with_few_valid_gaussians_points_to_padding():
     assert np.all(empty == 0)
 
 
+def test_neighbour_table_with_a_margin_equals_the_full_table_near_the_gaussians():
+    rng = np.random.default_rng(4)
+    m, k, cell, h, w = 200, 16, 8, 240, 320
+    means = rng.uniform([120, 80], [180, 140], size=(m, 2))  # a patch of the image
+    valid = np.ones(m, bool)
+    valid[-10:] = False
+    means[-10:] = 0.0  # padding: not part of the extent
+    full = build_neighbour_table(means, valid, h, w, k=k, cell=cell)
+    margin = 20.0
+    part = build_neighbour_table(means, valid, h, w, k=k, cell=cell, margin=margin)
+    assert part.shape == full.shape
+    assert np.all(valid[part])
+    lo, hi = means[valid].min(0) - margin, means[valid].max(0) + margin
+    # Blocks overlapping the extent plus margin: the same lists (in any order).
+    cols = np.arange(w // cell)
+    rows = np.arange(h // cell)
+    near_c = ((cols + 1) * cell - 0.5 > lo[0]) & (cols * cell - 0.5 <= hi[0])
+    near_r = ((rows + 1) * cell - 0.5 > lo[1]) & (rows * cell - 0.5 <= hi[1])
+    near = near_r[:, None] & near_c[None, :]
+    assert 0 < near.sum() < near.size // 4
+    same = np.all(np.sort(full, -1) == np.sort(part, -1), axis=-1)
+    assert np.all(same[near])
+    # Beyond it a block takes the nearest computed block's list.
+    r_in, c_in = np.flatnonzero(near_r), np.flatnonzero(near_c)
+    assert np.array_equal(part[0, 0], part[r_in[0], c_in[0]])
+    assert np.array_equal(part[-1, 5], part[r_in[-1], c_in[0]])
+    assert not np.all(same)  # the far blocks' exact lists differ: the margin did something
+
+
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_order_statistics_equal_a_stable_sort(dtype):
     rng = np.random.default_rng(3)

@@ -1,5 +1,7 @@
 """The composed Stage 3 objective on a small synthetic window (float64)."""
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.flatten_util
@@ -417,3 +419,33 @@ def test_frame_losses_sum_to_the_objective_without_smoothness(window):
     np.testing.assert_allclose(
         float(jnp.sum(per_frame)), float(total - terms["smoothness"]), rtol=1e-10
     )
+
+
+def test_neighbour_table_margin_leaves_the_sog_energy_and_gradient_unchanged(window):
+    """The table computed near the image SoG only (``neighbour_margin``) gives the same SoG
+    value and gradient as the whole-image table, at the truth and a few pixels off it."""
+    from grag_jax.objective import preprocess_window
+
+    y_true, args, frames = window
+    refs = (np.asarray(args.data.object_rotation_ref), np.asarray(args.data.hand_orient_ref))
+    # Fewer neighbours than the window's image Gaussians, so that lists can differ.
+    kw = dict(max_image_gaussians=256, num_neighbours=8, dtype=np.float64)
+    whole = preprocess_window(frames, *refs, neighbour_margin=0.0, **kw)
+    near = preprocess_window(frames, *refs, neighbour_margin=2.0, **kw)
+    table_whole, table_near = np.asarray(whole.neighbour_table), np.asarray(near.neighbour_table)
+    # The far blocks' lists differ (the margin is in effect) ...
+    assert np.any(np.sort(table_whole, -1) != np.sort(table_near, -1))
+    only_sog = ObjectiveConfig(num_neighbours=8, **ONLY_SOG)
+    for y in (y_true, _perturbed(y_true, scale=2.0)):
+        values = []
+        for data in (whole, near):
+            a = dataclasses.replace(args, data=data, config=only_sog)
+            values.append(_grad_and_value(y, a))
+        (v0, g0), (v1, g1) = values
+        # ... and the energy and its gradient do not see it.
+        assert abs(float(v0)) > 0
+        np.testing.assert_allclose(float(v1), float(v0), rtol=1e-9)
+        flat = lambda g: jax.flatten_util.ravel_pytree(g)[0]
+        np.testing.assert_allclose(
+            flat(g1), flat(g0), rtol=1e-7, atol=1e-9 * np.abs(flat(g0)).max()
+        )
