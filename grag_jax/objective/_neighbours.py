@@ -15,8 +15,8 @@ from the exact k-NN, where overlaps are small. Queries outside the image use the
 border block. ``knn_mode="exact"`` (``ObjectiveConfig``) recomputes the true k-NN instead.
 
 Most of the image is far from every image Gaussian (they cover the object's mask), and the
-table's k-d tree queries were most of a window's host preprocessing (40 ms of 55 per 640 x 480
-frame). With ``margin`` the lists are computed only for the blocks within ``margin`` pixels
+table's k-d tree queries were most of a window's host preprocessing (about two thirds at
+640 x 480). With ``margin`` the lists are computed only for the blocks within ``margin`` pixels
 of the image Gaussians' bounding box; a block beyond takes the list of the nearest computed
 block, the way a query outside the image takes the border block's. A point out there is at
 least ``margin`` from every image Gaussian, so its overlaps are all in the Gaussians' far
@@ -67,6 +67,8 @@ def build_neighbour_table(
         )
     if cell < 1 or k < 1:
         raise ValueError(f"neighbour table: cell and k must be >= 1, got cell={cell}, k={k}")
+    if margin is not None and not margin >= 0:
+        raise ValueError(f"neighbour table: margin must be >= 0 pixels or None, got {margin}")
     k = min(k, m)
     gy, gx = -(-height // cell), -(-width // cell)
     table = np.zeros((gy, gx, k), np.int32)

@@ -152,6 +152,8 @@ def test_neighbour_table_with_a_margin_equals_the_full_table_near_the_gaussians(
     assert np.array_equal(part[0, 0], part[r_in[0], c_in[0]])
     assert np.array_equal(part[-1, 5], part[r_in[-1], c_in[0]])
     assert not np.all(same)  # the far blocks' exact lists differ: the margin did something
+    with pytest.raises(ValueError, match="margin"):
+        build_neighbour_table(means, valid, h, w, k=k, cell=cell, margin=-1.0)
 
 
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
