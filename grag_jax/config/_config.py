@@ -87,6 +87,10 @@ class OptimizerConfig:
     docs/OBJECTIVE.md "The depth map's scale")."""
     parallel_object_lr_factor: float = 3.0
     """Parallel mode: object rotation and scale learning rates times this (README, "Modes")."""
+    sequential_object_scale_factor: float = 3.0
+    """Sequential mode: the object scale's and the depth map's scale's learning rates times
+    this. At the paper's rate a window moves a scale by at most steps x rate (10 %), where
+    generated assets are 10-30 % off in size (README, "Modes")."""
     object_scale_clamp: tuple[float, float] = (0.75, 2.0)
     """Object scale is clamped to this range times its initial value after every step."""
     hand_scale_clamp: tuple[float, float] = (0.98, 1.04)
@@ -403,8 +407,9 @@ def _check(config: Any, prefix: str, source: str) -> None:
             low, high = getattr(config, name)
             if not 0 < low <= 1.0 <= high:
                 problems.append((name, "[low, high] with 0 < low <= 1 <= high"))
-        if not config.parallel_object_lr_factor > 0:
-            problems.append(("parallel_object_lr_factor", "a positive number"))
+        for name in ("parallel_object_lr_factor", "sequential_object_scale_factor"):
+            if not getattr(config, name) > 0:
+                problems.append((name, "a positive number"))
     if isinstance(config, TermsConfig):
         if config.image_units not in ("pixels", "normalised"):
             problems.append(("image_units", 'one of "pixels", "normalised"'))

@@ -31,6 +31,7 @@ from ._optimise import (
     optimise_window,
     optimise_window_optimistix,
     parallel_object_factors,
+    sequential_object_factors,
     window_status,
 )
 from ._output import (
@@ -84,6 +85,7 @@ __all__ = [
     "optimise_window",
     "optimise_window_optimistix",
     "parallel_object_factors",
+    "sequential_object_factors",
     "principal_flips",
     "temporal_outliers",
     "overlay_montage",

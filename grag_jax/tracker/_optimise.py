@@ -26,6 +26,7 @@ __all__ = [
     "ScaleBounds",
     "learning_rates",
     "parallel_object_factors",
+    "sequential_object_factors",
     "optimise_window",
     "optimise_window_optimistix",
     "window_status",
@@ -144,6 +145,17 @@ def parallel_object_factors(config: OptimizerConfig) -> tuple[float, float, floa
     the paper's (raising it too made the translation worse; README, "Modes")."""
     factor = config.parallel_object_lr_factor
     return (factor, 1.0, factor)
+
+
+def sequential_object_factors(config: OptimizerConfig) -> tuple[float, float, float]:
+    """The object's rate factors of a sequential-mode window, which starts from its
+    predecessor's result: the scale (and so the depth map's scale, see `solve_tasks`) times
+    ``sequential_object_scale_factor`` (a scale is one number per window, and 100 steps at
+    the paper's rate move it by at most 10 %, less than the asset's size error; README,
+    "Modes"), rotation and translation as the paper's
+    (raising the rotation's too let a mug turn about its axis of symmetry, which the data
+    do not see: docs/OBJECTIVE.md, "Why the object rotation improves little")."""
+    return (1.0, 1.0, config.sequential_object_scale_factor)
 
 
 def _adamw(beta1: float, beta2: float, weight_decay: Float[Array, ""]):

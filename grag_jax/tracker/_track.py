@@ -72,7 +72,12 @@ from ._models import (
     quadtree_options,
     world_hand,
 )
-from ._optimise import WINDOW_STATUSES, parallel_object_factors, window_status
+from ._optimise import (
+    WINDOW_STATUSES,
+    parallel_object_factors,
+    sequential_object_factors,
+    window_status,
+)
 from ._output import remove_outputs, remove_temporaries
 from ._solve import WindowTask, frame_split, scale_bounds, solve_tasks, stack_tasks, take_rows
 
@@ -775,8 +780,12 @@ def track_sequences(
                 yield pending[c : c + chunk], chunk
 
     from_init = mode == "parallel"
-    # A parallel window makes the whole correction from the initialisation in its own steps.
-    factors = parallel_object_factors(config.optimizer) if from_init else (1.0, 1.0, 1.0)
+    # A parallel window makes the whole correction from the initialisation in its own steps;
+    # a sequential one continues its predecessor's.
+    if from_init:
+        factors = parallel_object_factors(config.optimizer)
+    else:
+        factors = sequential_object_factors(config.optimizer)
     schedule = batches()
     part_size = next(schedule, None)
     try:

@@ -38,8 +38,9 @@ def test_exact_inputs_stay_at_the_truth(exact_sequence, mode):
     # Measured on this sequence (float32), sequential / parallel: CD_h 0.12 / 0.13 cm^2,
     # translation 1.4 / 1.6 mm, rotation 0.78 / 1.14 deg, MPJPE 0.92 / 0.92 mm, scale 0.25 /
     # 0.19 %, with the depth map's scale estimated (it ends at 0.999 / 1.000; read as
-    # metric, translation was 0.8 / 1.0 mm). Sequential mode (the paper's rates) is held to
-    # the method issue's bounds, MPJPE with 10 % margin for float64 (docs/OBJECTIVE.md).
+    # metric, translation was 0.8 / 1.0 mm). Sequential mode (the paper's rates but for the
+    # scales', x 3: rotation 1.03 against 1.05 deg, translation 3.3 mm either way, float32) is
+    # held to the method issue's bounds, MPJPE with 10 % margin for float64 (docs/OBJECTIVE.md).
     # Parallel mode's object rates are three times the paper's (README, "Modes"); AdamW's
     # steps near an optimum scale with the rate,
     # not with the gradient, so the object wanders further along the objective's flat

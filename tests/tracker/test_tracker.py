@@ -332,7 +332,11 @@ def test_parallel_windows_take_larger_object_rates():
 
     from grag_jax.config import OptimizerConfig
     from grag_jax.objective import WindowVariables
-    from grag_jax.tracker import learning_rates, parallel_object_factors
+    from grag_jax.tracker import (
+        learning_rates,
+        parallel_object_factors,
+        sequential_object_factors,
+    )
 
     z = jax.numpy.zeros
     like = WindowVariables(
@@ -352,6 +356,12 @@ def test_parallel_windows_take_larger_object_rates():
     assert float(learning_rates(opt, like, depth_factor=2.5).depth_scale) == (
         2.5 * opt.lr_depth_scale
     )
+    # A sequential window raises the object's scale rate alone.
+    opt = dataclasses.replace(opt, sequential_object_scale_factor=4.0)
+    chained = learning_rates(opt, like, object_factors=sequential_object_factors(opt))
+    assert float(chained.object_scale) == 4.0 * opt.lr_object_scale
+    assert float(chained.object_rotation) == opt.lr_object_rotation
+    assert float(chained.object_translation) == opt.lr_object_translation
     # The online window scales all three of the object's rates.
     online = learning_rates(opt, like, object_factors=(3.0, 3.0, 3.0))
     assert float(online.object_translation) == 3.0 * opt.lr_object_translation
