@@ -29,8 +29,11 @@ sys.path.insert(0, str(ROOT))
 DEEP_PX = 3.0
 
 
-def offsets(seq: Path, config, grids: list[int]) -> dict[int, dict]:
-    """Per grid: median and mean outline offset (px) and counts, over every window's frames."""
+def offsets(seq: Path, config, grids: list[int], *, normal_reach: int | None = None) -> dict:
+    """Per grid: median and mean outline offset (px) and counts, over every window's frames.
+
+    ``normal_reach``: the outline estimate's normal reach (`object_outline`; None: the
+    objective's own)."""
     import jax.numpy as jnp
 
     from grag_jax.geometry import project_points, transform_points
@@ -50,8 +53,9 @@ def offsets(seq: Path, config, grids: list[int]) -> dict[int, dict]:
             for f in np.flatnonzero(np.asarray(d.valid)):
                 for g in grids:
                     # The silhouette term's own points and residuals.
+                    reach = {} if normal_reach is None else {"normal_reach": normal_reach}
                     keep, depth = object_outline(
-                        uv[f], front[f], d.occluder_mask[f], g, visibility_gate=gate
+                        uv[f], front[f], d.occluder_mask[f], g, visibility_gate=gate, **reach
                     )
                     phi = outline_offset(d.object_sdt[f], uv[f], depth)
                     found[g].append(np.asarray(phi)[np.asarray(keep)])
@@ -75,6 +79,12 @@ def main(argv=None) -> int:
     parser.add_argument("--grids", default="48,64,80", help="contour grid sizes, comma-separated")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--json", default=None, help="write the figures here too")
+    parser.add_argument(
+        "--normal-reach",
+        type=int,
+        default=None,
+        help="cells the outline normal looks across (default: the objective's)",
+    )
     args = parser.parse_args(argv)
 
     from grag_jax.config import ConfigError, load_config
@@ -85,6 +95,11 @@ def main(argv=None) -> int:
         print(
             f"Error: --grids: expected comma-separated integers, got {args.grids!r}",
             file=sys.stderr,
+        )
+        return 2
+    if args.normal_reach is not None and args.normal_reach < 1:
+        print(
+            f"Error: --normal-reach: expected at least 1, got {args.normal_reach}", file=sys.stderr
         )
         return 2
     if min(grids) < 4:
@@ -105,7 +120,7 @@ def main(argv=None) -> int:
         if not (seq / "meta.json").is_file():
             print(f"Error: {seq}: not a sequence folder (no meta.json)", file=sys.stderr)
             return 2
-        rows = offsets(seq, config, grids)
+        rows = offsets(seq, config, grids, normal_reach=args.normal_reach)
         report["sequences"][seq.name] = {str(g): r for g, r in rows.items()}
         for g, r in rows.items():
             print(

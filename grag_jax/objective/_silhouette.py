@@ -90,14 +90,29 @@ def _on_contour(ok: Array, ij: Array, closed: Array) -> Array:
     return ok & boundary[ij[:, 1], ij[:, 0]]
 
 
+#: The outward normal of a contour cell is the mean direction to the empty cells within this
+#: many cells of it. From the 3x3 neighbours alone (reach 1) it takes a few directions only;
+#: tilted against a curved outline, it lets a neighbour along the outline lead the cell's
+#: point, and the outline estimate overshot the mask at the truth (median 0.29 / 0.44 px on
+#: the bottle's and the banana's exact sequences, 0.17 / 0.25 px with reach 2;
+#: `benchmarks/contour_offsets.py`), which pulled the object's scale down.
+_NORMAL_REACH = 2
+
+
 def contour_and_depth(
-    uv: Float[ArrayLike, "N 2"], ok: Bool[ArrayLike, " N"], grid: int = 24
+    uv: Float[ArrayLike, "N 2"],
+    ok: Bool[ArrayLike, " N"],
+    grid: int = 24,
+    *,
+    normal_reach: int = _NORMAL_REACH,
 ) -> tuple[Bool[Array, " N"], Float[Array, " N"]]:
-    """`object_contour` and `contour_depth` from one occupancy grid."""
+    """`object_contour` and `contour_depth` from one occupancy grid (``normal_reach``: see
+    `_NORMAL_REACH`)."""
     uv = jnp.asarray(uv)
     ok = jnp.asarray(ok, bool)
     cells = _footprint_cells(jax.lax.stop_gradient(uv), ok, grid)
-    return _on_contour(ok, *cells), _depth_in_cells(uv, ok, grid, *cells)
+    depth = _depth_in_cells(uv, ok, grid, *cells, normal_reach)
+    return _on_contour(ok, *cells), depth
 
 
 def contour_depth(
@@ -110,7 +125,8 @@ def contour_depth(
     contour point on the mask boundary, would grow the object by about half a cell per side
     (3 % of its size at the default grid, measured with exact inputs). The outline near a
     point is the outermost ``ok`` point of its 3x3 cell neighbourhood along the cell's outward
-    normal (the mean direction to the empty neighbours of the closed footprint); the depth
+    normal (the mean direction to the empty cells of the closed footprint within
+    `_NORMAL_REACH` cells); the depth
     is that point's lead over this one, ``(uv_outer - uv_i) . n``. Which point is outermost and
     the normal are discrete choices (no gradient); the two positions carry their gradient, so
     ``Phi(uv_i) + depth_i`` is Phi at the outline point to first order, and its derivative
@@ -119,14 +135,18 @@ def contour_depth(
     return contour_and_depth(uv, ok, grid)[1]
 
 
-def _depth_in_cells(uv: Array, ok: Array, grid: int, ij: Array, closed: Array) -> Array:
+def _depth_in_cells(
+    uv: Array, ok: Array, grid: int, ij: Array, closed: Array, normal_reach: int
+) -> Array:
     fixed = jax.lax.stop_gradient(uv)
     n = uv.shape[0]
-    empty = jnp.pad(~closed, 1, constant_values=True).astype(uv.dtype)
+    r = normal_reach
+    empty = jnp.pad(~closed, r, constant_values=True).astype(uv.dtype)
     offsets = [(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
-    window = lambda dx, dy: empty[1 + dy : 1 + dy + grid, 1 + dx : 1 + dx + grid]
-    nx = sum(dx * window(dx, dy) for dx, dy in offsets)
-    ny = sum(dy * window(dx, dy) for dx, dy in offsets)
+    window = lambda dx, dy: empty[r + dy : r + dy + grid, r + dx : r + dx + grid]
+    reach = [(dx, dy) for dy in range(-r, r + 1) for dx in range(-r, r + 1)]
+    nx = sum(dx * window(dx, dy) for dx, dy in reach)
+    ny = sum(dy * window(dx, dy) for dx, dy in reach)
     norm = jnp.sqrt(nx * nx + ny * ny)
     safe = jnp.where(norm > 0, norm, 1.0)
     normal = jnp.stack(
@@ -164,6 +184,7 @@ def object_outline(
     *,
     offset: bool = True,
     visibility_gate: bool = True,
+    normal_reach: int = _NORMAL_REACH,
 ) -> tuple[Bool[Array, " N"], Float[Array, " N"] | float]:
     """The object points the silhouette term compares with the mask boundary, and their depth.
 
@@ -176,7 +197,7 @@ def object_outline(
     """
     uv = jnp.asarray(uv)
     if offset:
-        contour, depth = contour_and_depth(uv, in_front, grid)
+        contour, depth = contour_and_depth(uv, in_front, grid, normal_reach=normal_reach)
     else:
         contour, depth = object_contour(uv, in_front, grid), 0.0
     occluded = jnp.asarray(occluded, bool)

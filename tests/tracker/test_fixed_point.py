@@ -94,6 +94,29 @@ def test_the_silhouette_outline_lies_on_the_mask_boundary_at_the_truth(exact_seq
     assert found[default]["deeper_than_3px"] <= 0.01 * found[default]["points"]
 
 
+def test_the_outline_normal_looks_past_its_neighbours_on_a_curved_outline(tmp_path):
+    # A contour cell's normal from its 3x3 neighbours alone takes a few directions; tilted
+    # against a curved outline it lets a neighbour along the outline lead the cell's point,
+    # and the estimate overshoots the mask at the truth (this bottle: 0.23 px with reach 1,
+    # 0.15 px with the default 2, float32; the 640x480 exact suite's bottle 0.29 / 0.17 and
+    # banana 0.44 / 0.25 px), which pulls the object's scale down (docs/OBJECTIVE.md,
+    # "Silhouette").
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import contour_offsets
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    cfg = SynthConfig(object="bottle", num_frames=9, width=320, height=240, noise="none", seed=0)
+    seq = generate_sequence(cfg, tmp_path / "bottle")
+    config = load_config()
+    grid = config.terms.contour_grid
+    narrow = contour_offsets.offsets(seq, config, [grid], normal_reach=1)[grid]
+    default = contour_offsets.offsets(seq, config, [grid])[grid]
+    assert narrow["median_px"] > 0.15
+    assert 0.0 < default["median_px"] < 0.75 * narrow["median_px"]
+    assert default["deeper_than_3px"] <= 0.01 * default["points"]
+
+
 @pytest.mark.slow  # a second compile of the window solver (another static switch)
 def test_without_the_outline_offset_the_object_grows(exact_sequence):
     summary, result = _drift(exact_sequence, ["terms.contour_offset=false"])
