@@ -39,7 +39,8 @@ def test_exact_inputs_stay_at_the_truth(exact_sequence, mode):
     # translation 1.4 / 1.6 mm, rotation 0.78 / 1.14 deg, MPJPE 0.92 / 0.92 mm, scale 0.25 /
     # 0.19 %, with the depth map's scale estimated (it ends at 0.999 / 1.000; read as
     # metric, translation was 0.8 / 1.0 mm). Sequential mode (the paper's rates but for the
-    # scales', x 3: rotation 1.03 against 1.05 deg, translation 3.3 mm either way, float32) is
+    # scales', x 3: rotation 1.03 against 1.05 deg, translation 3.3 mm either way, float32,
+    # measured with the silhouette's earlier 3x3 outline normal) is
     # held to the method issue's bounds, MPJPE with 10 % margin for float64 (docs/OBJECTIVE.md).
     # Parallel mode's object rates are three times the paper's (README, "Modes"); AdamW's
     # steps near an optimum scale with the rate,
