@@ -42,6 +42,7 @@ def offsets(seq: Path, config, grids: list[int], *, normal_reach: int | None = N
 
     tracker = SequenceTracker(seq, None, config, mode="parallel")
     gate = config.terms.visibility_gate
+    reach = {} if normal_reach is None else {"normal_reach": normal_reach}
     found: dict[int, list[np.ndarray]] = {g: [] for g in grids}
     try:
         for k in range(tracker.num_windows):
@@ -53,7 +54,6 @@ def offsets(seq: Path, config, grids: list[int], *, normal_reach: int | None = N
             for f in np.flatnonzero(np.asarray(d.valid)):
                 for g in grids:
                     # The silhouette term's own points and residuals.
-                    reach = {} if normal_reach is None else {"normal_reach": normal_reach}
                     keep, depth = object_outline(
                         uv[f], front[f], d.occluder_mask[f], g, visibility_gate=gate, **reach
                     )
