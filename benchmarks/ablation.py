@@ -99,6 +99,10 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
         "the paper's literal depth coupling, w/o contact",
         ["terms.depth_mode=paper", "terms.contact=false"],
     ),
+    "no_depth_slope": (
+        "w/o the depth slope (the depth term's medians alone, the paper's)",
+        ["terms.depth_slope=false"],
+    ),
     "paper_depth_rotation": (
         "the depth term's gradient reaches the rotation (the paper's)",
         ["terms.depth_rotation=true"],

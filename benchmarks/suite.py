@@ -6,6 +6,7 @@
     python benchmarks/suite.py --out DIR --results RESULTS_DIR --track [--mode parallel]
                                                                     # track first, then score
     python benchmarks/suite.py --out DIR_EXACT --noise none ...     # the exact-inputs variant
+    python benchmarks/suite.py --out DIR_HELD --seed-offset 1000 ...  # a held-out draw
     python benchmarks/suite.py --bimanual --out DIR_BI ...          # the two-hand suite
 
 Sequences are written to ``DIR/<name>`` only when missing (the suite is deterministic: a seed per
@@ -87,7 +88,14 @@ BIMANUAL_SUITE: tuple[SuiteEntry, ...] = (
 
 
 def generate(
-    entry: SuiteEntry, out: Path, *, width: int, height: int, frames_div: int, noise: str | None
+    entry: SuiteEntry,
+    out: Path,
+    *,
+    width: int,
+    height: int,
+    frames_div: int,
+    noise: str | None,
+    seed_offset: int = 0,
 ) -> Path:
     from grag_jax.synth import SynthConfig, generate_sequence
 
@@ -102,7 +110,7 @@ def generate(
         camera=entry.camera,
         occlusion=entry.occlusion,
         noise=entry.noise if noise is None else noise,
-        seed=entry.seed,
+        seed=entry.seed + seed_offset,
         hands=None if entry.scenario is None else "both",
         scenario=entry.scenario,
     )
@@ -189,6 +197,13 @@ def main(argv=None) -> int:
         "another --out for it",
     )
     parser.add_argument(
+        "--seed-offset",
+        type=int,
+        default=0,
+        help="added to every entry's seed: a held-out draw of the same suite (other motions, "
+        "grasps, errors and asset deformations). Use another --out for it",
+    )
+    parser.add_argument(
         "--track",
         action="store_true",
         help="run the tracker on each sequence into --results/<name> first",
@@ -230,7 +245,15 @@ def main(argv=None) -> int:
             print(f"skip {e.name}: YCB scan {e.object} not found (../shared/assets/ycb)")
             continue
         t0 = time.perf_counter()
-        seq = generate(e, out, width=width, height=height, frames_div=div, noise=args.noise)
+        seq = generate(
+            e,
+            out,
+            width=width,
+            height=height,
+            frames_div=div,
+            noise=args.noise,
+            seed_offset=args.seed_offset,
+        )
         problems = validate_sequence(seq)
         if problems:
             print(f"{e.name}: invalid sequence: {problems[:3]}")

@@ -122,6 +122,9 @@ class WeightsConfig:
     rotation_smoothness: float = 0.01
     """lambda_R on the object angular acceleration (m^2/rad^2); not given by the paper: ours
     weighs an angular acceleration like the linear one of a point 10 cm from the centre."""
+    depth_slope: float = 1.0
+    """Weight of the object's depth slope energy against the depth term's medians (both
+    metres^2, inside lambda_depth; ours: 1, each counted alike; docs/OBJECTIVE.md "Depth")."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,6 +159,13 @@ class TermsConfig:
     depth_rotation: bool = False
     """Whether the depth term's gradient reaches the object rotation (true: the paper's;
     false, ours: the rotation held in that term only, docs/OBJECTIVE.md "Depth")."""
+    depth_slope: bool = True
+    """The depth term also compares the object's tilt with the depth map's: the part of the
+    object's depth residual that a plane across its visible points explains (ours; false:
+    the paper's medians alone, docs/OBJECTIVE.md "Depth")."""
+    depth_slope_clip: float = 0.05
+    """Metres each object point's depth residual may differ from their median in the slope
+    fit: pixels that read another surface do not steer it (ours; dynamic)."""
     depth_articulation: bool = True
     """Whether the depth term's gradient reaches the hand's articulation, orientation and
     scale (the paper's: it does; false: the term moves the hand's translation only, ours,
@@ -423,6 +433,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("contact_filter", "an odd number of frames, at least 1"))
         if not config.contact_margin >= 0:
             problems.append(("contact_margin", "at least 0 (metres)"))
+        if not config.depth_slope_clip > 0:
+            problems.append(("depth_slope_clip", "a positive number (metres)"))
         if not 0 <= config.contact_fraction <= 1:
             problems.append(("contact_fraction", "in [0, 1] (0: the closest vertex alone)"))
     if isinstance(config, SoGConfig):

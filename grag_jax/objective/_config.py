@@ -118,6 +118,13 @@ class ObjectiveConfig:
             translation, not orientation (docs/OBJECTIVE.md). ``False`` (the default) holds
             the rotation in the depth term only; translation and scale keep its full
             gradient. ``True`` is the paper's.
+        depth_slope: whether the depth term also compares the object's tilt with the depth
+            map's (`_depth.depth_slope_energy`: the part of the object's depth residual that a
+            plane across its visible points explains, weighted by ``LossWeights.depth_slope``
+            inside the depth term). The medians place the object along the ray only; a turn
+            towards or away from the camera shows in the silhouette as a foreshortening of
+            either sign and in the depth map as a slope (docs/OBJECTIVE.md, "Depth"). Ours;
+            ``False`` is the paper's depth term.
         depth_articulation: whether the depth term's gradient reaches the hand's
             articulation, orientation and scale. The hand's residual is a median over
             vertices: its gradient flows through one vertex, whose finger it bends by the
@@ -161,6 +168,7 @@ class ObjectiveConfig:
     depth_mode: str = "unbiased"
     depth_coupling: bool = True
     depth_rotation: bool = False
+    depth_slope: bool = True
     depth_articulation: bool = True
     contact_moves_object: bool = False
 
@@ -236,7 +244,9 @@ class LossWeights(eqx.Module):
     flag says the hand is within a few millimetres of the object (ARCTIC's test is 3 mm);
     the asset's surface and its distance grid are a few millimetres off the true surface
     again, so inside 1 cm a pull is a bias, beyond it the hand is clearly apart
-    (docs/OBJECTIVE.md, "Contact").
+    (docs/OBJECTIVE.md, "Contact"). ``depth_slope`` (ours) weighs the object's depth slope
+    energy against the depth term's medians (both metres^2, inside the depth term's weight)
+    and ``depth_slope_clip`` (metres) bounds each point's residual about the median in it.
     """
 
     sog: Float[Array, ""] = eqx.field(default=0.05, converter=_scalar)
@@ -249,3 +259,5 @@ class LossWeights(eqx.Module):
     sigma_color: Float[Array, ""] = eqx.field(default=0.15, converter=_scalar)
     contact_margin: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)
     rotation_smoothness: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)
+    depth_slope: Float[Array, ""] = eqx.field(default=1.0, converter=_scalar)
+    depth_slope_clip: Float[Array, ""] = eqx.field(default=0.05, converter=_scalar)

@@ -48,6 +48,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 __all__ = [
     "depth_frame_loss",
+    "depth_slope_energy",
     "depth_residual_frame_loss",
     "masked_median",
     "order_statistics",
@@ -241,3 +242,50 @@ def depth_residual_frame_loss(
     if not with_object:
         return hand + couple
     return obj + hand + couple
+
+
+def depth_slope_energy(
+    z: Float[ArrayLike, " N"],
+    d: Float[ArrayLike, " N"],
+    visible: Bool[ArrayLike, " N"],
+    lateral: Float[ArrayLike, "N 2"],
+    depth_scale=1.0,
+    clip=0.05,
+    min_points: int = 8,
+) -> Float[Array, ""]:
+    """The part of a shape's depth residual that a plane across its visible points explains
+    (metres^2): how far the shape is turned out of the image plane against the depth map.
+
+    With ``r_j = z_j - depth_scale * d_j`` at the visible points with valid depth (``d > 0``),
+    ``e_j = clip(r_j - median r, -clip, clip)`` and the points' camera-frame lateral
+    coordinates ``x_j`` (metres, no gradient) centred on their mean, the least-squares plane
+    ``e ~ a + b . x`` has ``b = S^-1 g`` (``S`` the covariance of ``x``, ``g`` the covariance
+    of ``x`` with ``e``) and the returned energy is the mean of ``(b . x_j)^2 = g^T S^-1 g``.
+
+    Why: the medians of the depth term place a shape along the ray but say nothing of its
+    tilt towards or away from the camera, which the silhouette sees only as a foreshortening
+    (of either sign) and the colour only weakly; the depth map sees it directly as a slope.
+    Two numbers per frame, not a dense pointmap loss: a depth offset of the whole shape (a
+    monocular depth error of one segment) leaves the energy at 0, and the clip keeps pixels
+    that read another surface (a hole's neighbour, the background at an edge) from
+    dominating the fit. 0 with fewer than ``min_points`` (static) points; ``S`` is
+    regularised by (1 mm)^2 so collinear points stay finite.
+    """
+    z = jnp.asarray(z)
+    d = jax.lax.stop_gradient(jnp.asarray(d, z.dtype))
+    x = jax.lax.stop_gradient(jnp.asarray(lateral, z.dtype))
+    sel = jnp.asarray(visible, bool) & (d > 0)
+    r = z - depth_scale * d
+    centre, _ = masked_median(r, sel)
+    clip = jnp.asarray(clip, z.dtype)
+    e = jnp.clip(r - jax.lax.stop_gradient(centre), -clip, clip)
+    w = sel.astype(z.dtype)
+    count = jnp.sum(w)
+    n = jnp.maximum(count, 1.0)
+    xc = x - jnp.sum(w[:, None] * x, axis=0) / n
+    wx = w[:, None] * xc
+    cov = wx.T @ xc / n + jnp.asarray(1e-6, z.dtype) * jnp.eye(2, dtype=z.dtype)
+    g = wx.T @ (e - jnp.sum(w * e) / n) / n
+    det = cov[0, 0] * cov[1, 1] - cov[0, 1] * cov[1, 0]
+    energy = (cov[1, 1] * g[0] ** 2 - 2.0 * cov[0, 1] * g[0] * g[1] + cov[0, 0] * g[1] ** 2) / det
+    return jnp.where(count >= min_points, energy, 0.0)

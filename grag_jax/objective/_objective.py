@@ -48,7 +48,12 @@ from ._contact import (
     penetration,
 )
 from ._data import HandData, WindowData
-from ._depth import depth_frame_loss, depth_residual_frame_loss, rendered_median_depth
+from ._depth import (
+    depth_frame_loss,
+    depth_residual_frame_loss,
+    depth_slope_energy,
+    rendered_median_depth,
+)
 from ._frames import map_frames, resolve_frame_loop, split_frames
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
@@ -346,6 +351,16 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 mean_focal(d.intrinsics),
                 cfg.occlusion_margin,
             )
+        if cfg.depth_slope:
+            # The object's tilt against the depth map, which the medians below do not see.
+            object_slope = depth_slope_energy(
+                cam[..., 2],
+                pixel_lookup(d.depth_map, uv),
+                object_seen,
+                cam[..., :2],
+                depth_scale,
+                weights.depth_slope_clip,
+            )
         z_depth = z
         if not cfg.depth_rotation:
             # The same depths with the rotation held: the term moves the object along the
@@ -386,6 +401,8 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         out["silhouette"] = jnp.where(d.mask_pixels[0] > 0, l_obj, 0.0) + main["silhouette"]
     if cfg.use_depth:
         out["depth"] = main["depth"]
+        if cfg.depth_slope:
+            out["depth"] = out["depth"] + weights.depth_slope * object_slope
     if cfg.use_joints2d:
         out["joints2d"] = main["joints2d"]
     for name, value in second.items():

@@ -73,6 +73,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         depth_mode=terms.depth_mode,
         depth_coupling=terms.depth_coupling,
         depth_rotation=terms.depth_rotation,
+        depth_slope=terms.depth_slope,
         depth_articulation=terms.depth_articulation,
         contact_moves_object=terms.contact_moves_object,
     )
@@ -104,6 +105,8 @@ def loss_weights(config: GragConfig) -> LossWeights:
         sigma_color=config.sog.sigma_color,
         contact_margin=config.terms.contact_margin,
         rotation_smoothness=w.rotation_smoothness,
+        depth_slope=w.depth_slope,
+        depth_slope_clip=config.terms.depth_slope_clip,
     )
 
 

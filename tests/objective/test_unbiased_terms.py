@@ -360,3 +360,76 @@ def test_depth_coupling_switch_leaves_out_only_the_contact_frames_coupling(windo
         assert float(jnp.sum(args.data.contact)) > 0
         assert uncoupled == pytest.approx(flags_zeroed, rel=1e-12), mode
         assert coupled > uncoupled * (1 + 1e-3), mode
+
+
+def _tilted_patch(rng, n=300, tilt=(0.3, -0.1), offset=0.0, noise=0.0, dtype=jnp.float64):
+    """Points of a patch 0.9 m away whose depth map is flat while the rendered points are
+    tilted by ``tilt`` (dz/dx, dz/dy) and offset along the ray by ``offset`` metres."""
+    xy = rng.uniform(-0.06, 0.06, size=(n, 2))
+    d = 0.9 + noise * rng.normal(size=n)
+    z = 0.9 + offset + xy @ np.asarray(tilt)
+    return jnp.asarray(z, dtype), jnp.asarray(d, dtype), jnp.asarray(xy, dtype)
+
+
+def test_depth_slope_measures_the_tilt_and_ignores_an_offset():
+    from grag_jax.objective._depth import depth_slope_energy
+
+    rng = np.random.default_rng(3)
+    z, d, xy = _tilted_patch(rng)
+    visible = jnp.ones(z.shape, bool)
+    # The plane explains all of the residual: the energy is the variance of b . x.
+    expected = float(np.var(np.asarray(xy) @ np.asarray([0.3, -0.1])))
+    got = float(depth_slope_energy(z, d, visible, xy))
+    assert got == pytest.approx(expected, rel=1e-3)
+    # A depth offset of the whole shape (a segment's monocular depth error) costs nothing,
+    # and neither does the true tilt: only the slope against the map counts.
+    z0, d0, _ = _tilted_patch(rng, tilt=(0.0, 0.0), offset=0.04)
+    assert float(depth_slope_energy(z0, d0, visible, xy)) < 1e-12
+    assert float(depth_slope_energy(z, z + 0.03, visible, xy)) < 1e-12
+    # A background pixel (1 m deeper) moves the estimate by its clipped share only.
+    d_bad = d.at[0].set(1.9)
+    assert float(depth_slope_energy(z, d_bad, visible, xy)) == pytest.approx(expected, rel=0.05)
+    # Invalid depth (0) and invisible points are left out.
+    half = jnp.arange(z.shape[0]) % 2 == 0
+    d_holes = jnp.where(half, d, 0.0)
+    a = depth_slope_energy(z, d_holes, visible, xy)
+    b = depth_slope_energy(z, d, half, xy)
+    np.testing.assert_allclose(float(a), float(b), rtol=1e-12)
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+def test_depth_slope_gradients_jit_vmap_and_singular_inputs(dtype):
+    from grag_jax.objective._depth import depth_slope_energy
+
+    rng = np.random.default_rng(4)
+    z, d, xy = _tilted_patch(rng, n=60, noise=0.002, dtype=dtype)
+    visible = jnp.asarray(rng.uniform(size=60) > 0.2)
+    f = lambda z_, s_: depth_slope_energy(z_, d, visible, xy, s_, 0.05)
+    eps, rtol, atol = (1e-3, 3e-2, 1e-6) if dtype == jnp.float32 else (1e-7, 1e-5, 1e-12)
+    check_grads(
+        f, (z, jnp.asarray(1.01, dtype)), order=1, modes=("rev",), eps=eps, rtol=rtol, atol=atol
+    )
+    # jit equals eager; vmap over frames equals the loop.
+    np.testing.assert_allclose(float(jax.jit(f)(z, 1.0)), float(f(z, 1.0)), rtol=1e-5)
+    zs = jnp.stack([z, z + 0.01 * jnp.asarray(xy[:, 0]), z[::-1]])
+    batched = jax.vmap(lambda zz: depth_slope_energy(zz, d, visible, xy))(zs)
+    for row, zz in zip(batched, zs, strict=True):
+        np.testing.assert_allclose(
+            float(row), float(depth_slope_energy(zz, d, visible, xy)), rtol=1e-5, atol=1e-12
+        )
+    # Singular inputs: no point, too few, all on one line, all at one place: finite values
+    # and gradients (0 below the point count).
+    line = jnp.stack([jnp.linspace(-0.05, 0.05, 60), jnp.zeros(60)], -1).astype(dtype)
+    same = jnp.zeros((60, 2), dtype)
+    few = jnp.arange(60) < 5
+    cases = [
+        (jnp.zeros(60, bool), xy),
+        (few, xy),
+        (jnp.ones(60, bool), line),
+        (jnp.ones(60, bool), same),
+    ]
+    for vis, lat in cases:
+        energy = lambda zz, vis=vis, lat=lat: depth_slope_energy(zz, d, vis, lat)
+        value, grad = jax.value_and_grad(energy)(z)
+        assert np.isfinite(float(value)) and np.all(np.isfinite(np.asarray(grad)))
+    assert float(depth_slope_energy(z, d, few, xy)) == 0.0
