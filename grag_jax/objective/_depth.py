@@ -258,7 +258,7 @@ def depth_slope_energy(
 
     With ``r_j = z_j - depth_scale * d_j`` at the visible points with valid depth (``d > 0``),
     ``e_j = clip(r_j - median r, -clip, clip)`` and the points' camera-frame lateral
-    coordinates ``x_j`` (metres, no gradient) centred on their mean, the least-squares plane
+    coordinates ``x_j`` (metres) centred on their mean, the least-squares plane
     ``e ~ a + b . x`` has ``b = S^-1 g`` (``S`` the covariance of ``x``, ``g`` the covariance
     of ``x`` with ``e``) and the returned energy is the mean of ``(b . x_j)^2 = g^T S^-1 g``.
 
@@ -273,12 +273,12 @@ def depth_slope_energy(
     """
     z = jnp.asarray(z)
     d = jax.lax.stop_gradient(jnp.asarray(d, z.dtype))
-    x = jax.lax.stop_gradient(jnp.asarray(lateral, z.dtype))
+    x = jnp.asarray(lateral, z.dtype)
     sel = jnp.asarray(visible, bool) & (d > 0)
     r = z - depth_scale * d
     centre, _ = masked_median(r, sel)
     clip = jnp.asarray(clip, z.dtype)
-    e = jnp.clip(r - jax.lax.stop_gradient(centre), -clip, clip)
+    e = jnp.clip(r - centre, -clip, clip)
     w = sel.astype(z.dtype)
     count = jnp.sum(w)
     n = jnp.maximum(count, 1.0)

@@ -240,9 +240,10 @@ _OBJECT = ("object_rotation", "object_translation", "object_scale")
 _HAND = ("hand_pose", "hand_orient", "hand_translation", "hand_scale")
 
 
-def _held_and_free(window, term, switch, free_value):
+def _held_and_free(window, term, switch, free_value, **fixed):
     """Value and gradient of ``term`` alone, with ``switch`` at ``free_value`` and not, at a
-    point moved off the truth (object 2 cm along z and turned, hand moved 1 cm)."""
+    point moved off the truth (object 2 cm along z and turned, hand moved 1 cm); ``fixed``
+    sets other switches of the objective's config."""
     import dataclasses
 
     from grag_jax.objective import stage3_objective
@@ -254,7 +255,7 @@ def _held_and_free(window, term, switch, free_value):
         object_rotation=y.object_rotation + jnp.asarray([0.05, -0.03, 0.02]),
         hand_translation=y.hand_translation + jnp.asarray([0.01, 0.0, 0.0]),
     )
-    alone = args.config.replace(**{f"use_{n}": n == term for n in TERM_NAMES})
+    alone = args.config.replace(**{f"use_{n}": n == term for n in TERM_NAMES}, **fixed)
     value_and_grad = jax.jit(jax.value_and_grad(stage3_objective))
     out, variant = {}, {}
     for held in (False, True):
@@ -274,10 +275,10 @@ def _assert_same(g_a, g_b, names):
 
 def test_depth_can_hold_the_rotation(window):
     """``depth_rotation=False`` (default): the depth term's value and its translation and
-    scale gradients are the paper's form's; its object-rotation gradient is zero (and not zero
-    in the paper's form)."""
+    scale gradients are the paper's form's; its medians' object-rotation gradient is zero (and
+    not zero in the paper's form). The depth slope, which turns the object, is off here."""
     (v_free, g_free), (v_held, g_held), (y, free_value_at) = _held_and_free(
-        window, "depth", "depth_rotation", True
+        window, "depth", "depth_rotation", True, depth_slope=False
     )
     assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
     assert float(jnp.max(jnp.abs(g_free.object_rotation))) > 1e-6
@@ -292,6 +293,28 @@ def test_depth_can_hold_the_rotation(window):
     moved = lambda s: dataclasses.replace(y, object_rotation=y.object_rotation + s * h * direction)
     fd = (free_value_at(moved(1.0)) - free_value_at(moved(-1.0))) / (2 * h)
     ad = float(jnp.sum(g_free.object_rotation * direction))
+    np.testing.assert_allclose(ad, fd, rtol=1e-4, atol=1e-6)
+
+
+def test_the_depth_slope_is_the_depth_terms_rotation_signal(window):
+    """With the medians' rotation held (the default), the depth slope alone turns the object:
+    without it the depth term's rotation gradient is 0, with it it is not; the slope only adds
+    energy. Its rotation derivative inside the objective against central differences
+    (float64), with the medians' rotation gradient on so that the value's whole change counts."""
+    import dataclasses
+
+    (v_on, g_on), (v_off, g_off), _ = _held_and_free(window, "depth", "depth_slope", True)
+    assert v_on > v_off > 0
+    np.testing.assert_array_equal(np.asarray(g_off.object_rotation), 0.0)
+    assert float(jnp.max(jnp.abs(g_on.object_rotation))) > 1e-6
+    (_, g_on), _, (y, on_value_at) = _held_and_free(
+        window, "depth", "depth_slope", True, depth_rotation=True
+    )
+    direction = jnp.asarray([[0.6, 0.2, -0.7], [-0.3, 0.5, 0.1], [0.2, -0.4, 0.6]])
+    h = 1e-7
+    moved = lambda s: dataclasses.replace(y, object_rotation=y.object_rotation + s * h * direction)
+    fd = (on_value_at(moved(1.0)) - on_value_at(moved(-1.0))) / (2 * h)
+    ad = float(jnp.sum(g_on.object_rotation * direction))
     np.testing.assert_allclose(ad, fd, rtol=1e-4, atol=1e-6)
 
 
