@@ -37,11 +37,17 @@ def offsets(seq: Path, config, grids: list[int], *, normal_reach: int | None = N
     import jax.numpy as jnp
 
     from grag_jax.geometry import project_points, transform_points
-    from grag_jax.objective import object_outline, object_pose, outline_offset
+    from grag_jax.objective import (
+        object_outline,
+        object_pose,
+        outline_cell_floor,
+        outline_offset,
+    )
     from grag_jax.tracker import SequenceTracker
 
     tracker = SequenceTracker(seq, None, config, mode="parallel")
     gate = config.terms.visibility_gate
+    floor = config.terms.contour_min_cell
     reach = {} if normal_reach is None else {"normal_reach": normal_reach}
     found: dict[int, list[np.ndarray]] = {g: [] for g in grids}
     try:
@@ -50,12 +56,20 @@ def offsets(seq: Path, config, grids: list[int], *, normal_reach: int | None = N
             d = task.data
             rot, trans, scale = object_pose(task.y0, d.object_rotation_ref)
             points = transform_points(rot, trans, scale * jnp.asarray(task.object_sog.means)[None])
-            uv, _, front = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, points)
+            uv, z, front = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, points)
+            radius = scale * jnp.mean(jnp.asarray(task.object_sog.radii))
             for f in np.flatnonzero(np.asarray(d.valid)):
+                min_cell = outline_cell_floor(d.intrinsics[f], z[f], front[f], radius, floor)
                 for g in grids:
                     # The silhouette term's own points and residuals.
                     keep, depth = object_outline(
-                        uv[f], front[f], d.occluder_mask[f], g, visibility_gate=gate, **reach
+                        uv[f],
+                        front[f],
+                        d.occluder_mask[f],
+                        g,
+                        visibility_gate=gate,
+                        min_cell=min_cell,
+                        **reach,
                     )
                     phi = outline_offset(d.object_sdt[f], uv[f], depth)
                     found[g].append(np.asarray(phi)[np.asarray(keep)])

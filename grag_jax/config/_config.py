@@ -189,6 +189,10 @@ class TermsConfig:
     """Compare the footprint's outline, not each contour Gaussian, with the mask boundary:
     each contour point's depth inside the outline is added to its SDT value (ours; false:
     the contour cells' depth grows the object by about half a cell per side)."""
+    contour_min_cell: float = 1.0
+    """The smallest contour cell in radii of the object's Gaussians seen at their mean depth:
+    finer cells leave holes inside a compact object's footprint (ours; 0: the grid alone,
+    docs/OBJECTIVE.md, "Silhouette")."""
     hand_contour_grid: int = 24
     """The same for the hand's silhouette vertices (ours)."""
     contact_fraction: float = 0.0
@@ -433,6 +437,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("contact_filter", "an odd number of frames, at least 1"))
         if not config.contact_margin >= 0:
             problems.append(("contact_margin", "at least 0 (metres)"))
+        if not config.contour_min_cell >= 0:
+            problems.append(("contour_min_cell", "a number >= 0 (Gaussian radii)"))
         if not config.depth_slope_clip > 0:
             problems.append(("depth_slope_clip", "a positive number (metres)"))
         if not 0 <= config.contact_fraction <= 1:

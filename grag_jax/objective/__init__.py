@@ -19,7 +19,8 @@ The public face:
 - The object's shape for contact and penetration: `ObjectShape`, `build_object_shape`,
   `object_sdf`.
 - The object silhouette's boundary: `object_outline` (which projected Gaussians the term
-  compares with the mask, and how far inside the footprint's outline each lies) and
+  compares with the mask, and how far inside the footprint's outline each lies),
+  `outline_cell_floor` (the smallest footprint cell, from the Gaussians' image size) and
   `outline_offset` (the outline's signed distance from the mask boundary there), for
   diagnostics such as `benchmarks/contour_offsets.py`.
 - Posing: `object_pose` (per-frame rotation, translation, scale), `hand_world` (world joints
@@ -49,7 +50,7 @@ from ._objective import (
     stage3_objective_with_terms,
 )
 from ._overlap import isotropic_overlap
-from ._silhouette import object_outline, outline_offset
+from ._silhouette import object_outline, outline_cell_floor, outline_offset
 from ._sog_term import sog_energy
 from ._variables import HandVariables, WindowVariables, hand_world, object_pose, window_parameters
 
@@ -68,6 +69,7 @@ __all__ = [
     "hand_world",
     "isotropic_overlap",
     "object_outline",
+    "outline_cell_floor",
     "object_pose",
     "outline_offset",
     "object_sdf",

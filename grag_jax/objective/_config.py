@@ -79,6 +79,11 @@ class ObjectiveConfig:
             (`contour_depth`) to its SDT value, so the outline is what meets the mask
             boundary. Without it the L1 term puts the median contour Gaussian on the boundary
             and grows the object: +3.3 % scale with exact inputs at 48 cells, 0.0 % with it.
+        contour_min_cell: the smallest contour cell, in radii of the object Gaussians seen at
+            their mean depth (`outline_cell_floor`; 0: ``contour_grid - 3`` cells over the
+            footprint whatever their size). Cells finer than the Gaussians' image spacing
+            leave holes inside a compact object's footprint, whose Gaussians then count as
+            contour far inside the mask (docs/OBJECTIVE.md, "Silhouette").
         hand_contour_grid: the same for the hand's vertices (fewer points: coarser).
         contact_fraction: L_near averages the closest ``contact_fraction`` of the contact-zone
             vertices (1: the paper's mean over the whole zone, which pulls fingers that do not
@@ -157,6 +162,7 @@ class ObjectiveConfig:
     image_units: str = "normalised"
     contour_grid: int = 64
     contour_offset: bool = True
+    contour_min_cell: float = 1.0
     depth_window: float = 0.0
     self_occlusion: bool = True
     occlusion_margin: float = 0.01
@@ -215,6 +221,11 @@ class ObjectiveConfig:
             raise ValueError(
                 f"ObjectiveConfig contour grids must be >= 4, got {self.contour_grid} and "
                 f"{self.hand_contour_grid}"
+            )
+        if not self.contour_min_cell >= 0:
+            raise ValueError(
+                "ObjectiveConfig.contour_min_cell must be >= 0 Gaussian radii, got "
+                f"{self.contour_min_cell}"
             )
         if not 0.0 <= self.contact_fraction <= 1.0:
             raise ValueError(

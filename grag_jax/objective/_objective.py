@@ -58,7 +58,7 @@ from ._frames import map_frames, resolve_frame_loop, split_frames
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
-from ._silhouette import boundary_mean_abs, object_contour, object_outline
+from ._silhouette import boundary_mean_abs, object_contour, object_outline, outline_cell_floor
 from ._smoothness import (
     smoothness_by_frame,
     smoothness_loss,
@@ -389,6 +389,11 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         # A missing hand's frame contributes nothing (its variables are at a safe pose).
         second = {name: jnp.where(other.present, v, 0.0) for name, v in second.items()}
     if cfg.use_silhouette:
+        min_cell = 0.0
+        if cfg.contour_min_cell > 0:
+            min_cell = outline_cell_floor(
+                d.intrinsics, z, in_front, scale * jnp.mean(sog.radii), cfg.contour_min_cell
+            )
         contour, depth = object_outline(
             uv,
             in_front,
@@ -396,6 +401,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             cfg.contour_grid,
             offset=cfg.contour_offset,
             visibility_gate=cfg.use_visibility_gate,
+            min_cell=min_cell,
         )
         l_obj = boundary_mean_abs(d.object_sdt, uv, contour.astype(uv.dtype), depth)
         out["silhouette"] = jnp.where(d.mask_pixels[0] > 0, l_obj, 0.0) + main["silhouette"]

@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
+from ..geometry import mean_focal
 from ._sampling import in_image, pixel_lookup, sample_bilinear
 
 __all__ = [
@@ -35,6 +36,7 @@ __all__ = [
     "contour_depth",
     "object_contour",
     "object_outline",
+    "outline_cell_floor",
     "outline_offset",
 ]
 
@@ -58,17 +60,27 @@ def _erode(occ: Array) -> Array:
     return _neighbourhood(occ, jnp.logical_and)
 
 
-def _footprint_cells(uv: Array, ok: Array, grid: int) -> tuple[Array, Array]:
-    """Cell (column, row) of every point, and the closed occupancy of the ``ok`` points."""
+def _footprint_cells(uv: Array, ok: Array, grid: int, min_cell=0.0) -> tuple[Array, Array]:
+    """Cell (column, row) of every point, and the closed occupancy of the ``ok`` points.
+
+    The cells span the footprint's bounding box in ``grid - 3`` cells, or in fewer where that
+    would make them smaller than ``min_cell`` pixels (`outline_cell_floor`).
+    """
     any_ok = jnp.any(ok)
     big = jnp.asarray(1e30, uv.dtype)
     lo = jnp.min(jnp.where(ok[:, None], uv, big), axis=0)
     hi = jnp.max(jnp.where(ok[:, None], uv, -big), axis=0)
     lo = jnp.where(any_ok, lo, 0.0)
     hi = jnp.where(any_ok, hi, 1.0)
-    # The extreme points land at cell coordinates 1.5 and grid - 1.5: mid-cell, never on a
-    # cell edge (where rounding would flip them between cells), with an empty margin cell.
-    cell = jnp.maximum(jnp.max(hi - lo) / (grid - 3), 1e-6)
+    span = jnp.max(hi - lo)
+    # The extreme points land at cell coordinates grid / 2 +- spans / 2, which is mid-cell,
+    # never on a cell edge (where rounding would flip them between cells), when the number of
+    # cells the span covers has the parity of grid - 3; at least one empty margin cell.
+    most = grid - 3
+    fit = jnp.floor(span / jnp.maximum(jnp.asarray(min_cell, uv.dtype), 1e-6))
+    fit = fit - jnp.mod(fit - most, 2)
+    spans = jnp.clip(fit, 2 - most % 2, most)
+    cell = jnp.maximum(span / spans, 1e-6)
     centre = 0.5 * (lo + hi)
     ij = jnp.floor((uv - centre) / cell + grid / 2).astype(jnp.int32)
     ij = jnp.clip(ij, 0, grid - 1)
@@ -77,12 +89,13 @@ def _footprint_cells(uv: Array, ok: Array, grid: int) -> tuple[Array, Array]:
 
 
 def object_contour(
-    uv: Float[ArrayLike, "N 2"], ok: Bool[ArrayLike, " N"], grid: int = 24
+    uv: Float[ArrayLike, "N 2"], ok: Bool[ArrayLike, " N"], grid: int = 24, min_cell=0.0
 ) -> Bool[Array, " N"]:
-    """Which points lie on the contour of the projected footprint of the ``ok`` points."""
+    """Which points lie on the contour of the projected footprint of the ``ok`` points
+    (cells no smaller than ``min_cell`` pixels)."""
     uv = jax.lax.stop_gradient(jnp.asarray(uv))
     ok = jnp.asarray(ok, bool)
-    return _on_contour(ok, *_footprint_cells(uv, ok, grid))
+    return _on_contour(ok, *_footprint_cells(uv, ok, grid, min_cell))
 
 
 def _on_contour(ok: Array, ij: Array, closed: Array) -> Array:
@@ -104,13 +117,14 @@ def contour_and_depth(
     ok: Bool[ArrayLike, " N"],
     grid: int = 24,
     *,
+    min_cell=0.0,
     normal_reach: int = _NORMAL_REACH,
 ) -> tuple[Bool[Array, " N"], Float[Array, " N"]]:
     """`object_contour` and `contour_depth` from one occupancy grid (``normal_reach``: see
     `_NORMAL_REACH`)."""
     uv = jnp.asarray(uv)
     ok = jnp.asarray(ok, bool)
-    cells = _footprint_cells(jax.lax.stop_gradient(uv), ok, grid)
+    cells = _footprint_cells(jax.lax.stop_gradient(uv), ok, grid, jax.lax.stop_gradient(min_cell))
     depth = _depth_in_cells(uv, ok, grid, *cells, normal_reach)
     return _on_contour(ok, *cells), depth
 
@@ -184,6 +198,7 @@ def object_outline(
     *,
     offset: bool = True,
     visibility_gate: bool = True,
+    min_cell=0.0,
     normal_reach: int = _NORMAL_REACH,
 ) -> tuple[Bool[Array, " N"], Float[Array, " N"] | float]:
     """The object points the silhouette term compares with the mask boundary, and their depth.
@@ -193,18 +208,47 @@ def object_outline(
     nearest pixel is in the image and, with the visibility gate, not ``occluded`` (a hand's
     mask, `WindowData.occluder_mask`: under a hand the object's outline is hidden). The one
     definition for the objective and for diagnostics that measure the outline against the
-    mask.
+    mask. ``min_cell``: the smallest cell in pixels (`outline_cell_floor`; 0: ``grid - 3``
+    cells over the footprint whatever their size).
     """
     uv = jnp.asarray(uv)
     if offset:
-        contour, depth = contour_and_depth(uv, in_front, grid, normal_reach=normal_reach)
+        contour, depth = contour_and_depth(
+            uv, in_front, grid, min_cell=min_cell, normal_reach=normal_reach
+        )
     else:
-        contour, depth = object_contour(uv, in_front, grid), 0.0
+        contour, depth = object_contour(uv, in_front, grid, jax.lax.stop_gradient(min_cell)), 0.0
     occluded = jnp.asarray(occluded, bool)
     contour = contour & in_image(uv, *occluded.shape)
     if visibility_gate:
         contour = contour & ~pixel_lookup(occluded, uv)
     return contour, depth
+
+
+def outline_cell_floor(
+    intrinsics: Float[ArrayLike, "3 3"],
+    z: Float[ArrayLike, " N"],
+    in_front: Bool[ArrayLike, " N"],
+    sample_radius,
+    factor,
+) -> Float[Array, ""]:
+    """The smallest contour cell (pixels) for samples of ``sample_radius`` (metres): ``factor``
+    times that radius seen at the mean depth of the points in front of the camera.
+
+    A footprint cell smaller than the samples' image spacing is empty where no centre
+    happens to fall, inside the footprint too, and the Gaussians around such a hole count as
+    contour, pixels inside the mask: a compact object (a mug) has more Gaussians per image
+    area than an elongated one, whose footprint the same grid covers with fewer cells. The
+    radius of the object Gaussians is about their spacing (`grag_jax.sog`). No gradient:
+    the cell size is a discrete choice of which points form the contour.
+    """
+    z = jax.lax.stop_gradient(jnp.asarray(z))
+    in_front = jnp.asarray(in_front, bool)
+    count = jnp.sum(in_front)
+    mean_z = jnp.sum(jnp.where(in_front, z, 0.0)) / jnp.maximum(count, 1)
+    safe_z = jnp.where(count > 0, mean_z, 1.0)
+    radius_px = mean_focal(jnp.asarray(intrinsics)) * sample_radius / jnp.maximum(safe_z, 1e-6)
+    return jax.lax.stop_gradient(factor * radius_px)
 
 
 def outline_offset(

@@ -62,6 +62,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         image_units=terms.image_units,
         contour_grid=terms.contour_grid,
         contour_offset=terms.contour_offset,
+        contour_min_cell=terms.contour_min_cell,
         depth_window=terms.depth_window,
         self_occlusion=terms.self_occlusion,
         occlusion_margin=terms.occlusion_margin,

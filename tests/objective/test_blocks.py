@@ -26,6 +26,7 @@ from grag_jax.objective._silhouette import (
     contour_depth,
     object_contour,
     object_outline,
+    outline_cell_floor,
     outline_offset,
 )
 from grag_jax.sog import knn_image_gaussians
@@ -210,6 +211,57 @@ def test_object_contour_selects_the_rim_of_a_projected_disk():
     assert contour[outer].mean() > 0.9
     # nothing valid: nothing selected, finite
     assert not np.any(np.asarray(object_contour(uv, jnp.zeros(2000, bool))))
+
+
+def test_a_cell_floor_closes_the_holes_of_a_sparse_footprint():
+    # Evenly spread samples of a compact footprint (a jittered 4 px lattice over a disc of
+    # radius 60): 61 cells over its 120 px are 2 px wide, finer than the samples' spacing,
+    # and the empty cells inside make interior samples contour points.
+    rng = np.random.default_rng(4)
+    g = np.arange(-60.0, 61.0, 4.0)
+    uu, vv = np.meshgrid(g, g, indexing="xy")
+    p = np.stack([uu.ravel(), vv.ravel()], -1) + rng.uniform(-1.5, 1.5, size=(g.size**2, 2))
+    p = p[np.hypot(*p.T) < 60.0]
+    uv, ok = jnp.asarray(p + 100.0), jnp.ones(p.shape[0], bool)
+    inward = 60.0 - np.hypot(*p.T)
+    fine, fine_depth = contour_and_depth(uv, ok, 64)
+    fine = np.asarray(fine)
+    assert np.sum(fine & (inward > 12.0)) > 10  # holes: contour far inside the outline
+    # 6 px cells (1.5 spacings): the contour is the rim, two cells deep at most, and the
+    # outline estimate lies within half a pixel of the true outline (2.7 px inside without).
+    contour, depth = contour_and_depth(uv, ok, 64, min_cell=6.0)
+    floored = np.asarray(contour)
+    assert floored.sum() > 100 and not np.any(floored & (inward > 12.0))
+    lag = np.median(inward[floored] - np.asarray(depth)[floored])
+    assert abs(lag) < 0.6 < np.median(inward[fine] - np.asarray(fine_depth)[fine])
+    np.testing.assert_array_equal(np.asarray(object_contour(uv, ok, 64, min_cell=6.0)), floored)
+    # A floor below the grid's own cell changes nothing; a huge one leaves one cell, all of
+    # it boundary.
+    np.testing.assert_array_equal(np.asarray(object_contour(uv, ok, 64, min_cell=1.0)), fine)
+    assert np.asarray(object_contour(uv, ok, 64, min_cell=1e4)).all()
+    # object_outline passes the floor through, under jit with a traced floor
+    mask = jnp.zeros((200, 200), bool)
+    keep, _ = jax.jit(lambda c: object_outline(uv, ok, mask, 64, min_cell=c))(6.0)
+    np.testing.assert_array_equal(np.asarray(keep), floored)
+
+
+def test_the_cell_floor_is_the_sample_radius_seen_at_the_mean_depth():
+    K = jnp.asarray([[500.0, 0, 320], [0, 700.0, 240], [0, 0, 1]])
+    z = jnp.asarray([0.5, 1.5, 9.0, -1.0])
+    front = jnp.asarray([True, True, False, False])
+    floor = outline_cell_floor(K, z, front, 0.004, 1.5)
+    np.testing.assert_allclose(float(floor), 1.5 * 600.0 * 0.004 / 1.0, rtol=1e-6)
+    # nothing in front of the camera: finite (depth 1); no derivative (a discrete choice)
+    none = outline_cell_floor(K, z, jnp.zeros(4, bool), 0.004, 1.5)
+    np.testing.assert_allclose(float(none), 1.5 * 600.0 * 0.004, rtol=1e-6)
+    grad = jax.grad(lambda zz, r: outline_cell_floor(K, zz, front, r, 1.5), argnums=(0, 1))(
+        z, 0.004
+    )
+    assert np.all(np.asarray(grad[0]) == 0.0) and float(grad[1]) == 0.0
+    batched = jax.vmap(lambda zz: outline_cell_floor(K, zz, front, 0.004, 1.5))(
+        jnp.stack([z, 2.0 * z])
+    )
+    np.testing.assert_allclose(np.asarray(batched), [float(floor), float(floor) / 2], rtol=1e-6)
 
 
 def test_contour_depth_is_the_distance_to_the_outline():

@@ -99,6 +99,21 @@ def test_weights_scale_terms_and_switches_remove_them(window):
     np.testing.assert_allclose(float(total), sum(float(v) for v in t3.values()), rtol=1e-12)
 
 
+def test_the_contour_cell_floor_reaches_the_silhouette_term(window):
+    # The window's box is small in the image: a floor of 0 leaves its 61 cells, a floor of
+    # many Gaussian radii makes the cells coarse and changes which Gaussians form the
+    # outline; nothing else of the objective changes.
+    y, args, _ = window
+    yp = _perturbed(y)
+    _, grid = _terms(yp, args.replace(config=args.config.replace(contour_min_cell=0.0)))
+    _, coarse = _terms(yp, args.replace(config=args.config.replace(contour_min_cell=8.0)))
+    assert abs(float(coarse["silhouette"]) - float(grid["silhouette"])) > 1e-3
+    for name in ("sog", "depth", "joints2d", "contact", "smoothness"):
+        np.testing.assert_allclose(float(coarse[name]), float(grid[name]), rtol=1e-12)
+    with pytest.raises(ValueError, match="contour_min_cell"):
+        args.config.replace(contour_min_cell=-1.0)
+
+
 def _only(weights: LossWeights, name: str) -> LossWeights:
     """The weights with every term but ``name`` set to 0 (inner weights kept)."""
     keep = {"sog", "silhouette", "depth", "joints2d", "contact", "smoothness"} - {name}
