@@ -51,6 +51,7 @@ __all__ = [
     "depth_slope_energy",
     "depth_residual_frame_loss",
     "masked_median",
+    "median_indices",
     "order_statistics",
     "rendered_median_depth",
     "surface_residual_median",
@@ -121,19 +122,35 @@ def _select_ranks(values: Array, ranks: Array, mask: Array) -> Array:
     return jnp.argmax(keys[None, :] == lo[:, None], axis=1)
 
 
-def masked_median(values: Float[ArrayLike, " N"], mask: Bool[ArrayLike, " N"]):
-    """``(median of values[mask], count > 0)``; the median is 0 for an empty selection.
-
-    The two middle elements are found without gradient (:func:`order_statistics`) and then
-    read from ``values``, so the gradient flows to them exactly as through a sort.
-    """
+def median_indices(values: Float[ArrayLike, " N"], mask: Bool[ArrayLike, " N"]) -> Int[Array, " 2"]:
+    """Indices of the two middle elements of ``values[mask]`` (the same one twice for an odd
+    count; any valid index for an empty selection). No gradient: a discrete choice."""
     values = jnp.asarray(values)
     mask = jnp.asarray(mask, bool)
     n = values.shape[0]
     count = jnp.sum(mask)
     ranks = jnp.stack([jnp.clip((count - 1) // 2, 0, n - 1), jnp.clip(count // 2, 0, n - 1)])
-    middle = values[order_statistics(values, ranks, mask)]
-    has = count > 0
+    return order_statistics(values, ranks, mask)
+
+
+def masked_median(
+    values: Float[ArrayLike, " N"],
+    mask: Bool[ArrayLike, " N"],
+    indices: Int[ArrayLike, " 2"] | None = None,
+):
+    """``(median of values[mask], count > 0)``; the median is 0 for an empty selection.
+
+    The two middle elements are found without gradient (:func:`median_indices`, or the
+    ``indices`` a caller found once for several medians over the same values: they depend on
+    the values only, not on their derivatives) and then read from ``values``, so the
+    gradient flows to them exactly as through a sort.
+    """
+    values = jnp.asarray(values)
+    mask = jnp.asarray(mask, bool)
+    if indices is None:
+        indices = median_indices(values, mask)
+    middle = values[jnp.asarray(indices)]
+    has = jnp.any(mask)
     return jnp.where(has, 0.5 * (middle[0] + middle[1]), 0.0), has
 
 
@@ -216,6 +233,7 @@ def depth_residual_frame_loss(
     window: float = 0.0,
     depth_scale=1.0,
     with_object: bool = True,
+    object_median: Int[ArrayLike, " 2"] | None = None,
 ) -> Float[Array, ""]:
     """One frame's unbiased L_depth (see the module docstring).
 
@@ -224,7 +242,8 @@ def depth_residual_frame_loss(
     ``visible_*`` which points are visible and inside their own mask; ``window`` as in
     `surface_residual_median`, for the hand (0: plain medians); the depth map is read as
     ``depth_scale * d``. ``with_object`` (static) False leaves out the object's own term (as
-    in `depth_frame_loss`).
+    in `depth_frame_loss`). ``object_median``: the `median_indices` of the object's
+    residuals, when the caller has them (`depth_slope_energy` reads the same median).
     """
     d_object = jax.lax.stop_gradient(jnp.asarray(d_object))
     d_hand = jax.lax.stop_gradient(jnp.asarray(d_hand))
@@ -234,7 +253,7 @@ def depth_residual_frame_loss(
     # residual of 0.0 mm at the truth of a curved banana), and away from the truth its
     # residuals spread with the pose error, so a window would select by that error: the
     # object keeps the plain median.
-    r_o, has_o = masked_median(jnp.asarray(z_object) - depth_scale * d_object, sel_o)
+    r_o, has_o = masked_median(jnp.asarray(z_object) - depth_scale * d_object, sel_o, object_median)
     r_h, has_h = surface_residual_median(jnp.asarray(z_hand) - depth_scale * d_hand, sel_h, window)
     obj = jnp.where(has_o, r_o * r_o, 0.0)
     hand = jnp.where(has_h, r_h * r_h, 0.0)
@@ -252,6 +271,7 @@ def depth_slope_energy(
     depth_scale=1.0,
     clip=0.05,
     min_points: int = 8,
+    median: Int[ArrayLike, " 2"] | None = None,
 ) -> Float[Array, ""]:
     """The part of a shape's depth residual that a plane across its visible points explains
     (metres^2): how far the shape is turned out of the image plane against the depth map.
@@ -269,14 +289,15 @@ def depth_slope_energy(
     monocular depth error of one segment) leaves the energy at 0, and the clip keeps pixels
     that read another surface (a hole's neighbour, the background at an edge) from
     dominating the fit. 0 with fewer than ``min_points`` (static) points; ``S`` is
-    regularised by (1 mm)^2 so collinear points stay finite.
+    regularised by (1 mm)^2 so collinear points stay finite. ``median``: the
+    `median_indices` of the residuals over the selected points, when the caller has them.
     """
     z = jnp.asarray(z)
     d = jax.lax.stop_gradient(jnp.asarray(d, z.dtype))
     x = jnp.asarray(lateral, z.dtype)
     sel = jnp.asarray(visible, bool) & (d > 0)
     r = z - depth_scale * d
-    centre, _ = masked_median(r, sel)
+    centre, _ = masked_median(r, sel, median)
     clip = jnp.asarray(clip, z.dtype)
     e = jnp.clip(r - centre, -clip, clip)
     w = sel.astype(z.dtype)

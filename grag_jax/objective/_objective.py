@@ -52,6 +52,7 @@ from ._depth import (
     depth_frame_loss,
     depth_residual_frame_loss,
     depth_slope_energy,
+    median_indices,
     rendered_median_depth,
 )
 from ._frames import map_frames, resolve_frame_loop, split_frames
@@ -219,7 +220,7 @@ def _hand_frame_terms(
                 with_object=with_object,
             )
         else:
-            z_depth, d_object, object_seen = object_depth
+            z_depth, d_object, object_seen, object_median = object_depth
             uvh_depth, zh_depth = uvh, zh
             if not cfg.depth_articulation:
                 # The same vertices, moved only by the translation: the term moves the hand
@@ -239,6 +240,7 @@ def _hand_frame_terms(
                 cfg.depth_window,
                 depth_scale,
                 with_object=with_object,
+                object_median=object_median,
             )
     if cfg.use_joints2d:
         out["joints2d"] = joints2d_frame_loss(
@@ -351,15 +353,24 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 mean_focal(d.intrinsics),
                 cfg.occlusion_margin,
             )
+        seen_depth = pixel_lookup(d.depth_map, uv)
+        object_median = None
         if cfg.depth_slope:
+            if cfg.depth_mode != "paper":
+                # The slope's centre and the depth term's object residual are one median of
+                # the same residuals: search for it once.
+                object_median = median_indices(
+                    cam[..., 2] - depth_scale * seen_depth, object_seen & (seen_depth > 0)
+                )
             # The object's tilt against the depth map, which the medians below do not see.
             object_slope = depth_slope_energy(
                 cam[..., 2],
-                pixel_lookup(d.depth_map, uv),
+                seen_depth,
                 object_seen,
                 cam[..., :2],
                 depth_scale,
                 weights.depth_slope_clip,
+                median=object_median,
             )
         z_depth = z
         if not cfg.depth_rotation:
@@ -371,7 +382,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
             z_o, has_o = rendered_median_depth(z_depth, gate & facing, obj_in_mask)
             object_depth = (z_o, has_o, d.depth_median[0], d.depth_valid[0])
         else:
-            object_depth = (z_depth, pixel_lookup(d.depth_map, uv), object_seen)
+            object_depth = (z_depth, seen_depth, object_seen, object_median)
     contact_pose = (rot, trans, scale, pts)
     if cfg.use_contact and not cfg.contact_moves_object:
         # The object held in this term: contact and penetration move the hand only.

@@ -420,6 +420,39 @@ def test_depth_slope_measures_the_tilt_and_ignores_an_offset():
     np.testing.assert_allclose(float(a), float(b), rtol=1e-12)
 
 
+def test_one_median_search_serves_the_slope_and_the_depth_term():
+    # The objective finds the object's residual median once and hands its indices to both
+    # terms: values and derivatives equal those of each term searching on its own.
+    from grag_jax.objective._depth import depth_slope_energy, median_indices
+
+    rng = np.random.default_rng(5)
+    z, d, xy = _tilted_patch(rng, n=81, noise=0.003)
+    d = d.at[::9].set(0.0)  # holes
+    visible = jnp.asarray(rng.uniform(size=81) > 0.25)
+    zh, dh = jnp.asarray(0.85 + 0.01 * rng.normal(size=40)), jnp.asarray(0.86 + 0.0 * z[:40])
+    seen_h = jnp.ones(40, bool)
+
+    def both(z_, s_, shared):
+        idx = median_indices(z_ - s_ * d, visible & (d > 0)) if shared else None
+        slope = depth_slope_energy(z_, d, visible, xy, s_, 0.05, median=idx)
+        depth = depth_residual_frame_loss(
+            z_, d, visible, zh, dh, seen_h, 1.0, depth_scale=s_, object_median=idx
+        )
+        return slope + depth
+
+    for s_ in (1.0, 1.03):
+        np.testing.assert_allclose(float(both(z, s_, True)), float(both(z, s_, False)), rtol=1e-14)
+        g_shared = jax.grad(both, argnums=(0, 1))(z, s_, True)
+        g_alone = jax.grad(both, argnums=(0, 1))(z, s_, False)
+        for a, b in zip(g_shared, g_alone, strict=True):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-15)
+    # nothing selected: the indices are some valid ones, the terms 0 and finite
+    none = jnp.zeros(81, bool)
+    idx = median_indices(z - d, none)
+    assert np.all((np.asarray(idx) >= 0) & (np.asarray(idx) < 81))
+    assert float(depth_slope_energy(z, d, none, xy, median=idx)) == 0.0
+
+
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
 def test_depth_slope_gradients_jit_vmap_and_singular_inputs(dtype):
     from grag_jax.objective._depth import depth_slope_energy
