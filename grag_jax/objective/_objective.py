@@ -400,11 +400,10 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
         # A missing hand's frame contributes nothing (its variables are at a safe pose).
         second = {name: jnp.where(other.present, v, 0.0) for name, v in second.items()}
     if cfg.use_silhouette:
-        min_cell = 0.0
-        if cfg.contour_min_cell > 0:
-            min_cell = outline_cell_floor(
-                d.intrinsics, z, in_front, scale * jnp.mean(sog.radii), cfg.contour_min_cell
-            )
+        # 0 (contour_min_cell = 0) leaves the grid's own cells.
+        min_cell = outline_cell_floor(
+            d.intrinsics, z, in_front, scale * jnp.mean(sog.radii), cfg.contour_min_cell
+        )
         contour, depth = object_outline(
             uv,
             in_front,

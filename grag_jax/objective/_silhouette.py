@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ..geometry import mean_focal
+from ..geometry import projected_radius
 from ._sampling import in_image, pixel_lookup, sample_bilinear
 
 __all__ = [
@@ -124,7 +124,7 @@ def contour_and_depth(
     `_NORMAL_REACH`)."""
     uv = jnp.asarray(uv)
     ok = jnp.asarray(ok, bool)
-    cells = _footprint_cells(jax.lax.stop_gradient(uv), ok, grid, jax.lax.stop_gradient(min_cell))
+    cells = _footprint_cells(jax.lax.stop_gradient(uv), ok, grid, min_cell)
     depth = _depth_in_cells(uv, ok, grid, *cells, normal_reach)
     return _on_contour(ok, *cells), depth
 
@@ -217,7 +217,7 @@ def object_outline(
             uv, in_front, grid, min_cell=min_cell, normal_reach=normal_reach
         )
     else:
-        contour, depth = object_contour(uv, in_front, grid, jax.lax.stop_gradient(min_cell)), 0.0
+        contour, depth = object_contour(uv, in_front, grid, min_cell), 0.0
     occluded = jnp.asarray(occluded, bool)
     contour = contour & in_image(uv, *occluded.shape)
     if visibility_gate:
@@ -246,8 +246,9 @@ def outline_cell_floor(
     in_front = jnp.asarray(in_front, bool)
     count = jnp.sum(in_front)
     mean_z = jnp.sum(jnp.where(in_front, z, 0.0)) / jnp.maximum(count, 1)
-    safe_z = jnp.where(count > 0, mean_z, 1.0)
-    radius_px = mean_focal(jnp.asarray(intrinsics)) * sample_radius / jnp.maximum(safe_z, 1e-6)
+    radius_px = projected_radius(
+        jnp.asarray(intrinsics), jnp.reshape(sample_radius, (1,)), mean_z[None], (count > 0)[None]
+    )[0]
     return jax.lax.stop_gradient(factor * radius_px)
 
 

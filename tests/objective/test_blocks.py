@@ -235,6 +235,8 @@ def test_a_cell_floor_closes_the_holes_of_a_sparse_footprint():
     lag = np.median(inward[floored] - np.asarray(depth)[floored])
     assert abs(lag) < 0.6 < np.median(inward[fine] - np.asarray(fine_depth)[fine])
     np.testing.assert_array_equal(np.asarray(object_contour(uv, ok, 64, min_cell=6.0)), floored)
+    # The depth's derivative on the coarser cells matches central differences (float64).
+    fd_check(lambda x: contour_and_depth(x, ok, 64, min_cell=6.0)[1].sum(), uv, seed=1)
     # A floor below the grid's own cell changes nothing; a huge one leaves one cell, all of
     # it boundary.
     np.testing.assert_array_equal(np.asarray(object_contour(uv, ok, 64, min_cell=1.0)), fine)

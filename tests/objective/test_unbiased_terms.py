@@ -440,6 +440,8 @@ def test_one_median_search_serves_the_slope_and_the_depth_term():
         )
         return slope + depth
 
+    # float64 finite differences of the shared form
+    check_grads(lambda z_, s_: both(z_, s_, True), (z, 1.02), order=1, modes=("rev",), eps=1e-7)
     for s_ in (1.0, 1.03):
         np.testing.assert_allclose(float(both(z, s_, True)), float(both(z, s_, False)), rtol=1e-14)
         g_shared = jax.grad(both, argnums=(0, 1))(z, s_, True)
