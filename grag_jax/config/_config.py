@@ -283,6 +283,10 @@ class OnlineConfig:
     object_lr_factor: float = 3.0
     """The object's rotation, translation and scale rates times this in the online window
     (ours: a frame receives (W - 1) x steps steps, not a window's 100; README "Online")."""
+    first_frame_solves: int = 12
+    """The stream's first frame is solved this many times (``steps`` each) before its result
+    is returned (ours: the upstream's error and the scales' are corrected once, at the start,
+    and the later frames' warm starts inherit the correction; README "Online")."""
     neighbour_cell: int = 16
     """Pixel block of the SoG neighbour table (the offline tracker's is 8): the host table
     costs about 8x less to build per frame, and each list is still the block's nearest image
@@ -461,6 +465,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
             problems.append(("neighbour_cell", "at least 1"))
         if not config.object_lr_factor > 0:
             problems.append(("object_lr_factor", "a positive number"))
+        if config.first_frame_solves < 1:
+            problems.append(("first_frame_solves", "at least 1"))
     for key, expected in problems:
         raise ConfigError(f"{source}: key '{prefix}{key}' must be {expected}")
 

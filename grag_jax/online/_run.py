@@ -73,6 +73,7 @@ def track_online(
     log_path = out / ONLINE_FILE
     results: list[FrameResult] = []
     errors: list[dict] = []
+    ready: list[float] = []  # when each frame's result was out
     t0 = time.perf_counter()
     with open(log_path, "w") as log:
 
@@ -89,12 +90,16 @@ def track_online(
         for result in tracker.run(frames, on_error=error):
             write(result.to_json())
             results.append(result)
+            ready.append(time.perf_counter())
             if on_frame is not None:
                 on_frame(result)
     wall = time.perf_counter() - t0
     if not results:
         raise FrameError(f"{source}: no usable frame")
-    summary = _summary(results, errors, wall)
+    t_finish = time.perf_counter()
+    tracker.finish()
+    summary = _summary(results, errors, wall, ready)
+    summary["timings"]["finish_seconds"] = time.perf_counter() - t_finish
     summary["timings"]["compile_seconds"] = compile_s
     extra = {"sequence": str(source.resolve()), "mode": "online", **summary}
     state = tracker.state()
@@ -126,7 +131,9 @@ def track_online(
     return summary
 
 
-def _summary(results: list[FrameResult], errors: list[dict], wall: float) -> dict:
+def _summary(
+    results: list[FrameResult], errors: list[dict], wall: float, ready: list[float]
+) -> dict:
     # The tracker was warmed up (compiled) before the stream: every frame is steady state.
     steady = np.asarray([r.latency_s for r in results])
     statuses: dict[str, int] = {}
@@ -144,5 +151,8 @@ def _summary(results: list[FrameResult], errors: list[dict], wall: float) -> dic
             "latency_ms_p95": ms(95),
             "latency_ms_max": float(steady.max() * 1e3),
             "frames_per_second": len(results) / max(wall, 1e-9),
+            # The stream's rate once its first frame (solved first_frame_solves times) is out.
+            "frames_per_second_after_first": (len(ready) - 1) / max(ready[-1] - ready[0], 1e-9),
+            "first_frame_latency_ms": results[0].latency_s * 1e3,
         },
     }

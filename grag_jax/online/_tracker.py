@@ -260,6 +260,7 @@ class OnlineTracker:
         )
         # The window solver reads the step count from window.steps (a static number).
         self._solver_config = config.replace(**{"window.steps": config.online.steps})
+        self._first_frame_solves = int(config.online.first_frame_solves)
         # A frame gets only its few pushes' steps: the object's rates are scaled.
         self._object_lr_factors = (config.online.object_lr_factor,) * 3
         self._weights = loss_weights(config)
@@ -302,22 +303,27 @@ class OnlineTracker:
         camera = np.array([[w, 0.0, w / 2], [0.0, w, h / 2], [0.0, 0.0, 1.0]])
         ahead = np.array([0.0, 0.0, 1.0])
         t0 = time.perf_counter()
-        for index in (0, 1):
-            self.push(
-                OnlineFrame(
-                    index=index,
-                    K=camera,
-                    R_wc=np.eye(3),
-                    t_wc=np.zeros(3),
-                    object_R=np.eye(3),
-                    object_t=ahead,
-                    hand_pose=np.zeros(45),
-                    hand_global_orient=np.zeros(3),
-                    hand_transl=ahead,
+        # One solve of the first frame compiles what its repeats run.
+        solves, self._first_frame_solves = self._first_frame_solves, 1
+        try:
+            for index in (0, 1):
+                self.push(
+                    OnlineFrame(
+                        index=index,
+                        K=camera,
+                        R_wc=np.eye(3),
+                        t_wc=np.zeros(3),
+                        object_R=np.eye(3),
+                        object_t=ahead,
+                        hand_pose=np.zeros(45),
+                        hand_global_orient=np.zeros(3),
+                        hand_transl=ahead,
+                    )
                 )
-            )
-        self.state()
-        self.reset()
+            self.state()
+        finally:
+            self.reset()
+            self._first_frame_solves = solves
         return time.perf_counter() - t0
 
     # -- preprocessing ----------------------------------------------------------------------
@@ -452,28 +458,14 @@ class OnlineTracker:
             leaving = self._slots[0]
             self._final[leaving.prepared.index] = leaving.estimate
         self._slots.append(_Slot(prepared=prepared, estimate=start))
-        task = self._task()
-        self.last_task = task
+        # The stream's first frame carries the upstream's whole error (and the scales'),
+        # which the later frames' warm starts inherit: it is solved several times.
+        solves = self._first_frame_solves if not self._histories else 1
         t_solve = time.perf_counter()
-        y, history = solve_tasks(
-            task,
-            self.hand,
-            self._weights,
-            self._solver_config,
-            self._objective_config,
-            object_lr_factors=self._object_lr_factors,
-        )
+        params, joints, first, last = self._solve(solves)
         solve_s = time.perf_counter() - t_solve
-        params, joints, scales = jax.device_get(_read_out(y, task.data, self.hand, self.hand_betas))
-        self.object_scale, self.hand_scale, self.depth_scale = (float(v) for v in scales)
         n = len(self._slots)
-        for i, slot in enumerate(self._slots):
-            slot.estimate = {k: np.array(params[k][i], np.float64) for k in _PER_FRAME}
-        joints = np.asarray(joints, np.float64)
-        hist = np.asarray(history)[0]
         indices = np.asarray([s.prepared.index for s in self._slots])
-        self._histories.append(hist)
-        self._starts.append(int(indices[0]))
         newest = self._slots[-1].estimate
         self._causal[prepared.index] = dict(newest)
         window = {k: np.asarray(params[k][:n], np.float64) for k in _PER_FRAME}
@@ -493,11 +485,50 @@ class OnlineTracker:
             joints3d=joints[n - 1],
             window_indices=indices,
             window=window,
-            loss=(float(hist[0]), float(hist[-1])),
+            loss=(first, last),
             latency_s=prepared.prepare_s + push_s,
             prepare_s=prepared.prepare_s,
             solve_s=solve_s,
         )
+
+    def _solve(self, solves: int):
+        """Solve the current window ``solves`` times in a row, each from the last one's
+        estimates; returns the window's parameters and joints, and the objective before the
+        first and before the last step."""
+        histories = []
+        for _ in range(solves):
+            task = self._task()
+            self.last_task = task
+            y, history = solve_tasks(
+                task,
+                self.hand,
+                self._weights,
+                self._solver_config,
+                self._objective_config,
+                object_lr_factors=self._object_lr_factors,
+            )
+            params, joints, scales = jax.device_get(
+                _read_out(y, task.data, self.hand, self.hand_betas)
+            )
+            self.object_scale, self.hand_scale, self.depth_scale = (float(v) for v in scales)
+            for i, slot in enumerate(self._slots):
+                slot.estimate = {k: np.array(params[k][i], np.float64) for k in _PER_FRAME}
+            hist = np.asarray(history)[0]
+            histories.append(hist)
+            self._histories.append(hist)
+            self._starts.append(int(self._slots[0].prepared.index))
+        joints = np.asarray(joints, np.float64)
+        return params, joints, float(histories[0][0]), float(histories[-1][-1])
+
+    def finish(self) -> None:
+        """Refine the last window once the stream has ended (before :meth:`state`).
+
+        A frame is refined by W - 1 pushes before it is frozen; the frames that arrive last
+        have had fewer when the stream stops (the newest one). W - 2 more solves of the
+        last window give them theirs. The causal estimates are not changed.
+        """
+        if self._slots and self.window > 2:
+            self._solve(self.window - 2)
 
     def run(
         self,

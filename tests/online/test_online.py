@@ -39,6 +39,7 @@ OVERRIDES = [
     f"online.window={W}",
     f"online.steps={STEPS}",
     "online.neighbour_cell=8",
+    "online.first_frame_solves=2",
     "sog.num_object_gaussians=64",
     "sog.max_image_gaussians=64",
     "sog.num_neighbours=8",
@@ -53,18 +54,30 @@ def config():
 
 @pytest.fixture(scope="module")
 def sequence(tmp_path_factory):
+    """The example sequence, its last frame's upstream object and hand 2 cm off: an error
+    that the stream's last push does not finish correcting (`OnlineTracker.finish` does)."""
     root = tmp_path_factory.mktemp("online")
-    return write_example_sequence(root / "seq", num_frames=FRAMES, width=64, height=48, seed=3)
+    seq = write_example_sequence(root / "seq", num_frames=FRAMES, width=64, height=48, seed=3)
+    init = dict(np.load(seq / "init.npz"))
+    for key in ("object_t", "hand_transl"):
+        init[key][-1] += [0.02, 0.0, 0.0]
+    np.savez(seq / "init.npz", **init)
+    return seq
 
 
 @pytest.fixture(scope="module")
 def replay(sequence, config):
-    """The stream's results, and the traces of the stream after the warm-up."""
+    """The stream's results, the traces of the stream (and its finish) after the warm-up,
+    and the whole stream's state before and after `OnlineTracker.finish`."""
     tracker = OnlineTracker(config, **sequence_info(sequence).tracker_kwargs())
     tracker.warm_up()
     with count_traces() as traces:
         results = list(tracker.run(sequence_frames(sequence)))
-    return tracker, results, traces
+    before = tracker.state()
+    with count_traces() as finish_traces:
+        tracker.finish()
+    traces.update(finish_traces)
+    return tracker, results, traces, (before, tracker.state())
 
 
 def _warm_start(prev: dict, prev_up: dict, up: dict) -> dict:
@@ -85,7 +98,7 @@ def _warm_start(prev: dict, prev_up: dict, up: dict) -> dict:
 def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, replay):
     """Each push is one solve of the offline window problem: rebuild every window from the
     folder (whole-window preprocessing, offline models) and solve it directly."""
-    _, results, _ = replay
+    _, results, _, (_, finished) = replay
     reader = open_sequence(sequence)
     init = reader.init()
     models = load_sequence_models(reader, config)
@@ -98,14 +111,12 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
     up = lambda i: {k: np.asarray(getattr(init, k)[i]) for k in KEYS}
     scales = (init.object_scale, init.hand_scale, 1.0)  # the depth map starts metric
     estimate: dict[int, dict] = {}
-    for p, result in enumerate(results):
-        start = max(0, p - W + 1)
-        if p == 0:
-            estimate[0] = up(0)
-        else:
-            estimate[p] = _warm_start(estimate[p - 1], up(p - 1), up(p))
-        idx = list(range(start, p + 1))
+
+    def solve(idx):
+        """One solve of the window of frames ``idx`` from their estimates; updates them."""
+        nonlocal scales
         extra = W - len(idx)
+        start = idx[0]
         pad = lambda a, extra=extra: np.concatenate([a, np.repeat(a[-1:], extra, 0)])
         est = {k: pad(np.stack([estimate[i][k] for i in idx])) for k in KEYS}
         data = preprocess_window(
@@ -166,14 +177,32 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
             )
         )
         params = window_parameters(y, data.object_rotation_ref, data.hand_orient_ref)
+        scales = (params["object_scale"], params["hand_scale"], params["depth_scale"])
+        for j, i in enumerate(idx):
+            estimate[i] = {k: params[k][j] for k in KEYS}
+        return params
+
+    for p, result in enumerate(results):
+        if p == 0:
+            estimate[0] = up(0)
+        else:
+            estimate[p] = _warm_start(estimate[p - 1], up(p - 1), up(p))
+        idx = list(range(max(0, p - W + 1), p + 1))
+        # The stream's first frame is solved first_frame_solves times, each from the last.
+        for _ in range(config.online.first_frame_solves if p == 0 else 1):
+            params = solve(idx)
         assert list(result.window_indices) == idx
         for k in KEYS:
             np.testing.assert_allclose(result.window[k], params[k][: len(idx)], atol=1e-9)
         np.testing.assert_allclose(result.object_t, params["object_t"][len(idx) - 1], atol=1e-9)
-        scales = (params["object_scale"], params["hand_scale"], params["depth_scale"])
         assert result.object_scale == pytest.approx(scales[0], abs=1e-12)
-        for j, i in enumerate(idx):
-            estimate[i] = {k: params[k][j] for k in KEYS}
+    # finish(): W - 2 more solves of the last window, whose frames then all had W - 1.
+    for _ in range(W - 2):
+        solve(idx)
+    for k in KEYS:
+        np.testing.assert_allclose(
+            getattr(finished, k), np.stack([estimate[i][k] for i in range(FRAMES)]), atol=1e-9
+        )
     # The stream moved the poses (the comparison is not of two no-ops) ...
     assert not np.allclose(results[-1].object_t, init.object_t[FRAMES - 1], atol=1e-7)
     # ... and a frozen frame leaves the window as the push before left it.
@@ -183,8 +212,8 @@ def test_online_equals_the_window_solver_on_the_same_windows(sequence, config, r
 
 
 def test_one_compile_for_the_whole_stream(sequence, config, replay):
-    tracker, results, traces = replay
-    # The warm-up compiled everything; the stream, its start included, reuses it.
+    tracker, results, traces, (before, after) = replay
+    # The warm-up compiled everything; the stream, its start and finish included, reuses it.
     assert not traces, f"retraced: {dict(traces)}"
     assert [len(r.window_indices) for r in results] == [1, 2, 3, 4, 5, 6, 7, 8, 8, 8, 8]
     # Another stream, other values (weights, learning rates, data): still no retrace.
@@ -195,8 +224,19 @@ def test_one_compile_for_the_whole_stream(sequence, config, replay):
     assert not traces, f"retraced: {dict(traces)}"
     state = tracker.state()
     assert state.object_t.shape == (FRAMES, 3) and state.joints3d.shape == (FRAMES, 21, 3)
-    assert tracker.loss_history.shape == (FRAMES, STEPS)
-    assert list(tracker.window_starts) == [0] * 8 + [1, 2, 3]
+    # One history per solve: the first frame's two, one per later frame, W - 2 at the finish.
+    assert tracker.loss_history.shape == (FRAMES + 1 + W - 2, STEPS)
+    assert list(tracker.window_starts) == [0] * 9 + [1, 2, 3] + [3] * (W - 2)
+    # The finish refined the last window's frames (its frozen oldest and the frames that
+    # left before it are as they were).
+    last = slice(FRAMES - W + 1, FRAMES)
+    for k in ("object_t", "hand_pose"):
+        np.testing.assert_array_equal(
+            getattr(after, k)[: last.start], getattr(before, k)[: last.start]
+        )
+        assert not np.allclose(
+            getattr(after, k)[last], getattr(before, k)[last], rtol=0, atol=1e-9
+        ), k
 
 
 def test_drops_and_resumes_with_a_status_per_frame(sequence, config):
@@ -233,7 +273,7 @@ def test_track_online_command_and_follow(sequence, config, replay, tmp_path, cap
     from grag_jax.cli import main
     from grag_jax.evaluation import load_result
 
-    _, results, _ = replay
+    _, results, _, _ = replay
     out = tmp_path / "cli"
     args = ["track", "--online", str(sequence), "--out", str(out), "--quiet"]
     assert main([*args, *[a for o in OVERRIDES for a in ("--set", o)]]) == 0
