@@ -204,7 +204,7 @@ def test_hand_hand_penetration():
         assert np.all(np.isfinite(np.asarray(grad(touching))))
     fd_check(_pair_penetration, overlap, num_dirs=3, eps=1e-6, rtol=1e-5, atol=1e-9)
     # float32, the tracker's dtype: the gradient against float64 central differences.
-    g32 = np.asarray(jax.grad(_pair_penetration)(overlap.astype(jnp.float32)), np.float64)
+    g32 = np.asarray(grad(overlap.astype(jnp.float32)), np.float64)
     for direction in np.random.default_rng(4).normal(size=(3, 3)):
         step = 1e-6 * direction / np.linalg.norm(direction)
         fd = (float(value(overlap + step)) - float(value(overlap - step))) / 2e-6
