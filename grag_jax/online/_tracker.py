@@ -461,9 +461,7 @@ class OnlineTracker:
         # The stream's first frame carries the upstream's whole error (and the scales'),
         # which the later frames' warm starts inherit: it is solved several times.
         solves = self._first_frame_solves if not self._histories else 1
-        t_solve = time.perf_counter()
-        params, joints, first, last = self._solve(solves)
-        solve_s = time.perf_counter() - t_solve
+        params, joints, first, last, solve_s = self._solve(solves)
         n = len(self._slots)
         indices = np.asarray([s.prepared.index for s in self._slots])
         newest = self._slots[-1].estimate
@@ -493,12 +491,13 @@ class OnlineTracker:
 
     def _solve(self, solves: int):
         """Solve the current window ``solves`` times in a row, each from the last one's
-        estimates; returns the window's parameters and joints, and the objective before the
-        first and before the last step."""
-        histories = []
+        estimates; returns the window's parameters and joints, the objective before the
+        first and before the last step, and the seconds spent in the solver."""
+        histories, solve_s = [], 0.0
         for _ in range(solves):
             task = self._task()
             self.last_task = task
+            t_solve = time.perf_counter()
             y, history = solve_tasks(
                 task,
                 self.hand,
@@ -507,6 +506,7 @@ class OnlineTracker:
                 self._objective_config,
                 object_lr_factors=self._object_lr_factors,
             )
+            solve_s += time.perf_counter() - t_solve
             params, joints, scales = jax.device_get(
                 _read_out(y, task.data, self.hand, self.hand_betas)
             )
@@ -518,7 +518,7 @@ class OnlineTracker:
             self._histories.append(hist)
             self._starts.append(int(self._slots[0].prepared.index))
         joints = np.asarray(joints, np.float64)
-        return params, joints, float(histories[0][0]), float(histories[-1][-1])
+        return params, joints, float(histories[0][0]), float(histories[-1][-1]), solve_s
 
     def finish(self) -> None:
         """Refine the last window once the stream has ended (before :meth:`state`).
