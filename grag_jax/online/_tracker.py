@@ -260,7 +260,6 @@ class OnlineTracker:
         )
         # The window solver reads the step count from window.steps (a static number).
         self._solver_config = config.replace(**{"window.steps": config.online.steps})
-        self._first_frame_solves = int(config.online.first_frame_solves)
         # A frame gets only its few pushes' steps: the object's rates are scaled.
         self._object_lr_factors = (config.online.object_lr_factor,) * 3
         self._weights = loss_weights(config)
@@ -303,27 +302,22 @@ class OnlineTracker:
         camera = np.array([[w, 0.0, w / 2], [0.0, w, h / 2], [0.0, 0.0, 1.0]])
         ahead = np.array([0.0, 0.0, 1.0])
         t0 = time.perf_counter()
-        # One solve of the first frame compiles what its repeats run.
-        solves, self._first_frame_solves = self._first_frame_solves, 1
-        try:
-            for index in (0, 1):
-                self.push(
-                    OnlineFrame(
-                        index=index,
-                        K=camera,
-                        R_wc=np.eye(3),
-                        t_wc=np.zeros(3),
-                        object_R=np.eye(3),
-                        object_t=ahead,
-                        hand_pose=np.zeros(45),
-                        hand_global_orient=np.zeros(3),
-                        hand_transl=ahead,
-                    )
-                )
-            self.state()
-        finally:
-            self.reset()
-            self._first_frame_solves = solves
+        for index in (0, 1):
+            frame = OnlineFrame(
+                index=index,
+                K=camera,
+                R_wc=np.eye(3),
+                t_wc=np.zeros(3),
+                object_R=np.eye(3),
+                object_t=ahead,
+                hand_pose=np.zeros(45),
+                hand_global_orient=np.zeros(3),
+                hand_transl=ahead,
+            )
+            # One solve of the first frame compiles what its repeats run.
+            self._push(self.prepare(frame), first_frame_solves=1)
+        self.state()
+        self.reset()
         return time.perf_counter() - t0
 
     # -- preprocessing ----------------------------------------------------------------------
@@ -452,6 +446,9 @@ class OnlineTracker:
     def push(self, frame: OnlineFrame | PreparedFrame) -> FrameResult:
         """Take in the next frame, refine the window, return the newest frame's result."""
         prepared = frame if isinstance(frame, PreparedFrame) else self.prepare(frame)
+        return self._push(prepared, self.config.online.first_frame_solves)
+
+    def _push(self, prepared: PreparedFrame, first_frame_solves: int) -> FrameResult:
         t1 = time.perf_counter()
         start = self._warm_start(prepared)
         if len(self._slots) == self.window:
@@ -460,7 +457,7 @@ class OnlineTracker:
         self._slots.append(_Slot(prepared=prepared, estimate=start))
         # The stream's first frame carries the upstream's whole error (and the scales'),
         # which the later frames' warm starts inherit: it is solved several times.
-        solves = self._first_frame_solves if not self._histories else 1
+        solves = first_frame_solves if not self._histories else 1
         params, joints, first, last, solve_s = self._solve(solves)
         n = len(self._slots)
         indices = np.asarray([s.prepared.index for s in self._slots])
