@@ -12,10 +12,15 @@ from grag_jax.objective import stage3_objective, stage3_objective_with_terms
 # The compiled programs the objective tests share. Compilation is most of the suite's time;
 # one jitted function per job means one compile per shape and switch set, within a test
 # process and, through the persistent cache, across the test workers (eager calls of the
-# whole objective take seconds each).
-objective_value = jax.jit(stage3_objective)
+# whole objective take seconds each). The value is read from the terms' program (the total
+# is its first output), so a test that needs both compiles the forward pass once.
 objective_terms = jax.jit(stage3_objective_with_terms)
 objective_grad = jax.jit(jax.grad(stage3_objective))
+
+
+def objective_value(y, args):
+    """The objective's value, from the compiled terms program."""
+    return objective_terms(y, args)[0]
 
 
 def _smooth_along(f, flat, v, eps, tol):
