@@ -7,20 +7,30 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from grag_jax.objective import stage3_objective, stage3_objective_with_terms
+from grag_jax.objective import stage3_objective_with_terms
 
-# The compiled programs the objective tests share. Compilation is most of the suite's time;
-# one jitted function per job means one compile per shape and switch set, within a test
-# process and, through the persistent cache, across the test workers (eager calls of the
-# whole objective take seconds each). The value is read from the terms' program (the total
-# is its first output), so a test that needs both compiles the forward pass once.
-objective_terms = jax.jit(stage3_objective_with_terms)
-objective_grad = jax.jit(jax.grad(stage3_objective))
+# The compiled program the objective tests share. Compilation is most of the suite's time;
+# one jitted function means one compile per shape and switch set, within a test process and,
+# through the persistent cache, across the test workers (eager calls of the whole objective
+# take seconds each). Value, terms and gradient come from the one program (the terms are
+# the auxiliary output of the gradient, as they carry no derivative), so a test that needs
+# two of them compiles the objective once.
+_value_terms_grad = jax.jit(jax.value_and_grad(stage3_objective_with_terms, has_aux=True))
+
+
+def objective_terms(y, args):
+    """``(total, terms)`` of `stage3_objective_with_terms`, from the shared program."""
+    return _value_terms_grad(y, args)[0]
 
 
 def objective_value(y, args):
-    """The objective's value, from the compiled terms program."""
-    return objective_terms(y, args)[0]
+    """The objective's value, from the shared program."""
+    return _value_terms_grad(y, args)[0][0]
+
+
+def objective_grad(y, args):
+    """The objective's gradient in ``y``, from the shared program."""
+    return _value_terms_grad(y, args)[1]
 
 
 def _smooth_along(f, flat, v, eps, tol):
