@@ -38,6 +38,10 @@ class WindowConfig:
     """A frame takes another candidate pose when its data loss drops by more than this."""
     jump_threshold_deg: float = 15.0
     """A frame this far from both neighbours (which agree) is offered the candidates."""
+    hold_unseen_hand: bool = True
+    """A hand's frames without image evidence (no mask pixel, no confident 2D joint in the
+    image) keep their starting values moved by the seen frames' correction, instead of the
+    smoothness term's extrapolation (ours; `grag_jax.tracker.hold_unseen_hands`)."""
     hands: str = "all"
     """Which hands of a two-hand folder the windows model (ours; ``WINDOW_HANDS``): "all"
     tracks both (docs/OBJECTIVE.md "Two hands"), "hand_side" only ``meta.hand_side``'s, the

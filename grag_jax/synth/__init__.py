@@ -17,6 +17,7 @@ from ._generate import (
     render_frame,
 )
 from ._grasp import Grasp, close_on_surface, hand_frame, principal_axes, synthesize_grasp
+from ._hidden_hand import hide_hand
 from ._mesh_sdf import MeshSDF, mesh_distance
 from ._montage import draw_frame, sequence_montage
 from ._noise import NOISE_LEVELS, NoiseLevel, noise_level, smooth_noise
@@ -66,6 +67,7 @@ __all__ = [
     "close_on_surface",
     "draw_frame",
     "generate_sequence",
+    "hide_hand",
     "hand_frame",
     "load_object",
     "load_textured_mesh",

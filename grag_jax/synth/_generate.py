@@ -576,7 +576,13 @@ def _observe_hand(rng, level: NoiseLevel, scene: SynthScene, hand: HandTrack, ob
         joints3d=hand.joints3d,
         contact=hand.contact,
     )
-    uv, vis = _project(scene.K, scene.R_wc, scene.t_wc, hand.joints3d)
+    uv, in_front = _project(scene.K, scene.R_wc, scene.t_wc, hand.joints3d)
+    # A detector sees only what the image shows: a joint outside the picture (a hand that
+    # reaches in or leaves) is not detected, whatever its true projection.
+    width, height = scene.config.width, scene.config.height
+    inside = (uv[..., 0] >= -0.5) & (uv[..., 0] < width - 0.5)
+    inside &= (uv[..., 1] >= -0.5) & (uv[..., 1] < height - 0.5)
+    vis = in_front & inside
     j2d, conf = perturb_joints2d(rng, level, uv, vis)
     contact_obs = perturb_contact(rng, level, hand.contact)
     return {

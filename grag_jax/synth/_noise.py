@@ -312,8 +312,9 @@ def perturb_joints2d(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Detector-like 2D joints [T, 21, 2] and confidences [T, 21] from the true projections.
 
-    Joints behind the camera (``visible`` False) and random dropouts get confidence 0; the
-    others get a confidence in [0.6, 1] that decreases with their simulated error.
+    Joints the image does not show (``visible`` False: behind the camera or outside the
+    picture) and random dropouts get confidence 0; the others get a confidence in [0.6, 1]
+    that decreases with their simulated error.
     """
     noise = rng.normal(size=joints2d.shape) * level.joints2d_sigma_px
     j = joints2d + noise

@@ -51,6 +51,7 @@ from ._track import (
     track_sequence,
     track_sequences,
 )
+from ._unseen import hand_seen, hold_unseen_hands, seen_neighbours
 
 __all__ = [
     "MODES",
@@ -75,6 +76,8 @@ __all__ = [
     "draw_tracking",
     "fingerprint",
     "frame_split",
+    "hand_seen",
+    "hold_unseen_hands",
     "input_digests",
     "learning_rates",
     "load_sequence_models",
@@ -82,6 +85,7 @@ __all__ = [
     "object_models",
     "objective_config",
     "quadtree_options",
+    "seen_neighbours",
     "optimise_window",
     "optimise_window_optimistix",
     "parallel_object_factors",

@@ -36,6 +36,7 @@ from ..sog import ObjectSoG
 from ._candidates import choose_pose_candidates
 from ._models import pad_object_shape
 from ._optimise import ScaleBounds, learning_rates, optimise_window, optimise_window_optimistix
+from ._unseen import hold_unseen_hands
 
 __all__ = [
     "WindowTask",
@@ -126,7 +127,7 @@ def _solve_one(task: WindowTask, hands, weights, rates, objective_config, opt):
             y0, args, opt["candidate_margin"], np.radians(opt["jump_threshold_deg"])
         )[0]
     if opt["solver"] == "adamw":
-        return optimise_window(
+        y, history = optimise_window(
             y0,
             args,
             rates,
@@ -137,9 +138,13 @@ def _solve_one(task: WindowTask, hands, weights, rates, objective_config, opt):
             weight_decay=opt["weight_decay"],
             lr_schedule=opt["lr_schedule"],
         )
-    return optimise_window_optimistix(
-        y0, args, rates, task.bounds, solver=opt["solver"], max_steps=opt["max_steps"]
-    )
+    else:
+        y, history = optimise_window_optimistix(
+            y0, args, rates, task.bounds, solver=opt["solver"], max_steps=opt["max_steps"]
+        )
+    if opt["hold_unseen_hand"]:
+        y = hold_unseen_hands(y, y0, task.data)
+    return y, history
 
 
 @functools.partial(eqx.filter_jit, donate="none")
@@ -282,6 +287,7 @@ def solve_tasks(
         ("pose_candidates", config.window.pose_candidates),
         ("candidate_margin", config.window.candidate_margin),
         ("jump_threshold_deg", config.window.jump_threshold_deg),
+        ("hold_unseen_hand", config.window.hold_unseen_hand),
     )
     like = take_rows(tasks.y0, np.asarray(0))
     rates = learning_rates(

@@ -177,7 +177,9 @@ SINGLE_HAND_REFERENCE = {
     "rgb": 13017296.0,
     "depth": 33346.675894,
     "joints2d": 6606.445025,
-    "conf": 89.514362,
+    # 89.514362 before joints outside the image went undetected (the random stream and
+    # every other array unchanged).
+    "conf": 87.686398,
     "init_object_t": 3.18863,
     "init_object_R": -7.31333,
     "init_hand_pose": 3.959323,

@@ -44,13 +44,42 @@ def test_sequences_validate(clean_seq, noisy_seq):
     assert validate_sequence(noisy_seq) == []
 
 
+def _in_image(uv, width, height):
+    """Pixel centres at integers: the image spans [-0.5, size - 0.5)."""
+    u, v = uv[..., 0], uv[..., 1]
+    return (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+
+
 def test_joints2d_are_projections_of_gt_joints(clean_seq):
     rd = open_sequence(clean_seq)
     gt = rd.ground_truth()
     xc = np.einsum("tij,tkj->tki", rd.R_wc, gt.joints3d) + rd.t_wc[:, None]
     uv = xc[..., :2] / xc[..., 2:] * rd.K[:, None, [0, 1], [0, 1]] + rd.K[:, None, :2, 2]
     np.testing.assert_allclose(rd.joints2d, uv, atol=1e-3)
-    assert np.all(rd.joints2d_conf > 0)
+    # Exact inputs: every joint the image shows is detected, none outside it.
+    inside = _in_image(uv, rd.meta.width, rd.meta.height)
+    assert np.all(rd.joints2d_conf[inside] > 0)
+    np.testing.assert_array_equal(rd.joints2d_conf[~inside], 0.0)
+
+
+def test_joints_outside_the_image_are_not_detected(tmp_path):
+    # Zoomed in (focal length 3 x the width): the hand is partly outside the picture.
+    cfg = SynthConfig(
+        object="bottle",
+        num_frames=3,
+        width=64,
+        height=48,
+        noise="none",
+        seed=3,
+        focal_scale=3.0,
+        num_gaussians=300,
+    )
+    rd = open_sequence(generate_sequence(cfg, tmp_path / "zoom"))
+    uv, conf = rd.joints2d, rd.joints2d_conf
+    inside = _in_image(uv, 64, 48)
+    assert 0 < np.sum(~inside) < inside.size
+    np.testing.assert_array_equal(conf[~inside], 0.0)
+    assert np.all(conf[inside] > 0)
 
 
 def test_masks_and_depth_agree_with_the_meshes(clean_seq):
