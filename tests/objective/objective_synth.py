@@ -18,6 +18,16 @@ from grag_jax.objective import stage3_objective_with_terms
 _value_terms_grad = jax.jit(jax.value_and_grad(stage3_objective_with_terms, has_aux=True))
 
 
+# The forward pass alone, for a switch set that a test reads only the terms of: a program
+# without the gradient compiles in a fraction of the time (no sharing to lose there).
+_terms_only = jax.jit(stage3_objective_with_terms)
+
+
+def objective_terms_only(y, args):
+    """``(total, terms)`` from the forward program alone (no gradient compiled)."""
+    return _terms_only(y, args)
+
+
 def objective_terms(y, args):
     """``(total, terms)`` of `stage3_objective_with_terms`, from the shared program."""
     return _value_terms_grad(y, args)[0]

@@ -13,6 +13,7 @@ from objective_synth import (
     make_window,
     objective_grad,
     objective_terms,
+    objective_terms_only,
     objective_value,
     smooth_direction,
 )
@@ -93,7 +94,7 @@ def test_weights_scale_terms_and_switches_remove_them(window):
     np.testing.assert_allclose(float(t2["silhouette"]), 2 * float(base["silhouette"]), rtol=1e-12)
     np.testing.assert_allclose(float(t2["joints2d"]), 2 * float(base["joints2d"]), rtol=1e-12)
     off = args.replace(config=args.config.replace(use_silhouette=False, use_contact=False))
-    total, t3 = _terms(yp, off)
+    total, t3 = objective_terms_only(yp, off)
     assert float(t3["silhouette"]) == 0.0 and float(t3["contact"]) == 0.0
     np.testing.assert_allclose(float(t3["depth"]), float(base["depth"]), rtol=1e-12)
     np.testing.assert_allclose(float(total), sum(float(v) for v in t3.values()), rtol=1e-12)
@@ -105,8 +106,9 @@ def test_the_contour_cell_floor_reaches_the_silhouette_term(window):
     # outline; nothing else of the objective changes.
     y, args, _ = window
     yp = _perturbed(y)
-    _, grid = _terms(yp, args.replace(config=args.config.replace(contour_min_cell=0.0)))
-    _, coarse = _terms(yp, args.replace(config=args.config.replace(contour_min_cell=8.0)))
+    floor = lambda cells: args.replace(config=args.config.replace(contour_min_cell=cells))
+    _, grid = objective_terms_only(yp, floor(0.0))
+    _, coarse = objective_terms_only(yp, floor(8.0))
     assert abs(float(coarse["silhouette"]) - float(grid["silhouette"])) > 1e-3
     for name in ("sog", "depth", "joints2d", "contact", "smoothness"):
         np.testing.assert_allclose(float(coarse[name]), float(grid[name]), rtol=1e-12)
@@ -367,7 +369,8 @@ def test_knn_modes_and_anisotropic_variant_agree_roughly(window):
 def test_normalised_image_units_divide_by_the_width(window):
     y, args, _ = window
     yp = _perturbed(y)
-    _, pixels = _terms(yp, args.replace(config=args.config.replace(image_units="pixels")))
+    pixels_args = args.replace(config=args.config.replace(image_units="pixels"))
+    _, pixels = objective_terms_only(yp, pixels_args)
     normalised = args.replace(config=args.config.replace(image_units="normalised"))
     _, norm = _terms(yp, normalised)
     width = args.data.object_sdt.shape[-1]
