@@ -10,6 +10,7 @@ import pytest
 
 from grag_jax.config import load_config
 from grag_jax.formats import write_example_sequence
+from grag_jax.objective import HandData
 from grag_jax.synth import hide_hand
 from grag_jax.tracker import (
     SequenceTracker,
@@ -119,6 +120,42 @@ def test_unseen_frames_take_the_seen_frames_correction(window):
         np.testing.assert_array_equal(held.hand_pose[t], solved.hand_pose[t])
     np.testing.assert_array_equal(held.object_translation, solved.object_translation)
     assert float(held.depth_scale) == float(solved.depth_scale)
+
+
+def test_the_second_hand_is_held_by_its_own_evidence(window):
+    # A two-hand window made of the tracked hand twice: the second one unseen in frames
+    # 5-7 and missing in frame 1, the tracked one seen everywhere.
+    data, y0 = window
+    n = data.valid.shape[0]
+    conf = np.asarray(data.joints2d_conf).copy()
+    conf[5:] = 0.0
+    pixels = np.asarray(data.mask_pixels[:, 1]).copy()
+    pixels[5:] = 0.0
+    other = HandData(
+        hand_sdt=data.hand_sdt,
+        mask_pixels=jnp.asarray(pixels, data.mask_pixels.dtype),
+        depth_median=data.depth_median[:, 1],
+        depth_valid=data.depth_valid[:, 1],
+        joints2d=data.joints2d,
+        joints2d_conf=jnp.asarray(conf, data.joints2d_conf.dtype),
+        contact=data.contact,
+        orient_ref=data.hand_orient_ref,
+        present=jnp.ones(n, bool).at[1].set(False),
+    )
+    data2 = eqx.tree_at(lambda d: d.other_hand, data, other, is_leaf=lambda x: x is None)
+    start = eqx.tree_at(lambda y: y.other_hand, y0, y0.main_hand, is_leaf=lambda x: x is None)
+    solved = _solved(start, 4)
+    solved = eqx.tree_at(
+        lambda y: y.other_hand, solved, solved.main_hand, is_leaf=lambda x: x is None
+    )
+    held = hold_unseen_hands(solved, start, data2)
+    np.testing.assert_array_equal(held.hand_translation, solved.hand_translation)
+    corr = np.asarray(solved.other_hand.translation - start.other_hand.translation)
+    got = np.asarray(held.other_hand.translation - start.other_hand.translation)
+    np.testing.assert_allclose(got[5:], np.broadcast_to(corr[4], (n - 5, 3)), rtol=1e-12)
+    # The missing frame is neither held nor a seen neighbour; the seen ones are as solved.
+    np.testing.assert_array_equal(got[:5], corr[:5])
+    np.testing.assert_array_equal(held.other_hand.pose[5:], start.other_hand.pose[5:])
 
 
 def test_a_window_that_never_sees_the_hand_keeps_its_start(window):
