@@ -28,6 +28,9 @@ The public face:
 - The paper's SoG energy on its own: `sog_energy` (E_t of one frame) and `isotropic_overlap`
   (the closed-form overlap of two isotropic Gaussians).
 
+- `in_image`: whether a pixel position lies in the image, the terms' rule (``round(uv)`` is
+  a pixel), which the tracker's test of what a frame shows of a hand shares.
+
 Everything else (the per-frame pieces of each term, sampling, order statistics) is private.
 """
 
@@ -50,6 +53,7 @@ from ._objective import (
     stage3_objective_with_terms,
 )
 from ._overlap import isotropic_overlap
+from ._sampling import in_image
 from ._silhouette import object_outline, outline_cell_floor, outline_offset
 from ._sog_term import sog_energy
 from ._variables import HandVariables, WindowVariables, hand_world, object_pose, window_parameters
@@ -67,6 +71,7 @@ __all__ = [
     "build_neighbour_table",
     "build_object_shape",
     "hand_world",
+    "in_image",
     "isotropic_overlap",
     "object_outline",
     "outline_cell_floor",

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ..objective import HandVariables, WindowData, WindowVariables
+from ..objective import HandVariables, WindowData, WindowVariables, in_image
 
 __all__ = ["hand_seen", "hold_unseen_hands", "seen_neighbours"]
 
@@ -41,11 +41,9 @@ def hand_seen(
     width: int,
 ) -> Bool[Array, " T"]:
     """Frames in which the images show the hand: a mask pixel, or a 2D joint with confidence
-    above 0 inside the image (pixel centres at integers: ``[-0.5, size - 0.5)``). A joint
+    above 0 inside the image (`grag_jax.objective.in_image`, the data terms' rule). A joint
     outside the image was not seen in it, whatever a detector reports for it."""
-    uv = jnp.asarray(joints2d)
-    u, v = uv[..., 0], uv[..., 1]
-    inside = (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+    inside = in_image(joints2d, height, width)
     joint_seen = jnp.any((jnp.asarray(joints2d_conf) > 0) & inside, axis=-1)
     return (jnp.asarray(mask_pixels) > 0) | joint_seen
 

@@ -54,7 +54,7 @@ def test_a_joint_outside_the_image_is_not_evidence():
     conf[3] = 0.9
     seen = hand_seen(pixels, joints, conf, height=48, width=64)
     np.testing.assert_array_equal(seen, [False, True, True, False])
-    # The pixel centres' convention: -0.5 is inside, width - 0.5 is not.
+    # The data terms' rule (round(uv) a pixel): -0.5 is inside, width - 0.5 is not.
     joints[3, 0] = [-0.5, 47.4]
     assert bool(hand_seen(pixels, joints, conf, height=48, width=64)[3])
 
