@@ -2,11 +2,13 @@
 
     python benchmarks/suite.py --out bench_output/suite            # generate + init-vs-GT table
     python benchmarks/suite.py --out DIR --quick                   # 320x240, a third of the frames
+    python benchmarks/suite.py --out DIR --size 1280x960 ...       # the same scenes, other size
     python benchmarks/suite.py --out DIR --results RESULTS_DIR     # also score tracker outputs
     python benchmarks/suite.py --out DIR --results RESULTS_DIR --track [--mode parallel]
                                                                     # track first, then score
     python benchmarks/suite.py --out DIR_EXACT --noise none ...     # the exact-inputs variant
     python benchmarks/suite.py --out DIR_HELD --seed-offset 1000 ...  # a held-out draw
+    python benchmarks/suite.py --out DIR_MASKS --mask-noise 2 ...   # with a segmenter's errors
     python benchmarks/suite.py --bimanual --out DIR_BI ...          # the two-hand suite
 
 Sequences are written to ``DIR/<name>`` only when missing (the suite is deterministic: a seed per
@@ -96,8 +98,9 @@ def generate(
     frames_div: int,
     noise: str | None,
     seed_offset: int = 0,
+    mask_noise: float = 0.0,
 ) -> Path:
-    from grag_jax.synth import SynthConfig, generate_sequence
+    from grag_jax.synth import SynthConfig, generate_sequence, with_mask_noise
 
     path = out / entry.name
     if (path / "meta.json").is_file():
@@ -109,7 +112,7 @@ def generate(
         height=height,
         camera=entry.camera,
         occlusion=entry.occlusion,
-        noise=entry.noise if noise is None else noise,
+        noise=with_mask_noise(entry.noise if noise is None else noise, mask_noise),
         seed=entry.seed + seed_offset,
         hands=None if entry.scenario is None else "both",
         scenario=entry.scenario,
@@ -186,6 +189,12 @@ def main(argv=None) -> int:
         help="320x240 images and a third of the frames (a smoke run)",
     )
     parser.add_argument(
+        "--size",
+        default=None,
+        help="WIDTHxHEIGHT of the generated images instead of 640x480 (the same scenes, "
+        "cameras with the same field of view); with --quick the frames are still a third",
+    )
+    parser.add_argument(
         "--results", default=None, help="folder with <name>/result.npz tracker outputs to score too"
     )
     parser.add_argument("--icp-starts", type=int, default=8)
@@ -195,6 +204,15 @@ def main(argv=None) -> int:
         help="one noise level for every entry instead of its own; 'none' is the exact-inputs "
         "variant (init = truth, exact masks, depth and joints: the fixed-point check). Use "
         "another --out for it",
+    )
+    parser.add_argument(
+        "--mask-noise",
+        type=float,
+        default=0.0,
+        metavar="PX",
+        help="segmenter errors on top of each entry's noise level: every mask's outline "
+        "wobbles by a smooth field of this std and grows or shrinks by as much per sequence "
+        "(pixels). Use another --out for it",
     )
     parser.add_argument(
         "--seed-offset",
@@ -236,6 +254,12 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     width, height, div = (320, 240, 3) if args.quick else (640, 480, 1)
+    if args.size is not None:
+        try:
+            width, height = (int(v) for v in args.size.lower().split("x"))
+        except ValueError:
+            print(f"--size: expected WIDTHxHEIGHT (e.g. 1280x960), got {args.size!r}")
+            return 2
     have_ycb = set(ycb_object_ids())
     suite = BIMANUAL_SUITE if args.bimanual else SUITE
     entries = [e for e in suite if args.only is None or e.name in args.only]
@@ -253,6 +277,7 @@ def main(argv=None) -> int:
             frames_div=div,
             noise=args.noise,
             seed_offset=args.seed_offset,
+            mask_noise=args.mask_noise,
         )
         problems = validate_sequence(seq)
         if problems:

@@ -48,6 +48,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="Stage 1-2 error level (default medium)",
     )
     parser.add_argument(
+        "--mask-noise",
+        type=float,
+        default=0.0,
+        metavar="PX",
+        help="segmenter errors on top of --noise: every mask's outline wobbles by a smooth "
+        "field of this std and grows or shrinks by as much per sequence (pixels; default 0: "
+        "exact masks)",
+    )
+    parser.add_argument(
         "--hands",
         "--hand",
         dest="hands",
@@ -94,6 +103,8 @@ def _check_args(args: argparse.Namespace) -> None:
             )
     if not args.fps > 0:
         raise CliError(f"--fps must be positive, got {args.fps}")
+    if not args.mask_noise >= 0:
+        raise CliError(f"--mask-noise must be at least 0 pixels, got {args.mask_noise}")
     if args.scenario is not None and args.hands != "both":
         raise CliError(f"--scenario {args.scenario} needs --hands both, got --hands {args.hands}")
     out = Path(args.out)
@@ -107,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from ..formats import validate_sequence
-    from ..synth import SynthConfig, generate_sequence, sequence_montage
+    from ..synth import SynthConfig, generate_sequence, sequence_montage, with_mask_noise
     from ._errors import CliError
 
     _check_args(args)
@@ -141,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         camera=args.camera,
         occlusion=args.occlusion,
-        noise=args.noise,
+        noise=with_mask_noise(args.noise, args.mask_noise),
         hand_side="right" if args.hands == "both" else args.hands,
         hand_model=args.hand_model,
         hands="both" if args.hands == "both" else None,

@@ -20,7 +20,14 @@ from ._grasp import Grasp, close_on_surface, hand_frame, principal_axes, synthes
 from ._hidden_hand import hide_hand
 from ._mesh_sdf import MeshSDF, mesh_distance
 from ._montage import draw_frame, sequence_montage
-from ._noise import NOISE_LEVELS, NoiseLevel, noise_level, smooth_noise
+from ._noise import (
+    NOISE_LEVELS,
+    NoiseLevel,
+    noise_level,
+    perturb_masks,
+    smooth_noise,
+    with_mask_noise,
+)
 from ._objects import (
     PROCEDURAL_OBJECTS,
     TexturedMesh,
@@ -77,6 +84,7 @@ __all__ = [
     "make_printed_box",
     "mesh_distance",
     "noise_level",
+    "perturb_masks",
     "phase_schedule",
     "principal_axes",
     "render_frame",
@@ -84,6 +92,7 @@ __all__ = [
     "sequence_montage",
     "smooth_noise",
     "synthesize_grasp",
+    "with_mask_noise",
     "ycb_object_ids",
     "ycb_root",
 ]

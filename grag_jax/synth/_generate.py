@@ -33,6 +33,7 @@ from ._noise import (
     perturb_depth,
     perturb_hand,
     perturb_joints2d,
+    perturb_masks,
     perturb_object_poses,
 )
 from ._objects import TexturedMesh, load_object
@@ -692,13 +693,23 @@ def generate_sequence(
         source=source,
         hands=tuple(sorted(cfg.sides)) if two else None,
     )
+    # The masks' errors draw from a stream of their own, so that exact masks (every named
+    # level) leave every other draw of the sequence as it was.
+    mask_rng = np.random.default_rng([cfg.seed, 3])
+    mask_bias = {
+        name: level.mask_bias_px * float(mask_rng.choice([-1.0, 1.0]))
+        for name in ("object", *cfg.sides)
+    }
     out_dir = Path(out_dir)
     with SequenceWriter(out_dir, meta, overwrite=overwrite) as writer:
         for i in range(n):
             r = render_frame(scene, i)
             depth_obs = perturb_depth(rng, level, r.depth, depth_scale)
-            hand_masks = per_hand(lambda side, r=r: r.label == scene.hands[side].label)
-            writer.write_frame(i, r.rgb, r.label == OBJECT_LABEL, hand_masks, depth_obs)
+            exact = {"object": r.label == OBJECT_LABEL}
+            exact.update({side: r.label == scene.hands[side].label for side in cfg.sides})
+            masks = perturb_masks(mask_rng, level, exact, mask_bias)
+            hand_masks = per_hand(lambda side, masks=masks: masks[side])
+            writer.write_frame(i, r.rgb, masks["object"], hand_masks, depth_obs)
             if progress:
                 print(f"frame {i + 1}/{n}", flush=True)
         writer.write_cameras(scene.K, scene.R_wc, scene.t_wc)

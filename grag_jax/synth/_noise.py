@@ -28,6 +28,8 @@ __all__ = [
     "perturb_joints2d",
     "perturb_contact",
     "perturb_asset",
+    "perturb_masks",
+    "with_mask_noise",
 ]
 
 
@@ -67,6 +69,13 @@ class NoiseLevel:
         joints2d_dropout: probability that a joint is missing (confidence 0).
         contact_wrong_fraction: fraction of frames whose contact flag is wrong, taken
             preferentially next to the true contact transitions (where a VLM errs).
+        mask_boundary_px: a segmenter's boundary error: each mask's outline moves in and out
+            by a smooth random field of this std (pixels), drawn afresh every frame.
+        mask_bias_px: a per-mask, per-sequence growth (+) or shrinkage (-) of the outline of
+            this magnitude (pixels, random sign): a segmenter that cuts tight or loose.
+        The named levels keep exact masks (0 and 0), so their sequences and every figure
+        measured on them stay as they were; ``synth --mask-noise`` and ``suite.py
+        --mask-noise`` add the mask errors on top of a level.
     """
 
     name: str = "custom"
@@ -92,6 +101,8 @@ class NoiseLevel:
     joints2d_sigma_px: float = 0.0
     joints2d_dropout: float = 0.0
     contact_wrong_fraction: float = 0.0
+    mask_boundary_px: float = 0.0
+    mask_bias_px: float = 0.0
 
     def replace(self, **changes) -> NoiseLevel:
         return dataclasses.replace(self, **changes)
@@ -183,6 +194,20 @@ def noise_level(spec: str | NoiseLevel) -> NoiseLevel:
         return NOISE_LEVELS[spec]
     except KeyError as err:
         raise ValueError(f"noise level {spec!r}: expected one of {sorted(NOISE_LEVELS)}") from err
+
+
+def with_mask_noise(spec: str | NoiseLevel, pixels: float) -> str | NoiseLevel:
+    """``spec`` with a segmenter's errors of ``pixels`` added (boundary std and bias alike).
+
+    0 returns ``spec`` itself, so a named level stays a name (and its sequences unchanged).
+    The level keeps its name with ``+masks<pixels>`` appended, as ``meta.json`` records it.
+    """
+    if pixels == 0:
+        return spec
+    level = noise_level(spec)
+    return level.replace(
+        name=f"{level.name}+masks{pixels:g}", mask_boundary_px=pixels, mask_bias_px=pixels
+    )
 
 
 def smooth_noise(
@@ -366,3 +391,47 @@ def perturb_asset(
     cast = rng.normal(size=3) * 0.5 * level.asset_color_sigma
     col = colors + cast[None] + rng.normal(size=colors.shape) * level.asset_color_sigma
     return means + disp, np.clip(col, 0.0, 1.0)
+
+
+def perturb_masks(
+    rng: np.random.Generator,
+    level: NoiseLevel,
+    masks: dict[str, np.ndarray],
+    bias: dict[str, float],
+) -> dict[str, np.ndarray]:
+    """Segmenter-like copies of one frame's exact masks ({name: [H, W] bool}, disjoint).
+
+    Each outline moves to where the mask's signed distance (pixels, positive outside) equals
+    ``bias[name]`` plus a smooth field of std ``mask_boundary_px`` (bicubic upsampling of white
+    noise on a grid of about 24 px, so the outline wobbles over tens of pixels, not pixel by
+    pixel). A pixel that two grown masks both claim stays with the mask it truly belongs to,
+    or with neither where it is background, so the masks stay disjoint as a per-object
+    segmenter's instance masks are after their overlap is resolved.
+    """
+    import cv2
+
+    if level.mask_boundary_px == 0.0 and not any(bias.values()):
+        return {name: m.copy() for name, m in masks.items()}
+    out = {}
+    for name, m in masks.items():
+        m = np.asarray(m, dtype=bool)
+        h, w = m.shape
+        if not m.any():
+            out[name] = m.copy()
+            continue
+        u8 = m.astype(np.uint8)
+        outside = cv2.distanceTransform(1 - u8, cv2.DIST_L2, 5)
+        inside = cv2.distanceTransform(u8, cv2.DIST_L2, 5)
+        signed = np.where(m, 0.5 - inside, outside - 0.5)
+        grid = (max(2, h // 24 + 2), max(2, w // 24 + 2))
+        coarse = rng.normal(size=grid).astype(np.float32)
+        field = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
+        field *= level.mask_boundary_px / max(float(np.std(field)), 1e-6)
+        out[name] = signed < bias[name] + field
+    names = list(out)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            both = out[a] & out[b]
+            out[a] = out[a] & ~(both & ~masks[a])
+            out[b] = out[b] & ~(both & ~masks[b])
+    return out

@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from grag_jax.formats import open_sequence, validate_sequence
-from grag_jax.synth import MeshSDF, SynthConfig, generate_sequence, load_textured_mesh
+from grag_jax.synth import (
+    MeshSDF,
+    NoiseLevel,
+    SynthConfig,
+    generate_sequence,
+    load_textured_mesh,
+    perturb_masks,
+    with_mask_noise,
+)
 
 
 @pytest.fixture(scope="module")
@@ -200,3 +208,60 @@ def test_eval_scale_error_compares_world_sizes(noisy_seq):
     world_size_error = abs(init.object_scale / gt.object_scale - 1.0)
     assert report["summary"]["scale_err_pct"] == pytest.approx(100.0 * world_size_error)
     assert abs(init.object_scale - 1.0) != pytest.approx(world_size_error, abs=0.01)
+
+
+def _disk_masks(h=96, w=128):
+    """An object disk and a hand disk that touches it: disjoint exact masks."""
+    yy, xx = np.mgrid[:h, :w]
+    obj = (yy - 48) ** 2 + (xx - 50) ** 2 < 25**2
+    hand = ((yy - 48) ** 2 + (xx - 88) ** 2 < 16**2) & ~obj
+    return {"object": obj, "right": hand}
+
+
+def test_mask_errors_move_the_outline_and_keep_masks_disjoint():
+    import cv2
+
+    masks = _disk_masks()
+    exact = perturb_masks(
+        np.random.default_rng(0), NoiseLevel(), masks, {"object": 0.0, "right": 0.0}
+    )
+    for name in masks:
+        np.testing.assert_array_equal(exact[name], masks[name])
+    level = NoiseLevel(mask_boundary_px=1.5)
+    noisy = perturb_masks(np.random.default_rng(0), level, masks, {"object": 0.0, "right": 0.0})
+    assert not np.any(noisy["object"] & noisy["right"])
+    for name, m in masks.items():
+        changed = noisy[name] ^ m
+        assert changed.sum() > 10
+        # Only a band around the outline changes: every changed pixel is within 4 std
+        # (+ 1 px of the distance transform) of the true outline.
+        u8 = m.astype(np.uint8)
+        to_outline = np.minimum(
+            cv2.distanceTransform(1 - u8, cv2.DIST_L2, 5), cv2.distanceTransform(u8, cv2.DIST_L2, 5)
+        )
+        assert to_outline[changed].max() <= 4 * 1.5 + 1.0
+    # A bias grows (+) or shrinks (-) a mask by about that many pixels of its outline.
+    grown = perturb_masks(
+        np.random.default_rng(1), NoiseLevel(), masks, {"object": 2.0, "right": -2.0}
+    )
+    perimeter = 2 * np.pi * 25
+    assert grown["object"].sum() - masks["object"].sum() == pytest.approx(2 * perimeter, rel=0.2)
+    assert grown["right"].sum() < masks["right"].sum()
+    # A grown hand does not take pixels that are truly the object's.
+    assert not np.any(grown["right"] & masks["object"])
+
+
+def test_mask_noise_changes_the_masks_alone(tmp_path):
+    base = dict(object="bottle", num_frames=3, width=96, height=72, seed=4, num_gaussians=300)
+    plain = open_sequence(generate_sequence(SynthConfig(noise="light", **base), tmp_path / "a"))
+    noisy_cfg = SynthConfig(noise=with_mask_noise("light", 1.5), **base)
+    noisy = open_sequence(generate_sequence(noisy_cfg, tmp_path / "b"))
+    assert validate_sequence(noisy.root) == []
+    a, b = plain.frames(0, 3), noisy.frames(0, 3)
+    for field in ("rgb", "depth", "joints2d", "joints2d_conf"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    np.testing.assert_array_equal(plain.init().object_R, noisy.init().object_R)
+    assert np.sum(a.object_mask ^ b.object_mask) > 0
+    assert np.sum(a.hand_mask ^ b.hand_mask) > 0
+    assert noisy.meta.source["config"]["noise"]["mask_boundary_px"] == 1.5
+    assert with_mask_noise("light", 0) == "light"
