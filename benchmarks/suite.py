@@ -9,6 +9,7 @@
     python benchmarks/suite.py --out DIR_EXACT --noise none ...     # the exact-inputs variant
     python benchmarks/suite.py --out DIR_HELD --seed-offset 1000 ...  # a held-out draw
     python benchmarks/suite.py --out DIR_MASKS --mask-noise 2 ...   # with a segmenter's errors
+    python benchmarks/suite.py --out DIR_OCC --occluded-joints 12 ...  # occluded joints guessed
     python benchmarks/suite.py --bimanual --out DIR_BI ...          # the two-hand suite
 
 Sequences are written to ``DIR/<name>`` only when missing (the suite is deterministic: a seed per
@@ -99,8 +100,14 @@ def generate(
     noise: str | None,
     seed_offset: int = 0,
     mask_noise: float = 0.0,
+    occluded_joints: float = 0.0,
 ) -> Path:
-    from grag_jax.synth import SynthConfig, generate_sequence, with_mask_noise
+    from grag_jax.synth import (
+        SynthConfig,
+        generate_sequence,
+        with_mask_noise,
+        with_occluded_joints,
+    )
 
     path = out / entry.name
     if (path / "meta.json").is_file():
@@ -112,7 +119,9 @@ def generate(
         height=height,
         camera=entry.camera,
         occlusion=entry.occlusion,
-        noise=with_mask_noise(entry.noise if noise is None else noise, mask_noise),
+        noise=with_occluded_joints(
+            with_mask_noise(entry.noise if noise is None else noise, mask_noise), occluded_joints
+        ),
         seed=entry.seed + seed_offset,
         hands=None if entry.scenario is None else "both",
         scenario=entry.scenario,
@@ -215,6 +224,15 @@ def main(argv=None) -> int:
         "(pixels). Use another --out for it",
     )
     parser.add_argument(
+        "--occluded-joints",
+        type=float,
+        default=0.0,
+        metavar="PX",
+        help="a detector's errors on top of each entry's noise level: the 2D joints the image "
+        "does not show are detected this far off (std, pixels) at half confidence. Use another "
+        "--out for it",
+    )
+    parser.add_argument(
         "--seed-offset",
         type=int,
         default=0,
@@ -278,6 +296,7 @@ def main(argv=None) -> int:
             noise=args.noise,
             seed_offset=args.seed_offset,
             mask_noise=args.mask_noise,
+            occluded_joints=args.occluded_joints,
         )
         problems = validate_sequence(seq)
         if problems:

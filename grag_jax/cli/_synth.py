@@ -57,6 +57,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "exact masks)",
     )
     parser.add_argument(
+        "--occluded-joints",
+        type=float,
+        default=0.0,
+        metavar="PX",
+        help="a detector's errors on top of --noise: the 2D joints the image does not show "
+        "(behind the object, the other hand or the palm) are detected this far off (std, "
+        "pixels) at half confidence (default 0: like the visible ones)",
+    )
+    parser.add_argument(
         "--hands",
         "--hand",
         dest="hands",
@@ -103,8 +112,10 @@ def _check_args(args: argparse.Namespace) -> None:
             )
     if not args.fps > 0:
         raise CliError(f"--fps must be positive, got {args.fps}")
-    if not args.mask_noise >= 0:
-        raise CliError(f"--mask-noise must be at least 0 pixels, got {args.mask_noise}")
+    for flag in ("mask_noise", "occluded_joints"):
+        if not getattr(args, flag) >= 0:
+            name = "--" + flag.replace("_", "-")
+            raise CliError(f"{name} must be at least 0 pixels, got {getattr(args, flag)}")
     if args.scenario is not None and args.hands != "both":
         raise CliError(f"--scenario {args.scenario} needs --hands both, got --hands {args.hands}")
     out = Path(args.out)
@@ -118,7 +129,13 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from ..formats import validate_sequence
-    from ..synth import SynthConfig, generate_sequence, sequence_montage, with_mask_noise
+    from ..synth import (
+        SynthConfig,
+        generate_sequence,
+        sequence_montage,
+        with_mask_noise,
+        with_occluded_joints,
+    )
     from ._errors import CliError
 
     _check_args(args)
@@ -152,7 +169,9 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         camera=args.camera,
         occlusion=args.occlusion,
-        noise=with_mask_noise(args.noise, args.mask_noise),
+        noise=with_occluded_joints(
+            with_mask_noise(args.noise, args.mask_noise), args.occluded_joints
+        ),
         hand_side="right" if args.hands == "both" else args.hands,
         hand_model=args.hand_model,
         hands="both" if args.hands == "both" else None,

@@ -25,8 +25,10 @@ from ._noise import (
     NoiseLevel,
     noise_level,
     perturb_masks,
+    perturb_occluded_joints2d,
     smooth_noise,
     with_mask_noise,
+    with_occluded_joints,
 )
 from ._objects import (
     PROCEDURAL_OBJECTS,
@@ -85,6 +87,7 @@ __all__ = [
     "mesh_distance",
     "noise_level",
     "perturb_masks",
+    "perturb_occluded_joints2d",
     "phase_schedule",
     "principal_axes",
     "render_frame",
@@ -93,6 +96,7 @@ __all__ = [
     "smooth_noise",
     "synthesize_grasp",
     "with_mask_noise",
+    "with_occluded_joints",
     "ycb_object_ids",
     "ycb_root",
 ]

@@ -35,6 +35,7 @@ from ._noise import (
     perturb_joints2d,
     perturb_masks,
     perturb_object_poses,
+    perturb_occluded_joints2d,
 )
 from ._objects import TexturedMesh, load_object
 from ._raster import Backdrop, RenderMesh, render_scene
@@ -530,6 +531,30 @@ def render_frame(scene: SynthScene, i: int, *, width: int | None = None, height:
     )
 
 
+def _joints_hidden(
+    render, label: int, uv: np.ndarray, z: np.ndarray, joints: np.ndarray, vertices: np.ndarray
+) -> np.ndarray:
+    """[J] bool: the joints of the hand drawn with ``label`` that ``render`` does not show.
+
+    A joint (projection ``uv`` [J, 2], camera depth ``z`` [J]) is hidden where the surface the
+    image shows at its pixel lies in front of it and is another mesh's (the object, the other
+    hand), or the hand's own nearer than the skin over that joint can be (the palm over the
+    fingers curled behind it). A joint lies inside its finger or palm, about as deep as its
+    distance ``r`` to the nearest vertex (``joints`` [J, 3], ``vertices`` [V, 3], metres) on
+    the thin side and deeper on the other, so its own skin may be max(2.5 cm, 2 r + 5 mm) in
+    front of it; another mesh hides it only more than 5 mm in front (a fingertip pressed on the
+    object's near side is seen). The backdrop never hides a joint.
+    """
+    h, w = render.label.shape
+    col = np.clip(np.round(uv[:, 0]).astype(int), 0, w - 1)
+    row = np.clip(np.round(uv[:, 1]).astype(int), 0, h - 1)
+    lab, dep = render.label[row, col], render.depth[row, col]
+    depth_in_skin = np.min(np.linalg.norm(joints[:, None] - vertices[None], axis=-1), axis=1)
+    own_skin = np.maximum(0.025, 2.0 * depth_in_skin + 0.005)
+    other = (lab != label) & (lab != 0)
+    return (dep > 0) & np.where(other, dep < z - 0.005, dep < z - own_skin)
+
+
 def _project(K, R_wc, t_wc, X):
     xc = np.einsum("tij,tkj->tki", R_wc, X) + t_wc[:, None]
     z = xc[..., 2]
@@ -696,6 +721,13 @@ def generate_sequence(
     # The masks' errors draw from a stream of their own, so that exact masks (every named
     # level) leave every other draw of the sequence as it was.
     mask_rng = np.random.default_rng([cfg.seed, 3])
+    joints_z = {
+        side: (
+            np.einsum("tij,tkj->tki", scene.R_wc, scene.hands[side].joints3d) + scene.t_wc[:, None]
+        )[..., 2]
+        for side in cfg.sides
+    }
+    hidden = {side: np.zeros(joints_z[side].shape, bool) for side in cfg.sides}
     mask_bias = {
         name: level.mask_bias_px * float(mask_rng.choice([-1.0, 1.0]))
         for name in ("object", *cfg.sides)
@@ -708,11 +740,33 @@ def generate_sequence(
             exact = {"object": r.label == OBJECT_LABEL}
             exact.update({side: r.label == scene.hands[side].label for side in cfg.sides})
             masks = perturb_masks(mask_rng, level, exact, mask_bias)
+            for side in cfg.sides:
+                hand = scene.hands[side]
+                hidden[side][i] = _joints_hidden(
+                    r,
+                    hand.label,
+                    obs[side]["uv"][i],
+                    joints_z[side][i],
+                    hand.joints3d[i],
+                    hand.vertices[i],
+                )
             hand_masks = per_hand(lambda side, masks=masks: masks[side])
             writer.write_frame(i, r.rgb, masks["object"], hand_masks, depth_obs)
             if progress:
                 print(f"frame {i + 1}/{n}", flush=True)
         writer.write_cameras(scene.K, scene.R_wc, scene.t_wc)
+        # Occluded joints' detections from a stream of their own (unchanged at every named
+        # level, whose occluded joints are detected like visible ones).
+        joint_rng = np.random.default_rng([cfg.seed, 4])
+        for side in cfg.sides:
+            obs[side]["joints2d"], obs[side]["conf"] = perturb_occluded_joints2d(
+                joint_rng,
+                level,
+                obs[side]["uv"],
+                obs[side]["joints2d"],
+                obs[side]["conf"],
+                hidden[side] & obs[side]["visible"],
+            )
         writer.write_joints2d(
             per_hand(lambda side: obs[side]["joints2d"]), per_hand(lambda side: obs[side]["conf"])
         )
@@ -731,6 +785,7 @@ def generate_sequence(
             prefix = f"{side}_" if two else ""
             observations[prefix + "joints2d"] = obs[side]["uv"].astype(np.float32)
             observations[prefix + "joints2d_visible"] = obs[side]["visible"]
+            observations[prefix + "joints2d_hidden"] = hidden[side]
             observations[prefix + "contact_observed"] = obs[side]["contact"]
         np.savez(writer.path / "gt" / "observations.npz", **observations, init_flipped=flipped)
         (writer.path / "gt" / "README.txt").write_text(

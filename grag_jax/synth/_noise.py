@@ -29,7 +29,9 @@ __all__ = [
     "perturb_contact",
     "perturb_asset",
     "perturb_masks",
+    "perturb_occluded_joints2d",
     "with_mask_noise",
+    "with_occluded_joints",
 ]
 
 
@@ -69,13 +71,19 @@ class NoiseLevel:
         joints2d_dropout: probability that a joint is missing (confidence 0).
         contact_wrong_fraction: fraction of frames whose contact flag is wrong, taken
             preferentially next to the true contact transitions (where a VLM errs).
+        joints2d_occluded_sigma_px: a detector's error on the joints the image does not show
+            (behind the object, the other hand, or the hand's own palm and fingers): their
+            detections are drawn afresh around the true projection with this std (pixels) and
+            their confidence is halved, as keypoint detectors guess occluded joints with low
+            confidence.
         mask_boundary_px: a segmenter's boundary error: each mask's outline moves in and out
             by a smooth random field of this std (pixels), drawn afresh every frame.
         mask_bias_px: a per-mask, per-sequence growth (+) or shrinkage (-) of the outline of
             this magnitude (pixels, random sign): a segmenter that cuts tight or loose.
-        The named levels keep exact masks (0 and 0), so their sequences and every figure
-        measured on them stay as they were; ``synth --mask-noise`` and ``suite.py
-        --mask-noise`` add the mask errors on top of a level.
+        The named levels keep exact masks (0 and 0) and occluded joints like visible ones
+        (0), so their sequences and every figure measured on them stay as they were;
+        ``--mask-noise`` and ``--occluded-joints`` (``synth``, ``suite.py``) add those errors
+        on top of a level.
     """
 
     name: str = "custom"
@@ -101,6 +109,7 @@ class NoiseLevel:
     joints2d_sigma_px: float = 0.0
     joints2d_dropout: float = 0.0
     contact_wrong_fraction: float = 0.0
+    joints2d_occluded_sigma_px: float = 0.0
     mask_boundary_px: float = 0.0
     mask_bias_px: float = 0.0
 
@@ -208,6 +217,17 @@ def with_mask_noise(spec: str | NoiseLevel, pixels: float) -> str | NoiseLevel:
     return level.replace(
         name=f"{level.name}+masks{pixels:g}", mask_boundary_px=pixels, mask_bias_px=pixels
     )
+
+
+def with_occluded_joints(spec: str | NoiseLevel, pixels: float) -> str | NoiseLevel:
+    """``spec`` with occluded 2D joints detected ``pixels`` off (std) at half confidence.
+
+    0 returns ``spec`` itself; otherwise the level's name gets ``+occluded<pixels>``.
+    """
+    if pixels == 0:
+        return spec
+    level = noise_level(spec)
+    return level.replace(name=f"{level.name}+occluded{pixels:g}", joints2d_occluded_sigma_px=pixels)
 
 
 def smooth_noise(
@@ -348,6 +368,29 @@ def perturb_joints2d(
     drop = (rng.uniform(size=conf.shape) < level.joints2d_dropout) | ~visible
     conf = np.where(drop, 0.0, conf)
     return j, conf.astype(np.float32)
+
+
+def perturb_occluded_joints2d(
+    rng: np.random.Generator,
+    level: NoiseLevel,
+    true_uv: np.ndarray,
+    joints2d: np.ndarray,
+    conf: np.ndarray,
+    occluded: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The detections of the joints the image does not show ([T, 21] ``occluded``) redrawn.
+
+    An occluded joint that is detected (confidence > 0) is placed at its true projection plus
+    noise of std ``joints2d_occluded_sigma_px`` and its confidence halved; every other joint
+    keeps its detection. Unchanged with the std 0.
+    """
+    if level.joints2d_occluded_sigma_px == 0.0:
+        return joints2d, conf
+    guess = true_uv + rng.normal(size=true_uv.shape) * level.joints2d_occluded_sigma_px
+    redraw = occluded & (conf > 0)
+    j = np.where(redraw[..., None], guess, joints2d)
+    c = np.where(redraw, 0.5 * conf, conf)
+    return j, c.astype(np.float32)
 
 
 def perturb_contact(rng: np.random.Generator, level: NoiseLevel, contact: np.ndarray) -> np.ndarray:

@@ -111,6 +111,7 @@ def test_a_bug_shows_its_traceback_and_debug_shows_everything(tmp_path, cli, mon
         (["--object", "no_such_thing"], "not a procedural object"),
         (["--fps", "0"], "--fps must be positive"),
         (["--mask-noise", "-1"], "--mask-noise must be at least 0"),
+        (["--occluded-joints", "-2"], "--occluded-joints must be at least 0"),
     ],
 )
 def test_synth_argument_errors(tmp_path, cli, args, expect):

@@ -13,7 +13,9 @@ from grag_jax.synth import (
     generate_sequence,
     load_textured_mesh,
     perturb_masks,
+    perturb_occluded_joints2d,
     with_mask_noise,
+    with_occluded_joints,
 )
 
 
@@ -265,3 +267,64 @@ def test_mask_noise_changes_the_masks_alone(tmp_path):
     assert np.sum(a.hand_mask ^ b.hand_mask) > 0
     assert noisy.meta.source["config"]["noise"]["mask_boundary_px"] == 1.5
     assert with_mask_noise("light", 0) == "light"
+
+
+def test_hidden_joints_are_those_behind_another_surface():
+    from grag_jax.synth import RenderResult
+    from grag_jax.synth._generate import _joints_hidden
+
+    h, w = 8, 8
+    label = np.zeros((h, w), np.int16)
+    depth = np.full((h, w), 2.0, np.float32)  # the backdrop, behind everything
+    label[:, 2], depth[:, 2] = 1, 0.50  # the object
+    label[:, 4], depth[:, 4] = 2, 0.49  # the hand's own skin
+    render = RenderResult(
+        rgb=np.zeros((h, w, 3), np.uint8), depth=depth, label=label, face=label, bary=None
+    )
+    # Joints at columns 2 (behind / on the object), 4 (under its skin / behind its palm), 6.
+    uv = np.array([[2.0, 3.0], [2.0, 3.0], [4.0, 3.0], [4.0, 3.0], [6.0, 3.0]])
+    z = np.array([0.56, 0.502, 0.50, 0.56, 0.60])
+    joints = np.zeros((5, 3))
+    vertices = np.array([[0.0, 0.0, 0.004]])  # every joint 4 mm under the skin
+    hidden = _joints_hidden(render, 2, uv, z, joints, vertices)
+    np.testing.assert_array_equal(hidden, [True, False, False, True, False])
+
+
+def test_occluded_joints_are_guessed_at_half_confidence():
+    rng = np.random.default_rng(0)
+    uv = rng.uniform(0, 100, size=(4, 21, 2))
+    detected = uv + 1.0
+    conf = np.full((4, 21), 0.8, np.float32)
+    conf[0, 0] = 0.0  # not detected: stays so
+    occluded = np.zeros((4, 21), bool)
+    occluded[:, :5] = True
+    same = perturb_occluded_joints2d(rng, NoiseLevel(), uv, detected, conf, occluded)
+    np.testing.assert_array_equal(same[0], detected)
+    np.testing.assert_array_equal(same[1], conf)
+    level = NoiseLevel(joints2d_occluded_sigma_px=12.0)
+    j, c = perturb_occluded_joints2d(rng, level, uv, detected, conf, occluded)
+    np.testing.assert_array_equal(j[:, 5:], detected[:, 5:])
+    np.testing.assert_array_equal(c[:, 5:], conf[:, 5:])
+    np.testing.assert_allclose(c[:, :5][occluded[:, :5] & (conf[:, :5] > 0)], 0.4)
+    assert c[0, 0] == 0.0
+    err = np.linalg.norm(j[:, 1:5] - uv[:, 1:5], axis=-1)
+    assert 8.0 < np.sqrt(np.mean(err**2) / 2) < 16.0
+
+
+def test_occluded_joints_change_the_hidden_detections_alone(tmp_path):
+    base = dict(object="printed_box", num_frames=3, width=96, height=72, seed=5, num_gaussians=300)
+    cfg = SynthConfig(noise=with_occluded_joints("light", 12.0), occlusion="heavy", **base)
+    plain_heavy = SynthConfig(noise="light", occlusion="heavy", **base)
+    plain = open_sequence(generate_sequence(plain_heavy, tmp_path / "a2"))
+    occ = open_sequence(generate_sequence(cfg, tmp_path / "b"))
+    hidden = np.load(occ.root / "gt" / "observations.npz")["joints2d_hidden"]
+    assert 0 < hidden.sum() < hidden.size
+    seen = ~hidden
+    np.testing.assert_array_equal(plain.joints2d[seen], occ.joints2d[seen])
+    np.testing.assert_array_equal(plain.joints2d_conf[seen], occ.joints2d_conf[seen])
+    redrawn = hidden & (plain.joints2d_conf > 0)
+    np.testing.assert_allclose(occ.joints2d_conf[redrawn], 0.5 * plain.joints2d_conf[redrawn])
+    a, b = plain.frames(0, 3), occ.frames(0, 3)
+    for field in ("rgb", "depth", "object_mask", "hand_mask"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    assert with_occluded_joints("light", 0) == "light"
