@@ -721,6 +721,11 @@ def generate_sequence(
     # The masks' errors draw from a stream of their own, so that exact masks (every named
     # level) leave every other draw of the sequence as it was.
     mask_rng = np.random.default_rng([cfg.seed, 3])
+    mask_bias = {
+        name: level.mask_bias_px * float(mask_rng.choice([-1.0, 1.0]))
+        for name in ("object", *cfg.sides)
+    }
+    # Which joints each frame hides (`_joints_hidden`), from the joints' camera depths.
     joints_z = {
         side: (
             np.einsum("tij,tkj->tki", scene.R_wc, scene.hands[side].joints3d) + scene.t_wc[:, None]
@@ -728,10 +733,6 @@ def generate_sequence(
         for side in cfg.sides
     }
     hidden = {side: np.zeros(joints_z[side].shape, bool) for side in cfg.sides}
-    mask_bias = {
-        name: level.mask_bias_px * float(mask_rng.choice([-1.0, 1.0]))
-        for name in ("object", *cfg.sides)
-    }
     out_dir = Path(out_dir)
     with SequenceWriter(out_dir, meta, overwrite=overwrite) as writer:
         for i in range(n):

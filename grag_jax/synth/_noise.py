@@ -453,11 +453,11 @@ def perturb_masks(
     """
     import cv2
 
+    masks = {name: np.asarray(m, dtype=bool) for name, m in masks.items()}
     if level.mask_boundary_px == 0.0 and not any(bias.values()):
         return {name: m.copy() for name, m in masks.items()}
     out = {}
     for name, m in masks.items():
-        m = np.asarray(m, dtype=bool)
         h, w = m.shape
         if not m.any():
             out[name] = m.copy()
