@@ -71,6 +71,10 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
         ["optimizer.lr_hand_scale=2e-4"],
     ),
     "no_smoothness": ("w/o smoothness", ["terms.smoothness=false"]),
+    "paper_smoothness": (
+        "the paper's smoothness (translations and object rotation; no hand pose terms)",
+        ["weights.hand_articulation_smoothness=0", "weights.hand_orientation_smoothness=0"],
+    ),
     "hand_depth_window": (
         "the hand's depth over its visible surface (1 cm window)",
         ["terms.depth_window=0.01"],

@@ -120,12 +120,19 @@ class WeightsConfig:
     contact: float = 1000.0
     """lambda_contact, contact attraction plus penetration."""
     smoothness: float = 100.0
-    """lambda_smooth, second differences of translations and angular velocity."""
+    """lambda_smooth, second differences of translations and angular velocity (and of the hand's
+    articulation and orientation: ours)."""
     penetration: float = 5.0
     """lambda_pen inside L_contact = L_near + lambda_pen L_pen (paper, Supp.)."""
     rotation_smoothness: float = 0.01
     """lambda_R on the object angular acceleration (m^2/rad^2); not given by the paper: ours
     weighs an angular acceleration like the linear one of a point 10 cm from the centre."""
+    hand_articulation_smoothness: float = 0.001
+    """lambda_A on the second differences of the hand's articulation (m^2/rad^2; ours: a joint
+    angle's acceleration weighs like the linear one of a point 3 cm out, a finger segment)."""
+    hand_orientation_smoothness: float = 0.01
+    """lambda_O on the hand's angular acceleration (m^2/rad^2; ours: 10 cm, the hand's size,
+    as lambda_R); 0 and lambda_A 0 are the paper's smoothness."""
     depth_slope: float = 1.0
     """Weight of the object's depth slope energy against the depth term's medians (both
     metres^2, inside lambda_depth; ours: 1, each counted alike; docs/OBJECTIVE.md "Depth")."""

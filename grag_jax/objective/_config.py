@@ -251,6 +251,11 @@ class LossWeights(eqx.Module):
     paper names it without a value. We use 0.01 m^2/rad^2, which weighs an angular
     acceleration like the linear acceleration of a point 10 cm from the object centre (the
     size of a hand-held object), so rotation and translation jitter count alike.
+    ``hand_articulation_smoothness`` (lambda_A, 0.001 m^2/rad^2: a joint angle's acceleration
+    like the linear one of a point 3 cm out, a finger segment's length) and
+    ``hand_orientation_smoothness`` (lambda_O, 0.01, the hand's size, as lambda_R) are ours:
+    the paper smooths translations only, and a per-frame hand regressor's articulation
+    jitters (docs/OBJECTIVE.md, "Smoothness").
     ``contact_margin`` is ours too: 1 cm (the paper's 0 pulls onto the surface). A contact
     flag says the hand is within a few millimetres of the object (ARCTIC's test is 3 mm);
     the asset's surface and its distance grid are a few millimetres off the true surface
@@ -270,5 +275,7 @@ class LossWeights(eqx.Module):
     sigma_color: Float[Array, ""] = eqx.field(default=0.15, converter=_scalar)
     contact_margin: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)
     rotation_smoothness: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)
+    hand_articulation_smoothness: Float[Array, ""] = eqx.field(default=0.001, converter=_scalar)
+    hand_orientation_smoothness: Float[Array, ""] = eqx.field(default=0.01, converter=_scalar)
     depth_slope: Float[Array, ""] = eqx.field(default=1.0, converter=_scalar)
     depth_slope_clip: Float[Array, ""] = eqx.field(default=0.05, converter=_scalar)

@@ -61,6 +61,8 @@ from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
 from ._silhouette import boundary_mean_abs, object_contour, object_outline, outline_cell_floor
 from ._smoothness import (
+    hand_pose_smoothness,
+    hand_pose_smoothness_by_frame,
     smoothness_by_frame,
     smoothness_loss,
     translation_smoothness,
@@ -76,6 +78,7 @@ from ._variables import (
     HandVariables,
     WindowVariables,
     freeze_frames,
+    hand_rotations,
     hand_world,
     object_points_world,
     object_pose,
@@ -598,6 +601,7 @@ def stage3_objective_with_terms(
     terms = {name: jnp.sum(weighted[name]) if name in weighted else zero for name in TERM_NAMES}
     if cfg.use_smoothness:
         smooth = smoothness_loss(y.hand_translation, trans, rot, d.valid, w.rotation_smoothness)
+        smooth = smooth + _hand_poses_smoothness(y, d, w, other, hand_pose_smoothness)
         if other is not None:
             # The second hand's translation, over the valid frames where it is present.
             present = d.valid & d.other_hand.present
@@ -607,6 +611,28 @@ def stage3_objective_with_terms(
         smooth = zero
     terms["smoothness"] = jax.lax.stop_gradient(smooth)
     return jnp.sum(per_frame) + smooth, terms
+
+
+def _hand_poses_smoothness(y: WindowVariables, d: WindowData, w: LossWeights, other, term):
+    """The hand pose smoothness (`hand_pose_smoothness` or its per-frame form ``term``) of the
+    tracked hand over the valid frames, plus the second hand's where it is present."""
+    out = term(
+        y.hand_pose,
+        hand_rotations(y.main_hand, d.hand_orient_ref),
+        d.valid,
+        w.hand_articulation_smoothness,
+        w.hand_orientation_smoothness,
+    )
+    if other is not None:
+        safe, ref = other
+        out = out + term(
+            safe.pose,
+            hand_rotations(safe, ref),
+            d.valid & d.other_hand.present,
+            w.hand_articulation_smoothness,
+            w.hand_orientation_smoothness,
+        )
+    return out
 
 
 def stage3_frame_losses(y: WindowVariables, args: ObjectiveArgs) -> Float[Array, " T"]:
@@ -634,6 +660,7 @@ def stage3_frame_smoothness(y: WindowVariables, args: ObjectiveArgs) -> Float[Ar
     rot, trans, _ = object_pose(y, d.object_rotation_ref)
     per = smoothness_by_frame(y.hand_translation, trans, rot, d.valid, w.rotation_smoothness)
     other = _other_hand(y, args)
+    per = per + _hand_poses_smoothness(y, d, w, other, hand_pose_smoothness_by_frame)
     if other is not None:
         present = d.valid & d.other_hand.present
         per = per + translation_smoothness_by_frame(other[0].translation, present)

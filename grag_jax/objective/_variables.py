@@ -38,6 +38,7 @@ __all__ = [
     "HandVariables",
     "WindowVariables",
     "freeze_frames",
+    "hand_rotations",
     "hand_world",
     "object_pose",
     "object_points_world",
@@ -217,5 +218,10 @@ def window_parameters(y: WindowVariables, rotation_ref, orient_ref) -> dict[str,
 def _absolute_rotations(y: WindowVariables, rotation_ref, orient_ref):
     """Object rotations [T,3,3] and hand orientations [T,3] (one program, not one per op)."""
     rot, _, _ = object_pose(y, rotation_ref)
-    hand_rot = so3_exp(y.hand_orient) @ so3_exp(jnp.asarray(orient_ref))
-    return rot, so3_log(hand_rot)
+    return rot, so3_log(hand_rotations(y.main_hand, orient_ref))
+
+
+def hand_rotations(h: HandVariables, orient_ref: Float[ArrayLike, "T 3"]) -> Float[Array, "T 3 3"]:
+    """One hand's global rotations: its tangent delta applied to its reference orientation
+    (``exp(delta) exp(orient_ref)``, the rotation `hand_world` poses the hand with)."""
+    return so3_exp(h.orient) @ so3_exp(jnp.asarray(orient_ref))

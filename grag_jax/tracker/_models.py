@@ -106,6 +106,8 @@ def loss_weights(config: GragConfig) -> LossWeights:
         sigma_color=config.sog.sigma_color,
         contact_margin=config.terms.contact_margin,
         rotation_smoothness=w.rotation_smoothness,
+        hand_articulation_smoothness=w.hand_articulation_smoothness,
+        hand_orientation_smoothness=w.hand_orientation_smoothness,
         depth_slope=w.depth_slope,
         depth_slope_clip=config.terms.depth_slope_clip,
     )

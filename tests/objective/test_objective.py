@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 from objective_synth import (
+    eqx_replace,
     make_window,
     objective_grad,
     objective_terms,
@@ -467,3 +468,38 @@ def test_neighbour_table_margin_leaves_the_sog_energy_and_gradient_unchanged(win
         np.testing.assert_allclose(
             flat(g1), flat(g0), rtol=1e-7, atol=1e-9 * np.abs(flat(g0)).max()
         )
+
+
+def test_hand_pose_smoothness_enters_the_objective_with_its_weights():
+    from grag_jax.objective import stage3_frame_smoothness
+    from grag_jax.objective._smoothness import hand_pose_smoothness
+    from grag_jax.objective._variables import hand_rotations
+
+    y, args, _ = make_window(num_frames=5)
+    yp = _perturbed(y, seed=5)
+    paper = args.replace(
+        weights=eqx_replace(
+            args.weights, hand_articulation_smoothness=0.0, hand_orientation_smoothness=0.0
+        )
+    )
+    _, with_pose = _terms(yp, args)
+    _, without = _terms(yp, paper)
+    w = args.weights
+    expected = w.smoothness * hand_pose_smoothness(
+        yp.hand_pose,
+        hand_rotations(yp.main_hand, args.data.hand_orient_ref),
+        args.data.valid,
+        w.hand_articulation_smoothness,
+        w.hand_orientation_smoothness,
+    )
+    assert float(expected) > 0
+    np.testing.assert_allclose(
+        float(with_pose["smoothness"] - without["smoothness"]), float(expected), rtol=1e-9
+    )
+    # The articulation's derivative carries it; with the paper's smoothness none comes from it.
+    grad = jax.jit(jax.grad(lambda v, a: objective_terms_only(v, a)[0]))
+    g_pose = grad(yp, args).hand_pose - grad(yp, paper).hand_pose
+    assert float(jnp.max(jnp.abs(g_pose))) > 0
+    per = jax.jit(stage3_frame_smoothness)(yp, args)
+    per_paper = jax.jit(stage3_frame_smoothness)(yp, paper)
+    np.testing.assert_allclose(float(jnp.sum(per - per_paper)), 3.0 * float(expected), rtol=1e-9)

@@ -66,8 +66,12 @@ def test_exact_inputs_stay_at_the_truth(exact_sequence, mode):
     # on 9 frames the rotation scatters by about 0.15 deg with the contour's cells, and what
     # pulls it is not the outline (without SoG too: 0.95). So sequential mode is held to
     # 1.1 deg here and the suite figure to the bound (docs/OBJECTIVE.md).
+    # The hand pose smoothness (default since; the generator's grasps close within about five
+    # frames, so at the truth the articulation prior pulls) took this box from 3.6 / 2.7 to
+    # 4.3 / 3.7 mm (float64, sequential / parallel) while the 640x480 exact suite stayed
+    # within the 2 mm (1.0 / 1.3 mm; docs/OBJECTIVE.md, "Smoothness"): 4.5 mm here.
     assert summary["cd_h_sq_cm2"] < 0.5
-    assert summary["trans_err_mm"] < 4.0
+    assert summary["trans_err_mm"] < 4.5
     assert summary["rot_err_deg"] < (1.1 if mode == "sequential" else 2.0)
     # With the depth term's self-occlusion test (default since) sequential MPJPE on this small
     # sequence measured 1.18 mm (0.97 without it), while the 640x480 exact suite's went 2.05
