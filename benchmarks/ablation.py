@@ -7,7 +7,8 @@
 Each configuration of :data:`CONFIGS` tracks every sequence into ``RUNS/<config>/<name>`` and is
 scored with ``grag_jax.evaluation``; finished runs are reused (delete a folder to redo it).
 Prints the table in the shape of the paper's Table 3 (mean over sequences of CD_h, MPJPE,
-MRRPE, object rotation, translation and scale error, and the tracking time per configuration)
+MRRPE, object rotation, translation and scale error, contact deviation, penetration depth and
+the hand's acceleration error, and the tracking time per configuration)
 and writes ``RUNS/ablation.json`` with the per-sequence figures. The initialisation is the
 first row.
 """
@@ -133,6 +134,7 @@ METRICS = (
     ("scale_err_pct", "Scale[%]", "{:.1f}"),
     ("cdev_mm", "CDev[mm]", "{:.1f}"),
     ("pen_mm", "PenD[mm]", "{:.2f}"),
+    ("acc_h_ms2", "ACCh[m/s2]", "{:.2f}"),
 )
 
 
