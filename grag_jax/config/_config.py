@@ -439,6 +439,11 @@ def _check(config: Any, prefix: str, source: str) -> None:
         for name in ("parallel_object_lr_factor", "sequential_object_scale_factor"):
             if not getattr(config, name) > 0:
                 problems.append((name, "a positive number"))
+    if isinstance(config, WeightsConfig):
+        # A negative weight turns its term into a reward without bound (0 switches it off).
+        for field in dataclasses.fields(config):
+            if not 0 <= getattr(config, field.name) < float("inf"):
+                problems.append((field.name, "a finite number >= 0 (0: the term off)"))
     if isinstance(config, TermsConfig):
         if config.image_units not in ("pixels", "normalised"):
             problems.append(("image_units", 'one of "pixels", "normalised"'))

@@ -139,6 +139,8 @@ def test_overrides_are_typed():
         ("terms.contact_fraction=1.5", "'terms.contact_fraction' must be in [0, 1]"),
         ("optimizer.lr_schedule=step", "'optimizer.lr_schedule' must be one of"),
         ("sog.colour_space=hsv", "'sog.colour_space' must be one of"),
+        ("weights.hand_articulation_smoothness=-1", "'weights.hand_articulation_smoothness' must"),
+        ("weights.sog=inf", "'weights.sog' must be a finite number >= 0"),
         ("window.steps", "expected key=value"),
     ],
 )
