@@ -1,6 +1,7 @@
 """Where the object silhouette's outline estimate lies against the mask, at the initialisation.
 
     python benchmarks/contour_offsets.py SEQ [SEQ ...] [--grids 48,64,80] [--set key=value ...]
+    python benchmarks/contour_offsets.py SEQ [SEQ ...] --hand
 
 Run on exact-input sequences (`grag-jax synth --noise none`), the initialisation is the truth,
 and an unbiased silhouette term puts its outline on the mask boundary there. For every window
@@ -12,6 +13,10 @@ of the estimated outline to the mask boundary, ``Phi(u) + d`` (pixels, negative 
 and how many points lie more than 3 px inside, the sign of holes in the occupancy grid (an
 empty cell inside the footprint makes interior Gaussians contour points). Prints a table and
 JSON (units: px, counts).
+
+``--hand``: the same for the hand's silhouette vertices (`grag_jax.objective.hand_outline`,
+kept where the term keeps them: in the image, off the object's mask with the visibility
+gate), ``Phi(u)`` of the hand mask, for each of the outline's modes (`HAND_OUTLINES`).
 """
 
 from __future__ import annotations
@@ -75,16 +80,63 @@ def offsets(seq: Path, config, grids: list[int], *, normal_reach: int | None = N
                     found[g].append(np.asarray(phi)[np.asarray(keep)])
     finally:
         tracker.close()
-    out = {}
-    for g, parts in found.items():
-        phi = np.concatenate(parts) if parts else np.zeros(0)
-        out[g] = {
-            "median_px": float(np.median(phi)) if phi.size else float("nan"),
-            "mean_px": float(np.mean(phi)) if phi.size else float("nan"),
-            "points": int(phi.size),
-            "deeper_than_3px": int(np.sum(phi < -DEEP_PX)),
-        }
-    return out
+    return {g: _summary(parts) for g, parts in found.items()}
+
+
+def _summary(parts: list[np.ndarray]) -> dict:
+    phi = np.concatenate(parts) if parts else np.zeros(0)
+    return {
+        "median_px": float(np.median(phi)) if phi.size else float("nan"),
+        "mean_px": float(np.mean(phi)) if phi.size else float("nan"),
+        "points": int(phi.size),
+        "deeper_than_3px": int(np.sum(phi < -DEEP_PX)),
+    }
+
+
+def hand_offsets(seq: Path, config) -> dict:
+    """``Phi`` of the hand mask at the hand silhouette's vertices, every window's frames posed
+    at the initialisation, for each of `hand_outline`'s modes (``"grid"``, ``"fan"``,
+    ``"exposed"``): median and mean (px) and counts."""
+    from grag_jax.geometry import project_points
+    from grag_jax.objective import HAND_OUTLINES, hand_outline, hand_world, outline_offset
+    from grag_jax.tracker import SequenceTracker
+
+    tracker = SequenceTracker(seq, None, config, mode="parallel")
+    hand = tracker.models.hand
+    terms = config.terms
+    found: dict[str, list[np.ndarray]] = {mode: [] for mode in HAND_OUTLINES}
+    try:
+        for k in range(tracker.num_windows):
+            task = tracker.task(k, from_init=True)
+            d = task.data
+            verts, _ = hand_world(task.y0, d.hand_orient_ref, hand, task.hand_betas)
+            for f in np.flatnonzero(np.asarray(d.valid)):
+                cam = (d.intrinsics[f], d.rotation_wc[f], d.translation_wc[f])
+                uv, z, front = project_points(*cam, verts[f])
+                height, width = d.hand_sdt.shape[1:]
+                px = np.rint(np.asarray(uv)).astype(int)
+                inside = (px[:, 0] >= 0) & (px[:, 0] < width) & (px[:, 1] >= 0)
+                inside &= px[:, 1] < height
+                px = np.clip(px, 0, [width - 1, height - 1])
+                # The term's own residual: the mask's SDT read bilinearly.
+                hand_phi = np.asarray(outline_offset(d.hand_sdt[f], uv))
+                if terms.visibility_gate:
+                    inside &= np.asarray(d.object_sdt[f])[px[:, 1], px[:, 0]] >= 0
+                for name in HAND_OUTLINES:
+                    keep = hand_outline(
+                        verts[f],
+                        uv,
+                        front,
+                        hand,
+                        cam[1],
+                        cam[2],
+                        terms.hand_contour_grid,
+                        mode=name,
+                    )
+                    found[name].append(hand_phi[np.asarray(keep) & inside])
+    finally:
+        tracker.close()
+    return {name: _summary(parts) for name, parts in found.items()}
 
 
 def main(argv=None) -> int:
@@ -98,6 +150,9 @@ def main(argv=None) -> int:
         type=int,
         default=None,
         help="cells the outline normal looks across (default: the objective's)",
+    )
+    parser.add_argument(
+        "--hand", action="store_true", help="the hand's silhouette vertices instead"
     )
     args = parser.parse_args(argv)
 
@@ -128,17 +183,20 @@ def main(argv=None) -> int:
         return 2
     report = {"units": {"median_px": "px", "mean_px": "px"}, "sequences": {}}
     header = ("sequence", "grid", "median[px]", "mean[px]", "points", ">3px in")
-    print("{:<24} {:>5} {:>11} {:>9} {:>7} {:>8}".format(*header))
+    print("{:<24} {:>7} {:>11} {:>9} {:>7} {:>8}".format(*header))
     for name in args.sequences:
         seq = Path(name)
         if not (seq / "meta.json").is_file():
             print(f"Error: {seq}: not a sequence folder (no meta.json)", file=sys.stderr)
             return 2
-        rows = offsets(seq, config, grids, normal_reach=args.normal_reach)
+        if args.hand:
+            rows = hand_offsets(seq, config)
+        else:
+            rows = offsets(seq, config, grids, normal_reach=args.normal_reach)
         report["sequences"][seq.name] = {str(g): r for g, r in rows.items()}
         for g, r in rows.items():
             print(
-                f"{seq.name:<24} {g:>5} {r['median_px']:>11.2f} {r['mean_px']:>9.2f} "
+                f"{seq.name:<24} {g:>7} {r['median_px']:>11.2f} {r['mean_px']:>9.2f} "
                 f"{r['points']:>7} {r['deeper_than_3px']:>8}"
             )
     print(json.dumps(report))

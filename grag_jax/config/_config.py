@@ -206,6 +206,11 @@ class TermsConfig:
     docs/OBJECTIVE.md, "Silhouette")."""
     hand_contour_grid: int = 24
     """The same for the hand's silhouette vertices (ours)."""
+    hand_outline: str = "exposed"
+    """Of those, the vertices the silhouette keeps: "exposed" those on the outline of the
+    whole projected hand, the others lie inside the silhouette (ours); "fan" those whose
+    own projected fan leaves a gap; "grid" all (the grid test alone; docs/OBJECTIVE.md,
+    "Silhouette")."""
     contact_fraction: float = 0.0
     """L_near averages the closest fraction of the contact zone (ours; 0: its closest vertex
     alone, the flag's own test; 1: the paper's mean over the zone)."""
@@ -447,6 +452,8 @@ def _check(config: Any, prefix: str, source: str) -> None:
     if isinstance(config, TermsConfig):
         if config.image_units not in ("pixels", "normalised"):
             problems.append(("image_units", 'one of "pixels", "normalised"'))
+        if config.hand_outline not in ("grid", "fan", "exposed"):
+            problems.append(("hand_outline", 'one of "grid", "fan", "exposed"'))
         if not config.depth_window >= 0:
             problems.append(("depth_window", "at least 0 (metres)"))
         if not config.occlusion_margin >= 0:

@@ -10,7 +10,7 @@ from ._camera import (
     project_points,
     projected_radius,
 )
-from ._mesh import mean_edge_length, surface_samples, vertex_normals
+from ._mesh import mean_edge_length, surface_samples, vertex_fans, vertex_normals
 from ._rigid import compose_rigid, invert_rigid, to_homogeneous, transform_points
 from ._so3 import (
     axis_angle_to_quat,
@@ -56,5 +56,6 @@ __all__ = [
     "surface_samples",
     "to_homogeneous",
     "transform_points",
+    "vertex_fans",
     "vertex_normals",
 ]

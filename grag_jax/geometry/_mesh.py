@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Float, Int
 
-__all__ = ["mean_edge_length", "surface_samples", "vertex_normals"]
+__all__ = ["mean_edge_length", "surface_samples", "vertex_fans", "vertex_normals"]
 
 
 def vertex_normals(
@@ -93,3 +93,32 @@ def surface_samples(
             indices.append(np.repeat(f, len(bary), axis=0))
             weights.append(np.tile(bary, (len(f), 1)))
     return np.concatenate(indices).astype(np.int32), np.concatenate(weights)
+
+
+def vertex_fans(faces: Int[ArrayLike, "F 3"], num_vertices: int) -> Int[np.ndarray, "V K 2"]:
+    """Host topology of each vertex's fan: the edge opposite the vertex in every face using it.
+
+    Row ``i`` lists, for each face ``(i, b, c)`` around vertex ``i`` (rotated so that ``i``
+    comes first, which keeps the faces' winding), the pair ``(b, c)``; ``K`` is the largest
+    number of faces at one vertex, and shorter rows are padded with ``(i, i)``, a degenerate
+    triangle that covers nothing. int32. Why: whether a vertex lies on the outline of its
+    mesh's projection is decided by the image of its fan alone (the fan leaves a gap around
+    the vertex), and a static ``[V, K, 2]`` table gathers it inside a traced program.
+    """
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    num_vertices = int(num_vertices)
+    if f.size and (f.min() < 0 or f.max() >= num_vertices):
+        raise ValueError(
+            f"vertex_fans: faces index vertices 0..{num_vertices - 1}, got {f.min()}..{f.max()}"
+        )
+    # Each face three times, once with each corner first: (corner, next, after next).
+    rotated = np.concatenate([f, f[:, [1, 2, 0]], f[:, [2, 0, 1]]])
+    order = np.argsort(rotated[:, 0], kind="stable")
+    rotated = rotated[order]
+    counts = np.bincount(rotated[:, 0], minlength=num_vertices)
+    width = max(int(counts.max()) if counts.size else 0, 1)
+    fans = np.repeat(np.arange(num_vertices)[:, None, None], width, axis=1).repeat(2, axis=2)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.arange(len(rotated)) - starts[rotated[:, 0]]
+    fans[rotated[:, 0], slot] = rotated[:, 1:]
+    return fans.astype(np.int32)

@@ -23,6 +23,11 @@ The public face:
   `outline_cell_floor` (the smallest footprint cell, from the Gaussians' image size) and
   `outline_offset` (the outline's signed distance from the mask boundary there), for
   diagnostics such as `benchmarks/contour_offsets.py`.
+- The hand silhouette's boundary: `hand_outline` (which vertices the term compares with the
+  mask, by one of `HAND_OUTLINES`), `fan_outline` (whether a vertex's own projected fan
+  leaves a gap around it), `outline_exposed` (whether it lies on the outline of the whole
+  projected mesh) and `hand_covered` (which vertices a nearer part of the hand covers, the
+  depth term's test).
 - Posing: `object_pose` (per-frame rotation, translation, scale), `hand_world` (world joints
   and vertices).
 - The paper's SoG energy on its own: `sog_energy` (E_t of one frame) and `isotropic_overlap`
@@ -34,7 +39,7 @@ The public face:
 Everything else (the per-frame pieces of each term, sampling, order statistics) is private.
 """
 
-from ._config import LossWeights, ObjectiveConfig
+from ._config import HAND_OUTLINES, LossWeights, ObjectiveConfig
 from ._data import (
     HandData,
     WindowData,
@@ -47,6 +52,7 @@ from ._object_shape import ObjectShape, build_object_shape, object_sdf
 from ._objective import (
     TERM_NAMES,
     ObjectiveArgs,
+    hand_covered,
     stage3_frame_losses,
     stage3_frame_smoothness,
     stage3_objective,
@@ -54,11 +60,19 @@ from ._objective import (
 )
 from ._overlap import isotropic_overlap
 from ._sampling import in_image
-from ._silhouette import object_outline, outline_cell_floor, outline_offset
+from ._silhouette import (
+    fan_outline,
+    hand_outline,
+    object_outline,
+    outline_cell_floor,
+    outline_exposed,
+    outline_offset,
+)
 from ._sog_term import sog_energy
 from ._variables import HandVariables, WindowVariables, hand_world, object_pose, window_parameters
 
 __all__ = [
+    "HAND_OUTLINES",
     "TERM_NAMES",
     "HandData",
     "HandVariables",
@@ -70,11 +84,15 @@ __all__ = [
     "WindowVariables",
     "build_neighbour_table",
     "build_object_shape",
+    "fan_outline",
+    "hand_covered",
+    "hand_outline",
     "hand_world",
     "in_image",
     "isotropic_overlap",
     "object_outline",
     "outline_cell_floor",
+    "outline_exposed",
     "object_pose",
     "outline_offset",
     "object_sdf",

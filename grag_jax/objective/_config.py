@@ -21,6 +21,7 @@ from ._frames import FRAME_LOOPS
 
 __all__ = [
     "DEPTH_MODES",
+    "HAND_OUTLINES",
     "IMAGE_UNITS",
     "KNN_MODES",
     "SOG_NORMALISATIONS",
@@ -41,6 +42,12 @@ IMAGE_UNITS = ("pixels", "normalised")
 #: of the two shapes' depth errors; ``"paper"``: medians and c_t (z_o - z_h)^2 as written
 #: (biased at the truth; see ``_depth``).
 DEPTH_MODES = ("unbiased", "paper")
+#: Which of the hand's contour-generator vertices on the footprint grid's outline the
+#: silhouette term keeps (`hand_outline`): ``"grid"`` all of them; ``"fan"`` those whose own
+#: projected fan leaves a gap (a folded fan covers its vertex); ``"exposed"`` of those, the
+#: ones on the outline of the whole projected hand (no other triangle covers the point just
+#: past the vertex: a finger over the palm or behind a nearer finger is covered).
+HAND_OUTLINES = ("grid", "fan", "exposed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +92,12 @@ class ObjectiveConfig:
             leave holes inside a compact object's footprint, whose Gaussians then count as
             contour far inside the mask (docs/OBJECTIVE.md, "Silhouette").
         hand_contour_grid: the same for the hand's vertices (fewer points: coarser).
+        hand_outline: which of the hand's contour vertices on the footprint's outline the
+            silhouette compares with the mask, one of :data:`HAND_OUTLINES`. A footprint
+            cell is wider than a finger's fold: with ``"grid"`` the kept vertices' median
+            sat 0.12 px inside the mask at the truth (``"exposed"``, the default: 0.05 px),
+            and the L1 term pulled the hand nearer the camera (docs/OBJECTIVE.md,
+            "Silhouette").
         contact_fraction: L_near averages the closest ``contact_fraction`` of the contact-zone
             vertices (1: the paper's mean over the whole zone, which pulls fingers that do not
             touch onto the surface too; 0, the default: the closest vertex alone, which is
@@ -167,6 +180,7 @@ class ObjectiveConfig:
     self_occlusion: bool = True
     occlusion_margin: float = 0.01
     hand_contour_grid: int = 24
+    hand_outline: str = "exposed"
     contact_fraction: float = 0.0
     exact_contact_distance: bool = False
     frame_loop: str = "auto"
@@ -192,6 +206,11 @@ class ObjectiveConfig:
             raise ValueError(
                 f"ObjectiveConfig.sog_normalisation must be one of "
                 f"{SOG_NORMALISATIONS}, got {self.sog_normalisation!r}"
+            )
+        if self.hand_outline not in HAND_OUTLINES:
+            raise ValueError(
+                f"ObjectiveConfig.hand_outline must be one of {HAND_OUTLINES}, "
+                f"got {self.hand_outline!r}"
             )
         if self.depth_mode not in DEPTH_MODES:
             raise ValueError(

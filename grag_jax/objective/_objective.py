@@ -25,7 +25,7 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..geometry import (
     MIN_DEPTH,
@@ -37,7 +37,7 @@ from ..geometry import (
     transform_points,
     vertex_normals,
 )
-from ..hand import HandModel, HandOutput, hand_capsules, hand_sdf, silhouette_weights
+from ..hand import HandModel, HandOutput, hand_capsules, hand_sdf
 from ..sog import ObjectSoG
 from ._config import LossWeights, ObjectiveConfig
 from ._contact import (
@@ -59,7 +59,7 @@ from ._frames import map_frames, resolve_frame_loop, split_frames
 from ._joints import joints2d_frame_loss
 from ._object_shape import ObjectShape
 from ._sampling import in_image, pixel_lookup
-from ._silhouette import boundary_mean_abs, object_contour, object_outline, outline_cell_floor
+from ._silhouette import boundary_mean_abs, hand_outline, object_outline, outline_cell_floor
 from ._smoothness import (
     hand_pose_smoothness,
     hand_pose_smoothness_by_frame,
@@ -140,15 +140,38 @@ def _hand_sample_topology(faces_frozen) -> tuple:
     return surface_samples(faces_frozen.array, HAND_OCCLUSION_LEVEL)
 
 
-def _hand_occluders(verts, hand: HandModel, d) -> tuple[Array, Array, Array, Array]:
+def _hand_occluders(verts, hand: HandModel, intrinsics, rotation_wc, translation_wc):
     """The posed hand's surface samples seen from the camera (no gradient): pixels, depths,
     in front of the camera, and their spacing in metres."""
     held = jax.lax.stop_gradient(verts)
     idx, w = _hand_sample_topology(hand.faces_frozen)
     samples = jnp.einsum("sk,skd->sd", jnp.asarray(w, held.dtype), held[jnp.asarray(idx)])
-    uv, z, in_front = project_points(d.intrinsics, d.rotation_wc, d.translation_wc, samples)
+    uv, z, in_front = project_points(intrinsics, rotation_wc, translation_wc, samples)
     spacing = mean_edge_length(held, hand.faces) / HAND_OCCLUSION_LEVEL
     return uv, z, in_front, spacing
+
+
+def hand_covered(
+    vertices: Float[ArrayLike, "V 3"],
+    uv: Float[ArrayLike, "V 2"],
+    z: Float[ArrayLike, " V"],
+    hand: HandModel,
+    intrinsics: Float[ArrayLike, "3 3"],
+    rotation_wc: Float[ArrayLike, "3 3"],
+    translation_wc: Float[ArrayLike, " 3"],
+    margin: float,
+) -> Bool[Array, " V"]:
+    """Which of one frame's posed hand vertices (projected to ``uv`` at depth ``z``) a part
+    of the hand nearer by more than ``margin`` metres covers (no gradient): a z-buffer of the
+    hand's surface samples (`grag_jax.geometry.occluded_by`). The depth term's test of which
+    vertices the depth map sees; public for diagnostics."""
+    return _covered_by_own_shape(
+        uv,
+        z,
+        *_hand_occluders(vertices, hand, intrinsics, rotation_wc, translation_wc),
+        mean_focal(intrinsics),
+        margin,
+    )
 
 
 def _hand_frame_terms(
@@ -177,17 +200,26 @@ def _hand_frame_terms(
         insideh = in_image(uvh, height, width)
         obj_occ = insideh & (pixel_lookup(d.object_sdt, uvh) < 0)
     if cfg.use_silhouette:
-        sil_w = silhouette_weights(verts, hand, d.rotation_wc, d.translation_wc)
         # Contour-generator vertices include inner contours (a finger over the palm); keeping
-        # those on the outline of the projected vertex footprint leaves the outer silhouette.
-        keep = fronth & insideh & object_contour(uvh, fronth, cfg.hand_contour_grid)
+        # those on the outline of the projected vertex footprint leaves the outer silhouette,
+        # and (`terms.hand_outline`) those on the outline of the whole projected hand.
+        keep = insideh & hand_outline(
+            verts,
+            uvh,
+            fronth,
+            hand,
+            d.rotation_wc,
+            d.translation_wc,
+            cfg.hand_contour_grid,
+            mode=cfg.hand_outline,
+        )
         if cfg.use_visibility_gate:
             keep = keep & ~obj_occ
             if cover is not None:
                 # The other hand may cover this one: its contour there is not this hand's.
                 cover_sdt, cover_present = cover
                 keep = keep & ~(insideh & (pixel_lookup(cover_sdt, uvh) < 0) & cover_present)
-        l_hand = boundary_mean_abs(hd.hand_sdt, uvh, jnp.where(keep, sil_w, 0.0))
+        l_hand = boundary_mean_abs(hd.hand_sdt, uvh, keep.astype(uvh.dtype))
         out["silhouette"] = jnp.where(hd.mask_pixels > 0, l_hand, 0.0)
     if cfg.use_depth:
         camh = transform_points(d.rotation_wc, d.translation_wc, jax.lax.stop_gradient(verts))
@@ -199,11 +231,14 @@ def _hand_frame_terms(
         if cfg.self_occlusion:
             # A point under a nearer part of its own shape (a finger behind a finger) reads
             # that part's depth in the map: leave it out.
-            hand_seen = hand_seen & ~_covered_by_own_shape(
+            hand_seen = hand_seen & ~hand_covered(
+                verts,
                 uvh,
                 zh,
-                *_hand_occluders(verts, hand, d),
-                mean_focal(d.intrinsics),
+                hand,
+                d.intrinsics,
+                d.rotation_wc,
+                d.translation_wc,
                 cfg.occlusion_margin,
             )
         # The flags gate the coupling unless it is switched off (then no contact frame).

@@ -9,7 +9,14 @@ Boundaries without a rasteriser:
 
 * hand: the MANO silhouette vertices (``grag_jax.hand.silhouette_weights``, the contour
   generator seen from the camera) that also lie on the outline of the projected vertex
-  footprint (the grid test below), which drops inner contours such as a finger over the palm;
+  footprint (the grid test below), which drops inner contours such as a finger over the palm.
+  A footprint cell is wider than a finger's fold, so some of its vertices still lie inside
+  the silhouette: where a fan folds over (the vertex's projected triangles cover all
+  directions around it) or where a nearer finger covers the vertex. With
+  ``hand_outline = "fan"`` the folded ones are dropped too (`hand_outline`, `fan_outline`),
+  with ``"exposed"`` (the default) the covered ones as well (`outline_exposed`: a point just
+  past the vertex lies in another projected triangle): those vertices read negative
+  distances at the truth and pulled the hand nearer the camera;
 * object: the projected object Gaussians on the contour of the projected footprint. Their
   centres are binned into a ``G x G`` occupancy grid over the footprint's bounding box (square
   cells, one-cell margin); a 3x3 closing fills pinholes between samples, and the Gaussians in
@@ -23,17 +30,23 @@ object mask lies behind the object, an object contour Gaussian in the hand mask 
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Bool, Float
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ..geometry import projected_radius
+from ..geometry import projected_radius, vertex_fans
+from ..hand import HandModel, silhouette_weights
 from ._sampling import in_image, pixel_lookup, sample_bilinear
 
 __all__ = [
     "boundary_mean_abs",
     "contour_and_depth",
     "contour_depth",
+    "fan_outline",
+    "hand_outline",
+    "outline_exposed",
     "object_contour",
     "object_outline",
     "outline_cell_floor",
@@ -279,3 +292,145 @@ def boundary_mean_abs(
     abs_phi = jnp.sqrt(phi * phi + 1e-6) - 1e-3
     total = jnp.sum(weights)
     return jnp.where(total > 0, jnp.sum(weights * abs_phi) / jnp.maximum(total, 1e-12), 0.0)
+
+
+#: How far (radians) `fan_outline` turns each fan edge to look just past it: far enough from
+#: the edge for a float32 cross product to tell the sides apart, near enough that no other
+#: edge of a real mesh's fan lies between.
+_FAN_TURN = 1e-3
+
+
+def _cross(a: Array, b: Array) -> Array:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def fan_outline(uv: Float[ArrayLike, "V 2"], fans: Int[ArrayLike, "V K 2"]) -> Bool[Array, " V"]:
+    """Which vertices lie on the outline of their own projected fan (no gradient).
+
+    ``fans``: `grag_jax.geometry.vertex_fans`. Vertex ``i``'s fan is the triangles
+    ``(uv_i, uv_b, uv_c)``; each covers the cone between its two edges at ``uv_i`` (under
+    pi: a triangle's angle). A vertex inside the projected surface has a fan covering every
+    direction around it; one on the outline leaves a gap. A gap's sides are fan edges, so
+    it suffices to look just past each edge: every edge direction turned by +-`_FAN_TURN`
+    is tested against every triangle's cone, and the vertex is on the outline when one such
+    direction lies in none. Degenerate (zero-area) triangles and the padding cover nothing;
+    a vertex no face uses (padding alone) is on no outline.
+    """
+    uv = jax.lax.stop_gradient(jnp.asarray(uv))
+    fans = jnp.asarray(fans)
+    a = uv[fans[..., 0]] - uv[:, None, :]  # [V, K, 2]
+    b = uv[fans[..., 1]] - uv[:, None, :]
+    area = _cross(a, b)
+    real = fans[..., 0] != fans[..., 1]
+    side = jnp.where(real, jnp.sign(area), 0.0)  # 0: covers nothing
+    c, s = jnp.cos(_FAN_TURN), jnp.sin(_FAN_TURN)
+    turn = lambda v, sign: jnp.stack(
+        [c * v[..., 0] - sign * s * v[..., 1], sign * s * v[..., 0] + c * v[..., 1]], -1
+    )
+    probes = jnp.concatenate([turn(a, 1.0), turn(a, -1.0), turn(b, 1.0), turn(b, -1.0)], 1)
+    long = lambda v: real & (jnp.sum(v * v, axis=-1) > 0)
+    probe_ok = jnp.concatenate([long(a), long(a), long(b), long(b)], 1)  # [V, 4K]
+    # probe p in the cone of triangle k: both turn the same way as the triangle, a -> p -> b.
+    after_a = side[:, None, :] * _cross(a[:, None], probes[:, :, None]) > 0  # [V, 4K, K]
+    before_b = side[:, None, :] * _cross(probes[:, :, None], b[:, None]) > 0
+    covered = jnp.any(after_a & before_b, axis=-1)
+    return jnp.any(probe_ok & ~covered, axis=-1)
+
+
+#: How far (pixels) past a candidate outline vertex, away from its fan, `outline_exposed`
+#: looks for another triangle of the mesh: past the rounding of float32 pixel coordinates,
+#: well inside a pixel.
+_PROBE_PX = 0.3
+
+
+def outline_exposed(
+    uv: Float[ArrayLike, "V 2"],
+    fans: Int[ArrayLike, "V K 2"],
+    faces: Int[ArrayLike, "F 3"],
+    candidates: Bool[ArrayLike, " V"],
+    budget: int,
+) -> Bool[Array, " V"]:
+    """Which ``candidates`` lie on the outline of the whole projected mesh (no gradient).
+
+    The outline of a projected mesh is the boundary of the union of its projected
+    triangles, whatever their depth, so no depth test (and no margin) is needed: a vertex
+    lies on it when a point just past it, away from its own fan (`_PROBE_PX` pixels along
+    minus the mean of its fan's unit edge directions; ``fans``: `vertex_fans`), lies in no
+    projected triangle of ``faces``. A finger's contour over the palm or behind a nearer
+    finger is covered there; a z-buffer of samples instead spreads the nearer finger past
+    its own outline and drops the vertices beside it too. Static shapes: the first
+    ``budget`` candidates (by index) are tested, ``budget x F`` point-in-triangle tests,
+    and any beyond keep their candidacy.
+    """
+    uv = jax.lax.stop_gradient(jnp.asarray(uv))
+    fans = jnp.asarray(fans)
+    faces = jnp.asarray(faces)
+    candidates = jnp.asarray(candidates, bool)
+    n = uv.shape[0]
+    budget = min(int(budget), n)
+    order = jnp.argsort(~candidates, stable=True)[:budget]  # candidates first
+    own = uv[order]
+    a = uv[fans[order, :, 0]] - own[:, None]
+    b = uv[fans[order, :, 1]] - own[:, None]
+    real = (fans[order, :, 0] != fans[order, :, 1])[..., None]
+    unit = lambda v: v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+    inward = jnp.sum(jnp.where(real, unit(a) + unit(b), 0.0), axis=1)
+    probe = own - _PROBE_PX * unit(inward)  # [B, 2]
+    tri = uv[faces]  # [F, 3, 2]
+    area = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    side = jnp.sign(area)
+    inside = jnp.ones((budget, faces.shape[0]), bool)
+    for k in range(3):
+        p, q = tri[:, k], tri[:, (k + 1) % 3]
+        inside &= side * _cross(q - p, probe[:, None] - p) > 0
+    covered = jnp.any(inside & (area != 0), axis=-1)
+    tested = jnp.zeros(n, bool).at[order].set(True)
+    hidden = jnp.zeros(n, bool).at[order].set(covered)
+    return candidates & ~(tested & hidden)
+
+
+#: Outline candidates per frame `hand_outline` tests against the whole mesh: the hand's
+#: contour-generator vertices on the footprint's outline whose fan leaves a gap numbered at
+#: most 91 a frame on the fixed-point box (778 vertices); spares, not a cap in practice.
+HAND_OUTLINE_BUDGET = 192
+
+
+@functools.lru_cache(maxsize=8)
+def _hand_fans(faces_frozen, num_vertices: int):
+    """`vertex_fans` of a hand model's static faces, built once per model."""
+    return vertex_fans(faces_frozen.array, num_vertices)
+
+
+def hand_outline(
+    vertices: Float[ArrayLike, "V 3"],
+    uv: Float[ArrayLike, "V 2"],
+    in_front: Bool[ArrayLike, " V"],
+    hand: HandModel,
+    rotation_wc: Float[ArrayLike, "3 3"],
+    translation_wc: Float[ArrayLike, " 3"],
+    grid: int,
+    *,
+    mode: str = "exposed",
+) -> Bool[Array, " V"]:
+    """The hand vertices the silhouette term compares with the mask boundary (no gradient).
+
+    The contour generator seen from the camera (`silhouette_weights`) in front of it and on
+    the outline of the projected vertex footprint (`object_contour` with ``grid`` cells):
+    ``mode = "grid"``. With ``"fan"`` also on the outline of their own projected fan
+    (`fan_outline`: a folded fan covers its vertex); with ``"exposed"`` also on the outline
+    of the whole projected hand (`outline_exposed`: no other part of the hand covers the
+    point just past the vertex). ``uv`` is the projection of ``vertices`` (passed in: the
+    objective has it). Image bounds and the other masks are the caller's.
+    """
+    if mode not in ("grid", "fan", "exposed"):
+        raise ValueError(f"hand_outline: mode must be grid, fan or exposed, got {mode!r}")
+    vertices = jnp.asarray(vertices)
+    in_front = jnp.asarray(in_front, bool)
+    on_generator = silhouette_weights(vertices, hand, rotation_wc, translation_wc) > 0
+    keep = on_generator & in_front & object_contour(uv, in_front, grid)
+    if mode != "grid":
+        fans = _hand_fans(hand.faces_frozen, vertices.shape[0])
+        keep = keep & fan_outline(uv, fans)
+        if mode == "exposed":
+            keep = outline_exposed(uv, fans, hand.faces, keep, HAND_OUTLINE_BUDGET)
+    return keep

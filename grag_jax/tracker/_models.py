@@ -67,6 +67,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         self_occlusion=terms.self_occlusion,
         occlusion_margin=terms.occlusion_margin,
         hand_contour_grid=terms.hand_contour_grid,
+        hand_outline=terms.hand_outline,
         contact_fraction=terms.contact_fraction,
         exact_contact_distance=terms.exact_contact_distance,
         frame_loop=terms.frame_loop,

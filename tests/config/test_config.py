@@ -53,6 +53,7 @@ def test_objective_config_defaults_equal_the_default_file():
         "terms.knn_mode": ("knn_mode", "exact"),
         "terms.contour_grid": ("contour_grid", "16"),
         "terms.hand_contour_grid": ("hand_contour_grid", "16"),
+        "terms.hand_outline": ("hand_outline", '"fan"'),
         "terms.contour_offset": ("contour_offset", "false"),
         "terms.contour_min_cell": ("contour_min_cell", "2.0"),
         "terms.depth_window": ("depth_window", "0.02"),

@@ -8,7 +8,7 @@ import pytest
 import trimesh
 from jax.test_util import check_grads
 
-from grag_jax.geometry import mean_edge_length, surface_samples, vertex_normals
+from grag_jax.geometry import mean_edge_length, surface_samples, vertex_fans, vertex_normals
 
 
 @pytest.fixture(scope="module")
@@ -128,3 +128,26 @@ def test_surface_samples_refuse_a_bad_level_and_take_no_faces():
             surface_samples(np.array([[0, 1, 2]]), bad)
     idx, w = surface_samples(np.zeros((0, 3), int), 3)
     assert idx.shape == (0, 3) and w.shape == (0, 3)
+
+
+def test_vertex_fans_list_each_face_opposite_its_vertex_in_winding_order(box):
+    vertices, faces = box
+    num = len(vertices)
+    fans = vertex_fans(faces, num)
+    assert fans.dtype == np.int32 and fans.shape[:1] == (num,) and fans.shape[2] == 2
+    for i in range(num):
+        # Each face at i, rotated so that i is first, keeps its winding: (i, b, c).
+        expected = sorted(
+            tuple(int(x) for x in np.roll(f, -int(np.flatnonzero(f == i)[0]))[1:])
+            for f in faces
+            if i in f
+        )
+        row = [tuple(int(x) for x in pair) for pair in fans[i]]
+        real = sorted(pair for pair in row if pair != (i, i))
+        assert real == expected
+        # The padding is the degenerate pair (i, i), and only it.
+        assert len(row) - len(real) == fans.shape[1] - len(expected)
+    # The unused vertex has padding alone.
+    assert np.all(fans[-1] == num - 1)
+    with pytest.raises(ValueError, match="vertex_fans"):
+        vertex_fans(faces, num - 2)

@@ -401,3 +401,157 @@ def test_surface_residual_median_leaves_out_points_hidden_by_the_shape_itself():
     looped = [float(surface_residual_median(b, mask, 0.01)[0]) for b in batch]
     mapped = jax.jit(jax.vmap(lambda b: surface_residual_median(b, mask, 0.01)[0]))(batch)
     np.testing.assert_allclose(np.asarray(mapped), looped, atol=1e-12)
+
+
+def _largest_fan_gap(uv, fans):
+    """The widest direction around each vertex that none of its projected fan's triangles
+    covers (radians; 0: the fan surrounds the vertex), by the union of angular intervals."""
+    gaps = np.zeros(len(uv))
+    for i, row in enumerate(fans):
+        intervals = []
+        for b, c in row:
+            if b == c:
+                continue
+            ea, eb = uv[b] - uv[i], uv[c] - uv[i]
+            sweep = np.arctan2(ea[0] * eb[1] - ea[1] * eb[0], ea @ eb)
+            if sweep == 0.0:
+                continue
+            start = np.arctan2(ea[1], ea[0]) + min(sweep, 0.0)
+            start %= 2 * np.pi
+            end = start + abs(sweep)
+            intervals += [(start, min(end, 2 * np.pi))]
+            if end > 2 * np.pi:
+                intervals += [(0.0, end - 2 * np.pi)]
+        if not intervals:
+            gaps[i] = 2 * np.pi
+            continue
+        intervals.sort()
+        widest, reach = intervals[0][0], intervals[0][1]
+        for start, end in intervals[1:]:
+            widest = max(widest, start - reach)
+            reach = max(reach, end)
+        gaps[i] = max(widest, 2 * np.pi - reach)
+    return gaps
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fan_outline_finds_the_vertices_whose_projected_fan_leaves_a_gap(seed):
+    import trimesh
+
+    from grag_jax.geometry import vertex_fans
+    from grag_jax.objective import fan_outline
+
+    rng = np.random.default_rng(seed)
+    # A rough tube (a finger): a capsule with radial noise, seen from a random direction.
+    mesh = trimesh.creation.capsule(height=0.06, radius=0.01, count=[16, 16])
+    v = np.asarray(mesh.vertices).copy()
+    v[:, :2] *= 1.0 + rng.uniform(-0.1, 0.1, size=(len(v), 1))
+    axis = rng.normal(size=3)
+    angle = np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    k /= angle
+    rot = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    cam = v @ rot.T + [0.0, 0.0, 0.3]
+    uv = 600.0 * cam[:, :2] / cam[:, 2:] + 320.0
+    fans = vertex_fans(mesh.faces, len(v))
+    gap = _largest_fan_gap(uv, fans)
+    found = np.asarray(fan_outline(jnp.asarray(uv), fans))
+    clear = gap > 5e-3  # wider than the probes' turn, with room for float32
+    covered = gap < 1e-9  # shared edges meet to rounding
+    assert clear.sum() > 30 and covered.sum() > 150
+    # Only gaps narrower than the probe turn are undecided.
+    assert (clear | covered).mean() > 0.97
+    np.testing.assert_array_equal(found[clear], True)
+    np.testing.assert_array_equal(found[covered], False)
+    # float32 (the dtype users run) decides the same; jit = eager.
+    found32 = np.asarray(jax.jit(fan_outline)(jnp.asarray(uv, jnp.float32), fans))
+    np.testing.assert_array_equal(found32[clear | covered], found[clear | covered])
+    # vmap over views = a loop over them.
+    views = jnp.stack([jnp.asarray(uv), jnp.asarray(uv[:, ::-1])])
+    mapped = np.asarray(jax.vmap(lambda p: fan_outline(p, fans))(views))
+    looped = [np.asarray(fan_outline(p, fans)) for p in views]
+    np.testing.assert_array_equal(mapped, np.stack(looped))
+    # A flat fan around its vertex covers it; with one triangle missing it leaves a gap; a
+    # vertex no face uses (padding only) is on no outline.
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    whole = np.array([[[1, 2], [2, 3], [3, 4], [4, 1]]] + [[[i, i]] * 4 for i in range(1, 5)])
+    assert np.asarray(fan_outline(jnp.asarray(square), whole)).tolist() == [False] * 5
+    part = whole.copy()
+    part[0, 3] = 0
+    assert np.asarray(fan_outline(jnp.asarray(square), part)).tolist()[0]
+
+
+def _in_union(points, triangles):
+    """Whether each point lies in some triangle (barycentric coordinates, all positive)."""
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    m = np.stack([b - a, c - a], axis=-1)  # [F, 2, 2]
+    ok = np.abs(np.linalg.det(m)) > 1e-12
+    inv = np.linalg.inv(np.where(ok[:, None, None], m, np.eye(2)))
+    rel = points[:, None, :] - a[None]
+    st = np.einsum("fij,pfj->pfi", inv, rel)
+    inside = (st[..., 0] > 0) & (st[..., 1] > 0) & (st.sum(-1) < 1) & ok[None]
+    return inside.any(axis=1)
+
+
+def _distance_to_union(points, triangles):
+    """Distance from each point to the union of the triangles (0 inside)."""
+    best = np.full(len(points), np.inf)
+    for k in range(3):
+        p, q = triangles[:, k], triangles[:, (k + 1) % 3]
+        d = q - p
+        t = np.clip(np.einsum("pfj,fj->pf", points[:, None] - p, d) / (d * d).sum(-1), 0, 1)
+        near = p + t[..., None] * d
+        best = np.minimum(best, np.linalg.norm(points[:, None] - near, axis=-1).min(axis=1))
+    return np.where(_in_union(points, triangles), 0.0, best)
+
+
+def test_outline_exposed_drops_the_outline_vertices_another_part_covers():
+    import trimesh
+
+    from grag_jax.geometry import vertex_fans
+    from grag_jax.objective import fan_outline, outline_exposed
+
+    # Two fingers crossing in the image, one nearer the camera: the outline of the union of
+    # their projections is what a mask shows, whatever their depths.
+    tube = trimesh.creation.capsule(height=0.06, radius=0.008, count=[12, 12])
+    # Vertices along the length too (a capsule's cylinder has two rings).
+    v0, f0 = trimesh.remesh.subdivide_to_size(tube.vertices, tube.faces, max_edge=0.004)
+    tube = trimesh.Trimesh(v0, f0, process=True)
+    v0 = np.asarray(tube.vertices)
+    across = v0[:, [2, 1, 0]] * [1.0, 1.0, -1.0]  # along x (rotated about y)
+    along = v0[:, [0, 2, 1]] * [1.0, 1.0, -1.0]  # along y (rotated about x)
+    verts = np.concatenate([across + [0.0, 0.0, 0.30], along + [0.01, 0.0, 0.26]])
+    faces = np.concatenate([tube.faces, tube.faces + len(v0)])
+    uv = 600.0 * verts[:, :2] / verts[:, 2:] + 320.0
+    fans = vertex_fans(faces, len(verts))
+    candidates = np.asarray(fan_outline(jnp.asarray(uv), fans))
+    kept = np.asarray(outline_exposed(jnp.asarray(uv), fans, faces, candidates, len(verts)))
+    assert not np.any(kept & ~candidates)
+    owner = np.repeat([0, 1], len(v0))
+    tri_of = [uv[faces[: len(tube.faces)]], uv[faces[len(tube.faces) :]]]
+    ring = 1.0 * np.stack([np.cos(np.arange(16) * np.pi / 8), np.sin(np.arange(16) * np.pi / 8)], 1)
+    deep, free = np.zeros(len(verts), bool), np.zeros(len(verts), bool)
+    for i in np.flatnonzero(candidates):
+        other = tri_of[1 - owner[i]]
+        deep[i] = _in_union(uv[i] + np.vstack([[0.0, 0.0], ring]), other).all()
+        free[i] = _distance_to_union(uv[i][None], other)[0] > 2.0
+    assert deep.sum() > 8 and free.sum() > 60, (deep.sum(), free.sum(), candidates.sum())
+    # Deep under the other finger: not on the union's outline; well clear of it: kept.
+    np.testing.assert_array_equal(kept[deep], False)
+    np.testing.assert_array_equal(kept[free], True)
+    # float32 and jit decide the same; a budget tests only the first candidates, the rest
+    # keep their candidacy; vmap = loop.
+    kept32 = jax.jit(outline_exposed, static_argnums=4)(
+        jnp.asarray(uv, jnp.float32), fans, faces, candidates, len(verts)
+    )
+    np.testing.assert_array_equal(np.asarray(kept32)[deep | free], kept[deep | free])
+    budget = int(candidates.sum()) // 2
+    partial = np.asarray(outline_exposed(jnp.asarray(uv), fans, faces, candidates, budget))
+    first = np.flatnonzero(candidates)[:budget]
+    rest = np.flatnonzero(candidates)[budget:]
+    np.testing.assert_array_equal(partial[first], kept[first])
+    np.testing.assert_array_equal(partial[rest], True)
+    views = jnp.stack([jnp.asarray(uv), jnp.asarray(uv) + 3.0])
+    mapped = jax.vmap(lambda p: outline_exposed(p, fans, faces, candidates, 64))(views)
+    looped = [outline_exposed(p, fans, faces, candidates, 64) for p in views]
+    np.testing.assert_array_equal(np.asarray(mapped), np.asarray(jnp.stack(looped)))

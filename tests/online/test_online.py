@@ -30,6 +30,7 @@ from grag_jax.tracker import (
     objective_config,
     solve_tasks,
     stack_tasks,
+    window_status,
 )
 
 W, STEPS, FRAMES = 8, 4, 11
@@ -227,16 +228,19 @@ def test_one_compile_for_the_whole_stream(sequence, config, replay):
     # One history per solve: the first frame's two, one per later frame, W - 2 at the finish.
     assert tracker.loss_history.shape == (FRAMES + 1 + W - 2, STEPS)
     assert list(tracker.window_starts) == [0] * 9 + [1, 2, 3] + [3] * (W - 2)
-    # The finish refined the last window's frames (its frozen oldest and the frames that
-    # left before it are as they were).
+    # The finish solved the last window's frames again (its frozen oldest and the frames
+    # that left before it are as they were). Each solve keeps its best iterate, its start
+    # where no step lowered the loss (`window_status`): the frames moved exactly when one
+    # of the finish's solves improved on its start. (On this 64x48 stream, 4 steps a solve,
+    # the first steps can overshoot, so which of the two happens is not fixed here.)
     last = slice(FRAMES - W + 1, FRAMES)
+    improved = [window_status(h) == "improved" for h in tracker.loss_history[-(W - 2) :]]
     for k in ("object_t", "hand_pose"):
         np.testing.assert_array_equal(
             getattr(after, k)[: last.start], getattr(before, k)[: last.start]
         )
-        assert not np.allclose(
-            getattr(after, k)[last], getattr(before, k)[last], rtol=0, atol=1e-9
-        ), k
+        moved = not np.allclose(getattr(after, k)[last], getattr(before, k)[last], atol=1e-9)
+        assert moved == any(improved), (k, improved)
 
 
 def test_drops_and_resumes_with_a_status_per_frame(sequence, config):

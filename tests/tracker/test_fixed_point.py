@@ -70,8 +70,15 @@ def test_exact_inputs_stay_at_the_truth(exact_sequence, mode):
     # frames, so at the truth the articulation prior pulls) took this box from 3.6 / 2.7 to
     # 4.3 / 3.7 mm (float64, sequential / parallel) while the 640x480 exact suite stayed
     # within the 2 mm (1.0 / 1.3 mm; docs/OBJECTIVE.md, "Smoothness"): 4.5 mm here.
-    assert summary["cd_h_sq_cm2"] < 0.5
-    assert summary["trans_err_mm"] < 4.5
+    # The hand silhouette's vertices on the outline of the whole projected hand
+    # (`terms.hand_outline = "exposed"`, default since; the next test but one) took this box
+    # from 4.1 / 2.6 to 1.6 / 1.7 mm (float32, sequential / parallel, the sequence as
+    # `grag-jax synth` writes it; generated under this suite's float64 its pixels differ
+    # slightly: 1.7 / 1.3 mm): the grid test's vertices inside the silhouette had pulled
+    # the hand, and the depth map's scale after it, nearer the camera (docs/OBJECTIVE.md,
+    # "The truth as a fixed point"). So the 2 mm holds here again.
+    assert summary["cd_h_sq_cm2"] < 0.5, summary
+    assert summary["trans_err_mm"] < 2.0, summary
     assert summary["rot_err_deg"] < (1.1 if mode == "sequential" else 2.0)
     # With the depth term's self-occlusion test (default since) sequential MPJPE on this small
     # sequence measured 1.18 mm (0.97 without it), while the 640x480 exact suite's went 2.05
@@ -97,6 +104,29 @@ def test_the_silhouette_outline_lies_on_the_mask_boundary_at_the_truth(exact_seq
     assert found[48]["median_px"] > 0.1
     assert abs(found[default]["median_px"]) < 0.5 * found[48]["median_px"]
     assert found[default]["deeper_than_3px"] <= 0.01 * found[default]["points"]
+
+
+def test_the_hand_outline_lies_on_the_mask_boundary_at_the_truth(exact_sequence):
+    # The hand's silhouette vertices on the footprint grid's outline include some inside the
+    # silhouette: a fan folded over (a finger's side seen edge-on), or a vertex another part
+    # of the hand covers. Their median read -0.09 px at the truth on this box (float32), and
+    # the L1 term pulled the hand, whose scale is held, nearer the camera. Dropping the
+    # folded fans ("fan") reads -0.06 px, keeping only the vertices on the outline of the
+    # whole projected hand ("exposed", the default) -0.02 px with 80 % of the points, none
+    # of them 3 px inside (35 before; docs/OBJECTIVE.md, "Silhouette").
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import contour_offsets
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    found = contour_offsets.hand_offsets(exact_sequence, load_config())
+    grid, fan, exposed = found["grid"], found["fan"], found["exposed"]
+    assert grid["median_px"] < -0.07
+    assert abs(fan["median_px"]) < 0.8 * abs(grid["median_px"])
+    assert fan["deeper_than_3px"] < grid["deeper_than_3px"]
+    assert abs(exposed["median_px"]) < 0.6 * abs(grid["median_px"])
+    assert exposed["deeper_than_3px"] < 0.1 * grid["deeper_than_3px"]
+    assert exposed["points"] > 0.75 * grid["points"]
 
 
 def test_the_outline_normal_looks_past_its_neighbours_on_a_curved_outline(tmp_path):

@@ -17,9 +17,8 @@ import pytest
 from tracker_helpers import task_args
 
 from grag_jax.config import load_config
-from grag_jax.geometry import mean_focal, project_points, transform_points, vertex_normals
-from grag_jax.objective import TERM_NAMES, stage3_frame_losses
-from grag_jax.objective._objective import _covered_by_own_shape, _hand_occluders
+from grag_jax.geometry import project_points, transform_points, vertex_normals
+from grag_jax.objective import TERM_NAMES, hand_covered, stage3_frame_losses
 from grag_jax.objective._variables import hand_world
 from grag_jax.synth import SynthConfig, generate_sequence
 from grag_jax.tracker import SequenceTracker
@@ -93,8 +92,8 @@ def test_the_hand_test_keeps_the_seen_vertices(exact_grasp):
             candidates = np.asarray(front & facing & in_mask)
             truth = np.asarray(jnp.abs(z - f.depth_map[px[:, 1], px[:, 0]]) < 0.004)
             hidden = np.asarray(
-                _covered_by_own_shape(
-                    uv, z, *_hand_occluders(verts[t], hand, f), mean_focal(f.intrinsics), 0.01
+                hand_covered(
+                    verts[t], uv, z, hand, f.intrinsics, f.rotation_wc, f.translation_wc, 0.01
                 )
             )
             keep = candidates & ~hidden
