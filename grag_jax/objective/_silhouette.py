@@ -314,7 +314,7 @@ def fan_outline(uv: Float[ArrayLike, "V 2"], fans: Int[ArrayLike, "V K 2"]) -> B
     it suffices to look just past each edge: every edge direction turned by +-`_FAN_TURN`
     is tested against every triangle's cone, and the vertex is on the outline when one such
     direction lies in none. Degenerate (zero-area) triangles and the padding cover nothing;
-    a vertex no face uses (padding alone) is on no outline.
+    a vertex no face uses (padding alone), or without a finite pixel, is on no outline.
     """
     uv = jax.lax.stop_gradient(jnp.asarray(uv))
     fans = jnp.asarray(fans)
@@ -334,7 +334,8 @@ def fan_outline(uv: Float[ArrayLike, "V 2"], fans: Int[ArrayLike, "V K 2"]) -> B
     after_a = side[:, None, :] * _cross(a[:, None], probes[:, :, None]) > 0  # [V, 4K, K]
     before_b = side[:, None, :] * _cross(probes[:, :, None], b[:, None]) > 0
     covered = jnp.any(after_a & before_b, axis=-1)
-    return jnp.any(probe_ok & ~covered, axis=-1)
+    # A vertex without a finite pixel (behind the camera) is on no outline.
+    return jnp.any(probe_ok & ~covered, axis=-1) & jnp.all(jnp.isfinite(uv), axis=-1)
 
 
 #: How far (pixels) past a candidate outline vertex, away from its fan, `outline_exposed`

@@ -555,3 +555,23 @@ def test_outline_exposed_drops_the_outline_vertices_another_part_covers():
     mapped = jax.vmap(lambda p: outline_exposed(p, fans, faces, candidates, 64))(views)
     looped = [outline_exposed(p, fans, faces, candidates, 64) for p in views]
     np.testing.assert_array_equal(np.asarray(mapped), np.asarray(jnp.stack(looped)))
+
+
+def test_outline_tests_take_non_finite_pixels_and_empty_candidates():
+    import trimesh
+
+    from grag_jax.geometry import vertex_fans
+    from grag_jax.objective import fan_outline, outline_exposed
+
+    # A vertex behind the camera may project to a non-finite pixel: it is on no outline,
+    # and nothing fails; no candidates, no outline vertices.
+    sphere = trimesh.creation.icosphere(1)
+    uv = np.asarray(sphere.vertices)[:, :2] * 50.0 + 100.0
+    uv[3], uv[5] = np.nan, np.inf
+    fans = vertex_fans(sphere.faces, len(uv))
+    gaps = np.asarray(fan_outline(jnp.asarray(uv), fans))
+    assert gaps.dtype == bool and not gaps[3] and not gaps[5]
+    kept = np.asarray(outline_exposed(jnp.asarray(uv), fans, sphere.faces, gaps, 64))
+    assert not np.any(kept & ~gaps) and not kept[3] and not kept[5]
+    none = outline_exposed(jnp.asarray(uv), fans, sphere.faces, jnp.zeros(len(uv), bool), 64)
+    assert not np.any(np.asarray(none))
