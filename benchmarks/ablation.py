@@ -119,6 +119,10 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "no_facing": ("E_t with the object's far side", ["sog.facing=false"]),
     "rgb_colour": ("the colour kernel on RGB (the paper's)", ["sog.colour_space=rgb"]),
     "no_candidates": ("w/o pose candidates", ["window.pose_candidates=false"]),
+    "hand_outline_grid": (
+        "the hand's silhouette on every footprint-outline vertex (the previous test)",
+        ["terms.hand_outline=grid"],
+    ),
     "no_hold_unseen": (
         "a hand the images do not show left to the smoothness term",
         ["window.hold_unseen_hand=false"],

@@ -136,9 +136,19 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from grag_jax.config import load_config
+    from grag_jax.formats import validate_sequence
     from grag_jax.objective import TERM_NAMES
     from grag_jax.tracker import loss_weights, objective_config
 
+    # Bad input is reported in one line before any compute.
+    for seq in args.sequences:
+        problems = validate_sequence(seq)
+        if problems:
+            print(f"{seq}: not a valid sequence: {problems[0]}")
+            return 2
+        if args.result and not (Path(args.result) / Path(seq).name / "result.npz").is_file():
+            print(f"{Path(args.result) / Path(seq).name / 'result.npz'}: no tracked result")
+            return 2
     config = load_config(overrides=args.overrides)
     weights, ocfg = loss_weights(config), objective_config(config)
     report = {}

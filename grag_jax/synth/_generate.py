@@ -345,7 +345,21 @@ def _world_scene(cfg, obj, Rw, tw, R_wc, t_wc, object_R, object_t, hand_placemen
 
 
 def build_scene(config: SynthConfig) -> SynthScene:
-    """Grasp, motion and cameras of a sequence (no rendering, no noise)."""
+    """Grasp, motion and cameras of a sequence (no rendering, no noise).
+
+    The hand is loaded and posed in float64 whatever JAX's x64 setting, so that a sequence
+    depends on its config alone: posed in JAX's default float32, the grasp's finger closures
+    (a bisection against the object's surface) moved by about 1e-5 rad and the vertices by
+    under a micrometre, and the written depth, ground truth, initialisation and 2D joints
+    differed from those of a process with x64 on.
+    """
+    import jax
+
+    with jax.enable_x64(True):
+        return _build_scene(config)
+
+
+def _build_scene(config: SynthConfig) -> SynthScene:
     from ..hand import load_hand_model
 
     cfg = config

@@ -328,3 +328,21 @@ def test_occluded_joints_change_the_hidden_detections_alone(tmp_path):
     for field in ("rgb", "depth", "object_mask", "hand_mask"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
     assert with_occluded_joints("light", 0) == "light"
+
+
+def test_files_do_not_depend_on_jax_x64(tmp_path):
+    """The generator writes the same bytes with JAX's x64 switched off (the command line's
+    setting) as with it on (this suite's): ground truth depends on the config alone."""
+    import hashlib
+
+    import jax
+
+    cfg = SynthConfig(object="printed_box", num_frames=3, width=64, height=48, noise="medium")
+    digests = []
+    for x64 in (False, True):
+        with jax.enable_x64(x64):
+            root = generate_sequence(cfg, tmp_path / f"x64_{x64}")
+        files = sorted(p for p in root.rglob("*") if p.is_file())
+        digests.append({p.relative_to(root): hashlib.sha1(p.read_bytes()).digest() for p in files})
+    assert len(digests[0]) > 10
+    assert digests[0] == digests[1]
