@@ -470,12 +470,14 @@ def test_neighbour_table_margin_leaves_the_sog_energy_and_gradient_unchanged(win
         )
 
 
-def test_hand_pose_smoothness_enters_the_objective_with_its_weights():
+def test_hand_pose_smoothness_enters_the_objective_with_its_weights(window):
     from grag_jax.objective import stage3_frame_smoothness
     from grag_jax.objective._smoothness import hand_pose_smoothness
     from grag_jax.objective._variables import hand_rotations
 
-    y, args, _ = make_window(num_frames=5)
+    # Three frames hold one second difference of the articulation and one change of the
+    # angular velocity, each a term that three frames take part in.
+    y, args, _ = window
     yp = _perturbed(y, seed=5)
     paper = args.replace(
         weights=eqx_replace(
