@@ -11,6 +11,7 @@
     python benchmarks/suite.py --out DIR_MASKS --mask-noise 2 ...   # with a segmenter's errors
     python benchmarks/suite.py --out DIR_OCC --occluded-joints 12 ...  # occluded joints guessed
     python benchmarks/suite.py --bimanual --out DIR_BI ...          # the two-hand suite
+    python benchmarks/suite.py --held-out-objects --out DIR_HO ...  # objects the suite lacks
 
 Sequences are written to ``DIR/<name>`` only when missing (the suite is deterministic: a seed per
 sequence), never committed. YCB entries need ``../shared/assets/ycb`` and are skipped, with a
@@ -21,6 +22,10 @@ two-hand carry and a hold-and-twist): every metric per hand and combined, plus t
 between the hands (`grag_jax.evaluation.evaluate_hands`). A single-hand result (what the
 tracker gives today: the ``hand_side`` hand, the other hand's mask hiding the object) is
 scored for its hand, the other hand's row keeping the initialisation's figures.
+
+``--held-out-objects`` runs the YCB scans that no other entry uses (the power drill, a large
+object with a handle; the scissors, thin and flat), so that no default is tuned to the
+suite's objects alone; it needs ``../shared/assets/ycb``.
 """
 
 from __future__ import annotations
@@ -87,6 +92,19 @@ BIMANUAL_SUITE: tuple[SuiteEntry, ...] = (
         True,
         "handover",
     ),
+)
+
+
+#: Objects that no entry above uses, as a check that nothing is tuned to the suite's objects:
+#: the YCB power drill (large, a handle and a battery block) and scissors (thin and flat, so
+#: their outline changes most as they turn), each with a static and a moving camera.
+HELD_OUT_OBJECT_SUITE: tuple[SuiteEntry, ...] = (
+    SuiteEntry(
+        "scissors_handheld_light", "037_scissors", 30, "handheld", "light", "medium", 401, True
+    ),
+    SuiteEntry("drill_orbit_heavy", "035_power_drill", 30, "orbit", "heavy", "medium", 402, True),
+    SuiteEntry("drill_static_light", "035_power_drill", 30, "static", "light", "heavy", 403, True),
+    SuiteEntry("scissors_static_heavy", "037_scissors", 30, "static", "heavy", "medium", 404, True),
 )
 
 
@@ -259,7 +277,15 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--bimanual", action="store_true", help="the two-hand suite instead (BIMANUAL_SUITE)"
     )
+    parser.add_argument(
+        "--held-out-objects",
+        action="store_true",
+        help="the YCB objects no entry uses instead (HELD_OUT_OBJECT_SUITE)",
+    )
     args = parser.parse_args(argv)
+    if args.bimanual and args.held_out_objects:
+        print("--bimanual and --held-out-objects: choose one suite")
+        return 2
 
     if args.cpu_devices != 1:
         from grag_jax.runtime import use_cpu_devices
@@ -279,7 +305,13 @@ def main(argv=None) -> int:
             print(f"--size: expected WIDTHxHEIGHT (e.g. 1280x960), got {args.size!r}")
             return 2
     have_ycb = set(ycb_object_ids())
-    suite = BIMANUAL_SUITE if args.bimanual else SUITE
+    suite = (
+        BIMANUAL_SUITE
+        if args.bimanual
+        else HELD_OUT_OBJECT_SUITE
+        if args.held_out_objects
+        else SUITE
+    )
     entries = [e for e in suite if args.only is None or e.name in args.only]
     rows, reports = {}, {"init": [], "result": []}
     for e in entries:

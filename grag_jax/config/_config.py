@@ -170,6 +170,10 @@ class TermsConfig:
     depth_rotation: bool = False
     """Whether the depth term's gradient reaches the object rotation (true: the paper's;
     false, ours: the rotation held in that term only, docs/OBJECTIVE.md "Depth")."""
+    depth_scale_from_object: bool = True
+    """Whether the object's depth residuals pull the depth map's scale (true); false: the hand
+    alone sets it, the object reads the map at that scale (ours; docs/OBJECTIVE.md "The depth
+    map's scale")."""
     depth_slope: bool = True
     """The depth term also compares the object's tilt with the depth map's: the part of the
     object's depth residual that a plane across its visible points explains (ours; false:

@@ -136,6 +136,14 @@ class ObjectiveConfig:
             translation, not orientation (docs/OBJECTIVE.md). ``False`` (the default) holds
             the rotation in the depth term only; translation and scale keep its full
             gradient. ``True`` is the paper's.
+        depth_scale_from_object: whether the object's depth residuals reach the depth map's
+            scale (``WindowVariables.depth_scale``). The object's size is a variable (the
+            asset's is known only roughly), so its residuals carry no metric information: at
+            any map scale the object fits as well, larger and further. What they do carry is
+            the object's initialisation error (an object started too far pulls the scale up),
+            which the scale then passes to the hand. ``False`` reads the map for the object
+            at the scale the hand's residuals set (the hand's size is held: the one metric
+            anchor); ``True`` lets both pull it.
         depth_slope: whether the depth term also compares the object's tilt with the depth
             map's (`_depth.depth_slope_energy`: the part of the object's depth residual that a
             plane across its visible points explains, weighted by ``LossWeights.depth_slope``
@@ -188,6 +196,7 @@ class ObjectiveConfig:
     depth_mode: str = "unbiased"
     depth_coupling: bool = True
     depth_rotation: bool = False
+    depth_scale_from_object: bool = True
     depth_slope: bool = True
     depth_articulation: bool = True
     contact_moves_object: bool = False

@@ -176,11 +176,18 @@ def depth_frame_loss(
     contact,
     depth_scale=1.0,
     with_object: bool = True,
+    object_depth_scale=None,
 ) -> Float[Array, ""]:
     """One frame's L_depth given rendered medians (object, hand) and pointmap medians (read
     as ``depth_scale`` times their values). ``with_object`` (static) False leaves out the
-    object's own term: the hand's term and its coupling, for a window's second hand."""
-    pm_median = depth_scale * jax.lax.stop_gradient(jnp.asarray(pm_median))
+    object's own term: the hand's term and its coupling, for a window's second hand.
+    ``object_depth_scale``: the factor the object's median is read with (None: ``depth_scale``;
+    the objective passes it without derivative to let the hand alone set the scale)."""
+    if object_depth_scale is None:
+        object_depth_scale = depth_scale
+    pm_median = jax.lax.stop_gradient(jnp.asarray(pm_median)) * jnp.stack(
+        [jnp.asarray(object_depth_scale), jnp.asarray(depth_scale)]
+    )
     pm_valid = jnp.asarray(pm_valid, bool)
     obj = jnp.where(has_object & pm_valid[0], (z_object - pm_median[0]) ** 2, 0.0)
     hand = jnp.where(has_hand & pm_valid[1], (z_hand - pm_median[1]) ** 2, 0.0)
@@ -234,6 +241,7 @@ def depth_residual_frame_loss(
     depth_scale=1.0,
     with_object: bool = True,
     object_median: Int[ArrayLike, " 2"] | None = None,
+    object_depth_scale=None,
 ) -> Float[Array, ""]:
     """One frame's unbiased L_depth (see the module docstring).
 
@@ -244,7 +252,11 @@ def depth_residual_frame_loss(
     ``depth_scale * d``. ``with_object`` (static) False leaves out the object's own term (as
     in `depth_frame_loss`). ``object_median``: the `median_indices` of the object's
     residuals, when the caller has them (`depth_slope_energy` reads the same median).
+    ``object_depth_scale``: the factor the object's observed depths are read with (None:
+    ``depth_scale``), as in `depth_frame_loss`.
     """
+    if object_depth_scale is None:
+        object_depth_scale = depth_scale
     d_object = jax.lax.stop_gradient(jnp.asarray(d_object))
     d_hand = jax.lax.stop_gradient(jnp.asarray(d_hand))
     sel_o = jnp.asarray(visible_object, bool) & (d_object > 0)
@@ -253,7 +265,9 @@ def depth_residual_frame_loss(
     # residual of 0.0 mm at the truth of a curved banana), and away from the truth its
     # residuals spread with the pose error, so a window would select by that error: the
     # object keeps the plain median.
-    r_o, has_o = masked_median(jnp.asarray(z_object) - depth_scale * d_object, sel_o, object_median)
+    r_o, has_o = masked_median(
+        jnp.asarray(z_object) - object_depth_scale * d_object, sel_o, object_median
+    )
     r_h, has_h = surface_residual_median(jnp.asarray(z_hand) - depth_scale * d_hand, sel_h, window)
     obj = jnp.where(has_o, r_o * r_o, 0.0)
     hand = jnp.where(has_h, r_h * r_h, 0.0)

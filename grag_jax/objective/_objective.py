@@ -191,7 +191,7 @@ def _hand_frame_terms(
     term), for the hand-hand penetration.
     """
     verts, joints, hand_shift = hand_vars
-    object_depth, (rot, trans, scale, pts), with_object, shape, depth_scale = obj_view
+    object_depth, (rot, trans, scale, pts), with_object, shape, depth_scale, object_read = obj_view
     caps = None
     height, width = d.object_sdt.shape
     out = {}
@@ -256,6 +256,7 @@ def _hand_frame_terms(
                 coupling,
                 depth_scale,
                 with_object=with_object,
+                object_depth_scale=object_read,
             )
         else:
             z_depth, d_object, object_seen, object_median = object_depth
@@ -279,6 +280,7 @@ def _hand_frame_terms(
                 depth_scale,
                 with_object=with_object,
                 object_median=object_median,
+                object_depth_scale=object_read,
             )
     if cfg.use_joints2d:
         out["joints2d"] = joints2d_frame_loss(
@@ -335,6 +337,9 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
     other = d.other_hand
     height, width = d.object_sdt.shape
     need_object_view = cfg.use_sog or cfg.use_silhouette or cfg.use_depth
+    # The object's free size fits the depth map at any scale: its residuals would pass only
+    # its own initialisation error to the map's scale, so they read it without derivative.
+    object_read = depth_scale if cfg.depth_scale_from_object else jax.lax.stop_gradient(depth_scale)
     out = {}
     if need_object_view:
         uv, footprint, z, in_front = project_object_gaussians(
@@ -406,7 +411,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 seen_depth,
                 object_seen,
                 cam[..., :2],
-                depth_scale,
+                object_read,
                 weights.depth_slope_clip,
                 median=object_median,
             )
@@ -425,7 +430,14 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
     if cfg.use_contact and not cfg.contact_moves_object:
         # The object held in this term: contact and penetration move the hand only.
         contact_pose = jax.lax.stop_gradient(contact_pose)
-    view = lambda with_object: (object_depth, contact_pose, with_object, shape, depth_scale)
+    view = lambda with_object: (
+        object_depth,
+        contact_pose,
+        with_object,
+        shape,
+        depth_scale,
+        object_read,
+    )
     cover = None if other is None else (other.hand_sdt, other.present)
     main, main_caps = _hand_frame_terms(
         cfg, (verts, joints, hand_shift), _main_hand_data(d), view(True), d, hand, weights, cover

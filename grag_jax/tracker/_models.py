@@ -75,6 +75,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         depth_mode=terms.depth_mode,
         depth_coupling=terms.depth_coupling,
         depth_rotation=terms.depth_rotation,
+        depth_scale_from_object=terms.depth_scale_from_object,
         depth_slope=terms.depth_slope,
         depth_articulation=terms.depth_articulation,
         contact_moves_object=terms.contact_moves_object,

@@ -66,6 +66,7 @@ def test_objective_config_defaults_equal_the_default_file():
         "terms.frame_devices": ("frame_devices", "0"),
         "terms.depth_mode": ("depth_mode", "paper"),
         "terms.depth_rotation": ("depth_rotation", "true"),
+        "terms.depth_scale_from_object": ("depth_scale_from_object", "false"),
         "terms.depth_slope": ("depth_slope", "false"),
         "terms.depth_coupling": ("depth_coupling", "false"),
         "terms.contact_moves_object": ("contact_moves_object", "true"),

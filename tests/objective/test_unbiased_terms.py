@@ -333,6 +333,42 @@ def test_depth_can_hold_the_hand_pose(window):
     assert float(jnp.max(jnp.abs(g_held.hand_translation))) > 1e-8
 
 
+def test_the_hand_alone_can_set_the_depth_scale(window):
+    """``depth_scale_from_object=False``: the depth term's value and every gradient but the
+    depth map scale's are unchanged, and that one no longer depends on where the object is
+    (its residual, which the object's free size can fit at any scale, does not reach it);
+    with ``True`` it does. The coupling is off, so the hand's residual is the scale's only
+    other reading; the slope is on (it reads the scale too)."""
+    import dataclasses
+
+    from grag_jax.objective import stage3_objective
+
+    (v_free, g_free), (v_held, g_held), _ = _held_and_free(
+        window, "depth", "depth_scale_from_object", True
+    )
+    assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
+    _assert_same(g_held, g_free, _OBJECT + _HAND)
+    assert float(g_held.depth_scale) != pytest.approx(float(g_free.depth_scale), rel=1e-3)
+    y, args, _ = window
+    alone = args.config.replace(
+        **{f"use_{n}": n == "depth" for n in TERM_NAMES}, depth_coupling=False
+    )
+    grad = jax.jit(jax.grad(stage3_objective))
+    scale_grad = {}
+    for from_object in (True, False):
+        a = args.replace(config=alone.replace(depth_scale_from_object=from_object))
+        for dz in (0.0, 0.02):
+            moved = dataclasses.replace(
+                y,
+                object_translation=y.object_translation + jnp.asarray([0.0, 0.0, dz]),
+                hand_translation=y.hand_translation + jnp.asarray([0.0, 0.0, 0.01]),
+            )
+            scale_grad[from_object, dz] = float(grad(moved, a).depth_scale)
+    assert abs(scale_grad[False, 0.0]) > 1e-3
+    assert scale_grad[False, 0.02] == pytest.approx(scale_grad[False, 0.0], rel=1e-9)
+    assert abs(scale_grad[True, 0.02] - scale_grad[True, 0.0]) > 0.1 * abs(scale_grad[True, 0.0])
+
+
 def test_contact_can_hold_the_object(window):
     """``contact_moves_object=False`` (default): the contact term's value and its hand
     gradients are those of the paper's joint form; its object gradients are zero (and not
