@@ -90,7 +90,12 @@ class OptimizerConfig:
     """Learning rate of the depth map's scale (0: the map is metric, as the paper takes it;
     docs/OBJECTIVE.md "The depth map's scale")."""
     parallel_object_lr_factor: float = 3.0
-    """Parallel mode: object rotation and scale learning rates times this (README, "Modes")."""
+    """Parallel mode: the object rotation's learning rate times this (README, "Modes")."""
+    parallel_object_scale_factor: float = 9.0
+    """Parallel mode: the object scale's learning rate times this. A scale that lags lets the
+    image terms fit the outline of a wrongly sized object by turning it, and the turn stays
+    (docs/OBJECTIVE.md, "Why the object rotation improves little"); at 9 times the paper's
+    rate a window can correct a 30 % size error in its first third (README, "Modes")."""
     sequential_object_scale_factor: float = 3.0
     """Sequential mode: the object scale's and the depth map's scale's learning rates times
     this. At the paper's rate a window moves a scale by at most steps x rate (10 %), where
@@ -445,7 +450,11 @@ def _check(config: Any, prefix: str, source: str) -> None:
             low, high = getattr(config, name)
             if not 0 < low <= 1.0 <= high:
                 problems.append((name, "[low, high] with 0 < low <= 1 <= high"))
-        for name in ("parallel_object_lr_factor", "sequential_object_scale_factor"):
+        for name in (
+            "parallel_object_lr_factor",
+            "parallel_object_scale_factor",
+            "sequential_object_scale_factor",
+        ):
             if not getattr(config, name) > 0:
                 problems.append((name, "a positive number"))
     if isinstance(config, WeightsConfig):

@@ -141,10 +141,12 @@ def learning_rates(
 
 def parallel_object_factors(config: OptimizerConfig) -> tuple[float, float, float]:
     """The object's rate factors of a parallel-mode window, which starts from the
-    initialisation: rotation and scale times ``parallel_object_lr_factor``, translation as
-    the paper's (raising it too made the translation worse; README, "Modes")."""
-    factor = config.parallel_object_lr_factor
-    return (factor, 1.0, factor)
+    initialisation: rotation times ``parallel_object_lr_factor``, scale times
+    ``parallel_object_scale_factor``, translation as the paper's (raising it too made the
+    translation worse; README, "Modes"). The scale goes fastest: while it lags, the image
+    terms fit a wrongly sized object's outline by turning it (docs/OBJECTIVE.md, "Why the
+    object rotation improves little")."""
+    return (config.parallel_object_lr_factor, 1.0, config.parallel_object_scale_factor)
 
 
 def sequential_object_factors(config: OptimizerConfig) -> tuple[float, float, float]:

@@ -342,12 +342,14 @@ def test_parallel_windows_take_larger_object_rates():
     like = WindowVariables(
         z((2, 3)), z((2, 3)), z(()), z((2, 45)), z((2, 3)), z((2, 3)), z(()), z(())
     )
-    opt = dataclasses.replace(OptimizerConfig(), parallel_object_lr_factor=2.5)
+    opt = dataclasses.replace(
+        OptimizerConfig(), parallel_object_lr_factor=2.5, parallel_object_scale_factor=7.0
+    )
     chained = learning_rates(opt, like)
     from_init = learning_rates(opt, like, object_factors=parallel_object_factors(opt))
     assert float(chained.object_rotation) == opt.lr_object_rotation
     assert float(from_init.object_rotation) == 2.5 * opt.lr_object_rotation
-    assert float(from_init.object_scale) == 2.5 * opt.lr_object_scale
+    assert float(from_init.object_scale) == 7.0 * opt.lr_object_scale
     # Everything else keeps the paper's rate in both modes.
     for name in ("object_translation", "hand_pose", "hand_orient", "hand_translation"):
         assert float(getattr(from_init, name)) == float(getattr(chained, name)), name
