@@ -143,7 +143,8 @@ class ObjectiveConfig:
             the object's initialisation error (an object started too far pulls the scale up),
             which the scale then passes to the hand. ``False`` reads the map for the object
             at the scale the hand's residuals set (the hand's size is held: the one metric
-            anchor); ``True`` lets both pull it.
+            anchor); ``True`` (the default) lets both pull it: measured on the suite, the
+            hand alone gave better CD_h but worse object rotation in both modes.
         depth_slope: whether the depth term also compares the object's tilt with the depth
             map's (`_depth.depth_slope_energy`: the part of the object's depth residual that a
             plane across its visible points explains, weighted by ``LossWeights.depth_slope``

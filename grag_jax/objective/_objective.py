@@ -191,7 +191,8 @@ def _hand_frame_terms(
     term), for the hand-hand penetration.
     """
     verts, joints, hand_shift = hand_vars
-    object_depth, (rot, trans, scale, pts), with_object, shape, depth_scale, object_read = obj_view
+    object_depth, (rot, trans, scale, pts), with_object, shape, depth_scale = obj_view
+    object_read = _object_depth_scale(cfg, depth_scale)
     caps = None
     height, width = d.object_sdt.shape
     out = {}
@@ -325,6 +326,14 @@ def _main_hand_data(d: WindowData) -> HandData:
     )
 
 
+def _object_depth_scale(cfg: ObjectiveConfig, depth_scale):
+    """The depth map's scale as the object's depth residuals read it: with its derivative
+    (``cfg.depth_scale_from_object``, the default) or without, so that the hand alone sets
+    it (the object's free size fits the map at any scale, and its residuals would pass only
+    its own initialisation error to the scale; docs/OBJECTIVE.md "The depth map's scale")."""
+    return depth_scale if cfg.depth_scale_from_object else jax.lax.stop_gradient(depth_scale)
+
+
 def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[str, Array]:
     """Unweighted values of one frame's data terms (a dict of scalars).
 
@@ -337,9 +346,6 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
     other = d.other_hand
     height, width = d.object_sdt.shape
     need_object_view = cfg.use_sog or cfg.use_silhouette or cfg.use_depth
-    # The object's free size fits the depth map at any scale: its residuals would pass only
-    # its own initialisation error to the map's scale, so they read it without derivative.
-    object_read = depth_scale if cfg.depth_scale_from_object else jax.lax.stop_gradient(depth_scale)
     out = {}
     if need_object_view:
         uv, footprint, z, in_front = project_object_gaussians(
@@ -411,7 +417,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
                 seen_depth,
                 object_seen,
                 cam[..., :2],
-                object_read,
+                _object_depth_scale(cfg, depth_scale),
                 weights.depth_slope_clip,
                 median=object_median,
             )
@@ -430,14 +436,7 @@ def _frame_terms(cfg: ObjectiveConfig, variables, frame_data, shared) -> dict[st
     if cfg.use_contact and not cfg.contact_moves_object:
         # The object held in this term: contact and penetration move the hand only.
         contact_pose = jax.lax.stop_gradient(contact_pose)
-    view = lambda with_object: (
-        object_depth,
-        contact_pose,
-        with_object,
-        shape,
-        depth_scale,
-        object_read,
-    )
+    view = lambda with_object: (object_depth, contact_pose, with_object, shape, depth_scale)
     cover = None if other is None else (other.hand_sdt, other.present)
     main, main_caps = _hand_frame_terms(
         cfg, (verts, joints, hand_shift), _main_hand_data(d), view(True), d, hand, weights, cover
