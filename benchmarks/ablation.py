@@ -99,10 +99,17 @@ CONFIGS: dict[str, tuple[str, list[str]]] = {
     "no_visibility_gate": ("w/o visibility gate", ["terms.visibility_gate=false"]),
     "anisotropic": ("anisotropic SoG", ["terms.anisotropic=true"]),
     "exact_knn": ("exact kNN instead of the neighbour table", ["terms.knn_mode=exact"]),
-    "paper_depth": ("the paper's literal depth coupling", ["terms.depth_mode=paper"]),
+    "paper_depth": (
+        "the paper's literal depth coupling",
+        ["terms.depth_mode=paper", "terms.coupling_moves_object=true"],
+    ),
+    "paper_coupling": (
+        "the depth coupling pulls the object too (the paper's joint form)",
+        ["terms.coupling_moves_object=true"],
+    ),
     "paper_depth_no_contact": (
         "the paper's literal depth coupling, w/o contact",
-        ["terms.depth_mode=paper", "terms.contact=false"],
+        ["terms.depth_mode=paper", "terms.coupling_moves_object=true", "terms.contact=false"],
     ),
     "no_depth_slope": (
         "w/o the depth slope (the depth term's medians alone, the paper's)",

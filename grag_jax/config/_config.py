@@ -172,6 +172,11 @@ class TermsConfig:
     depth_coupling: bool = True
     """The depth term's contact coupling c_t (r_o - r_h)^2 (paper; false: the contact flags
     gate the contact term only, for the "w/o contact cues" ablation, docs/OBJECTIVE.md)."""
+    coupling_moves_object: bool = False
+    """Whether the depth coupling's gradient reaches the object (true: the paper's, hand and
+    object pulled towards each other's depth error; false, ours: the object held in it, as in
+    the contact term, so the hand follows the object's depth error and not the reverse;
+    docs/OBJECTIVE.md "Contact")."""
     depth_rotation: bool = False
     """Whether the depth term's gradient reaches the object rotation (true: the paper's;
     false, ours: the rotation held in that term only, docs/OBJECTIVE.md "Depth")."""

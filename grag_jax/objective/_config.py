@@ -130,6 +130,13 @@ class ObjectiveConfig:
             contact frames (the paper's third depth part; both depth forms). ``False`` leaves
             the contact flags to the contact term alone: with ``use_contact=False`` too, the
             objective sees no contact cue at all (the "w/o contact cues" ablation).
+        coupling_moves_object: whether the coupling's gradient reaches the object (the
+            paper's form pulls both). The coupling compares the hand's and the object's depth
+            errors; both have their own depth terms, so it only matters where something else
+            holds one of them off the map, and on the suite that was the hand (its
+            articulation, the capsule's thickness): a joint pull passed the hand's error to
+            the object. ``False`` (default) holds the object in the coupling, as the contact
+            term does (``contact_moves_object``): the hand follows the object's depth error.
         depth_rotation: whether the depth term's gradient reaches the object rotation. Its
             residual is a median over points: the gradient flows through one point, whose
             lever arm about the centre turns the object by the depth error, a signal about
@@ -196,6 +203,7 @@ class ObjectiveConfig:
     frame_devices: int = 1
     depth_mode: str = "unbiased"
     depth_coupling: bool = True
+    coupling_moves_object: bool = False
     depth_rotation: bool = False
     depth_scale_from_object: bool = True
     depth_slope: bool = True

@@ -177,12 +177,15 @@ def depth_frame_loss(
     depth_scale=1.0,
     with_object: bool = True,
     object_depth_scale=None,
+    coupling_moves_object: bool = True,
 ) -> Float[Array, ""]:
     """One frame's L_depth given rendered medians (object, hand) and pointmap medians (read
     as ``depth_scale`` times their values). ``with_object`` (static) False leaves out the
     object's own term: the hand's term and its coupling, for a window's second hand.
     ``object_depth_scale``: the factor the object's median is read with (None: ``depth_scale``;
-    the objective passes it without derivative to let the hand alone set the scale)."""
+    the objective passes it without derivative to let the hand alone set the scale).
+    ``coupling_moves_object`` (static) False holds the object in the coupling: its value is
+    unchanged, its derivative reaches the hand only."""
     if object_depth_scale is None:
         object_depth_scale = depth_scale
     pm_median = jax.lax.stop_gradient(jnp.asarray(pm_median)) * jnp.stack(
@@ -191,7 +194,8 @@ def depth_frame_loss(
     pm_valid = jnp.asarray(pm_valid, bool)
     obj = jnp.where(has_object & pm_valid[0], (z_object - pm_median[0]) ** 2, 0.0)
     hand = jnp.where(has_hand & pm_valid[1], (z_hand - pm_median[1]) ** 2, 0.0)
-    couple = jnp.where(has_object & has_hand, contact * (z_object - z_hand) ** 2, 0.0)
+    z_coupled = z_object if coupling_moves_object else jax.lax.stop_gradient(z_object)
+    couple = jnp.where(has_object & has_hand, contact * (z_coupled - z_hand) ** 2, 0.0)
     if not with_object:
         return hand + couple
     return obj + hand + couple
@@ -242,6 +246,7 @@ def depth_residual_frame_loss(
     with_object: bool = True,
     object_median: Int[ArrayLike, " 2"] | None = None,
     object_depth_scale=None,
+    coupling_moves_object: bool = True,
 ) -> Float[Array, ""]:
     """One frame's unbiased L_depth (see the module docstring).
 
@@ -253,7 +258,8 @@ def depth_residual_frame_loss(
     in `depth_frame_loss`). ``object_median``: the `median_indices` of the object's
     residuals, when the caller has them (`depth_slope_energy` reads the same median).
     ``object_depth_scale``: the factor the object's observed depths are read with (None:
-    ``depth_scale``), as in `depth_frame_loss`.
+    ``depth_scale``), as in `depth_frame_loss`. ``coupling_moves_object`` (static) False
+    holds the object's residual in the coupling, as in `depth_frame_loss`.
     """
     if object_depth_scale is None:
         object_depth_scale = depth_scale
@@ -271,7 +277,8 @@ def depth_residual_frame_loss(
     r_h, has_h = surface_residual_median(jnp.asarray(z_hand) - depth_scale * d_hand, sel_h, window)
     obj = jnp.where(has_o, r_o * r_o, 0.0)
     hand = jnp.where(has_h, r_h * r_h, 0.0)
-    couple = jnp.where(has_o & has_h, contact * (r_o - r_h) ** 2, 0.0)
+    r_coupled = r_o if coupling_moves_object else jax.lax.stop_gradient(r_o)
+    couple = jnp.where(has_o & has_h, contact * (r_coupled - r_h) ** 2, 0.0)
     if not with_object:
         return hand + couple
     return obj + hand + couple

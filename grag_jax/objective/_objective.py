@@ -258,6 +258,7 @@ def _hand_frame_terms(
                 depth_scale,
                 with_object=with_object,
                 object_depth_scale=object_read,
+                coupling_moves_object=cfg.coupling_moves_object,
             )
         else:
             z_depth, d_object, object_seen, object_median = object_depth
@@ -282,6 +283,7 @@ def _hand_frame_terms(
                 with_object=with_object,
                 object_median=object_median,
                 object_depth_scale=object_read,
+                coupling_moves_object=cfg.coupling_moves_object,
             )
     if cfg.use_joints2d:
         out["joints2d"] = joints2d_frame_loss(

@@ -74,6 +74,7 @@ def objective_config(config: GragConfig) -> ObjectiveConfig:
         frame_devices=terms.frame_devices,
         depth_mode=terms.depth_mode,
         depth_coupling=terms.depth_coupling,
+        coupling_moves_object=terms.coupling_moves_object,
         depth_rotation=terms.depth_rotation,
         depth_scale_from_object=terms.depth_scale_from_object,
         depth_slope=terms.depth_slope,

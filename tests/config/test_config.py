@@ -69,6 +69,7 @@ def test_objective_config_defaults_equal_the_default_file():
         "terms.depth_scale_from_object": ("depth_scale_from_object", "false"),
         "terms.depth_slope": ("depth_slope", "false"),
         "terms.depth_coupling": ("depth_coupling", "false"),
+        "terms.coupling_moves_object": ("coupling_moves_object", "true"),
         "terms.contact_moves_object": ("contact_moves_object", "true"),
         "terms.anisotropic": ("anisotropic", "true"),
         "terms.image_units": ("image_units", "pixels"),

@@ -155,9 +155,16 @@ def test_every_term_gradient_matches_finite_differences(window):
     rng = np.random.default_rng(0)
     for name in TERM_NAMES:
         only = args.replace(weights=_only(args.weights, name))
-        value = lambda z, only=only: float(_terms(unravel(z), only)[0])
         # the term alone is the total with the other weights at 0
-        np.testing.assert_allclose(value(flat), float(_terms(yp, args)[1][name]), rtol=1e-12)
+        np.testing.assert_allclose(
+            float(_terms(yp, only)[0]), float(_terms(yp, args)[1][name]), rtol=1e-12
+        )
+        if name == "depth":
+            # The default holds the object in the depth coupling (coupling_moves_object): its
+            # derivative is the joint form's along the hand and the uncoupled term's along the
+            # object (test_unbiased_terms.py); the joint form is the one checked here.
+            only = only.replace(config=only.config.replace(coupling_moves_object=True))
+        value = lambda z, only=only: float(_terms(unravel(z), only)[0])
         g = np.asarray(_ravel(_grad(yp, only)))
         assert np.all(np.isfinite(g))
         checked, skipped = 0, 0

@@ -276,9 +276,10 @@ def _assert_same(g_a, g_b, names):
 def test_depth_can_hold_the_rotation(window):
     """``depth_rotation=False`` (default): the depth term's value and its translation and
     scale gradients are the paper's form's; its medians' object-rotation gradient is zero (and
-    not zero in the paper's form). The depth slope, which turns the object, is off here."""
+    not zero in the paper's form). The depth slope, which turns the object, is off here, and
+    the coupling pulls the object as in the paper, so that the derivative is the value's."""
     (v_free, g_free), (v_held, g_held), (y, free_value_at) = _held_and_free(
-        window, "depth", "depth_rotation", True, depth_slope=False
+        window, "depth", "depth_rotation", True, depth_slope=False, coupling_moves_object=True
     )
     assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12)
     assert float(jnp.max(jnp.abs(g_free.object_rotation))) > 1e-6
@@ -308,7 +309,7 @@ def test_the_depth_slope_is_the_depth_terms_rotation_signal(window):
     np.testing.assert_array_equal(np.asarray(g_off.object_rotation), 0.0)
     assert float(jnp.max(jnp.abs(g_on.object_rotation))) > 1e-6
     (_, g_on), _, (y, on_value_at) = _held_and_free(
-        window, "depth", "depth_slope", True, depth_rotation=True
+        window, "depth", "depth_slope", True, depth_rotation=True, coupling_moves_object=True
     )
     direction = jnp.asarray([[0.6, 0.2, -0.7], [-0.3, 0.5, 0.1], [0.2, -0.4, 0.6]])
     h = 1e-7
@@ -419,6 +420,37 @@ def test_depth_coupling_switch_leaves_out_only_the_contact_frames_coupling(windo
         assert float(jnp.sum(args.data.contact)) > 0
         assert uncoupled == pytest.approx(flags_zeroed, rel=1e-12), mode
         assert coupled > uncoupled * (1 + 1e-3), mode
+
+
+def test_depth_coupling_can_hold_the_object(window):
+    """``coupling_moves_object=False`` (default), in both depth forms: the depth term's value
+    and its hand gradients are those of the joint form; its object gradients are those of the
+    uncoupled term (the coupling reaches the hand only), and differ in the joint form."""
+    import dataclasses
+
+    for mode in ("unbiased", "paper"):
+        (v_free, g_free), (v_held, g_held), (y, free_value_at) = _held_and_free(
+            window, "depth", "coupling_moves_object", True, depth_mode=mode, depth_slope=False
+        )
+        (_, g_uncoupled), _, _ = _held_and_free(
+            window, "depth", "depth_coupling", False, depth_mode=mode, depth_slope=False
+        )
+        assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12), mode
+        _assert_same(g_held, g_free, _HAND)
+        _assert_same(g_held, g_uncoupled, ("object_translation", "object_scale"))
+        coupled_part = jnp.abs(g_free.object_translation - g_held.object_translation)
+        assert float(jnp.max(coupled_part)) > 1e-6, mode
+        # The joint form's object derivative against central differences (float64).
+        step = 1e-7 * jnp.asarray([0.3, -0.5, 0.8])
+        values = [
+            free_value_at(
+                dataclasses.replace(y, object_translation=y.object_translation + sign * step)
+            )
+            for sign in (1.0, -1.0)
+        ]
+        fd = (values[0] - values[1]) / (2 * 1e-7)
+        ad = float(jnp.sum(g_free.object_translation * step)) / 1e-7
+        np.testing.assert_allclose(ad, fd, rtol=1e-4, atol=1e-6)
 
 
 def _tilted_patch(rng, n=300, tilt=(0.3, -0.1), offset=0.0, noise=0.0, dtype=jnp.float64):
