@@ -166,6 +166,15 @@ def rendered_median_depth(
     return masked_median(z, sel)
 
 
+def _coupling(object_error, hand_error, present, contact, moves_object: bool):
+    """The contact coupling ``c_t (e_o - e_h)^2`` of one frame (0 where ``present`` is
+    False); ``moves_object`` (static) False holds the object's side: the value is unchanged,
+    the derivative reaches the hand only."""
+    if not moves_object:
+        object_error = jax.lax.stop_gradient(object_error)
+    return jnp.where(present, contact * (object_error - hand_error) ** 2, 0.0)
+
+
 def depth_frame_loss(
     z_object,
     has_object,
@@ -194,8 +203,7 @@ def depth_frame_loss(
     pm_valid = jnp.asarray(pm_valid, bool)
     obj = jnp.where(has_object & pm_valid[0], (z_object - pm_median[0]) ** 2, 0.0)
     hand = jnp.where(has_hand & pm_valid[1], (z_hand - pm_median[1]) ** 2, 0.0)
-    z_coupled = z_object if coupling_moves_object else jax.lax.stop_gradient(z_object)
-    couple = jnp.where(has_object & has_hand, contact * (z_coupled - z_hand) ** 2, 0.0)
+    couple = _coupling(z_object, z_hand, has_object & has_hand, contact, coupling_moves_object)
     if not with_object:
         return hand + couple
     return obj + hand + couple
@@ -277,8 +285,7 @@ def depth_residual_frame_loss(
     r_h, has_h = surface_residual_median(jnp.asarray(z_hand) - depth_scale * d_hand, sel_h, window)
     obj = jnp.where(has_o, r_o * r_o, 0.0)
     hand = jnp.where(has_h, r_h * r_h, 0.0)
-    r_coupled = r_o if coupling_moves_object else jax.lax.stop_gradient(r_o)
-    couple = jnp.where(has_o & has_h, contact * (r_coupled - r_h) ** 2, 0.0)
+    couple = _coupling(r_o, r_h, has_o & has_h, contact, coupling_moves_object)
     if not with_object:
         return hand + couple
     return obj + hand + couple

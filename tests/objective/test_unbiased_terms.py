@@ -425,14 +425,15 @@ def test_depth_coupling_switch_leaves_out_only_the_contact_frames_coupling(windo
 def test_depth_coupling_can_hold_the_object(window):
     """``coupling_moves_object=False`` (default), in both depth forms: the depth term's value
     and its hand gradients are those of the joint form; its object gradients are those of the
-    uncoupled term (the coupling reaches the hand only), and differ in the joint form."""
+    uncoupled term (the coupling reaches the hand only), and differ in the joint form; both
+    forms' object derivatives against central differences."""
     import dataclasses
 
     for mode in ("unbiased", "paper"):
         (v_free, g_free), (v_held, g_held), (y, free_value_at) = _held_and_free(
             window, "depth", "coupling_moves_object", True, depth_mode=mode, depth_slope=False
         )
-        (_, g_uncoupled), _, _ = _held_and_free(
+        (_, g_uncoupled), _, (_, uncoupled_value_at) = _held_and_free(
             window, "depth", "depth_coupling", False, depth_mode=mode, depth_slope=False
         )
         assert v_free > 0 and v_held == pytest.approx(v_free, rel=1e-12), mode
@@ -440,17 +441,19 @@ def test_depth_coupling_can_hold_the_object(window):
         _assert_same(g_held, g_uncoupled, ("object_translation", "object_scale"))
         coupled_part = jnp.abs(g_free.object_translation - g_held.object_translation)
         assert float(jnp.max(coupled_part)) > 1e-6, mode
-        # The joint form's object derivative against central differences (float64).
+        # The object derivatives against central differences (float64): the joint form's of
+        # its own value, the held form's of the uncoupled term's value.
         step = 1e-7 * jnp.asarray([0.3, -0.5, 0.8])
-        values = [
-            free_value_at(
-                dataclasses.replace(y, object_translation=y.object_translation + sign * step)
-            )
-            for sign in (1.0, -1.0)
-        ]
-        fd = (values[0] - values[1]) / (2 * 1e-7)
-        ad = float(jnp.sum(g_free.object_translation * step)) / 1e-7
-        np.testing.assert_allclose(ad, fd, rtol=1e-4, atol=1e-6)
+        for value_at, grad in ((free_value_at, g_free), (uncoupled_value_at, g_held)):
+            values = [
+                value_at(
+                    dataclasses.replace(y, object_translation=y.object_translation + sign * step)
+                )
+                for sign in (1.0, -1.0)
+            ]
+            fd = (values[0] - values[1]) / (2 * 1e-7)
+            ad = float(jnp.sum(grad.object_translation * step)) / 1e-7
+            np.testing.assert_allclose(ad, fd, rtol=1e-4, atol=1e-6, err_msg=mode)
 
 
 def _tilted_patch(rng, n=300, tilt=(0.3, -0.1), offset=0.0, noise=0.0, dtype=jnp.float64):
