@@ -17,7 +17,6 @@ sequential --configs full no_hold_unseen`` measures what the tracker does with s
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -27,6 +26,8 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+
+from _suite_copies import copy_parser, suite_entries  # noqa: E402
 
 from grag_jax.synth import hide_hand  # noqa: E402
 
@@ -49,18 +50,14 @@ def hidden_frames(seq: Path, min_distance: float) -> list[int]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--suite", required=True, help="folder with the suite's sequences")
-    parser.add_argument("--out", required=True, help="folder for the copies")
-    parser.add_argument("--only", nargs="*", default=None, help="suite entries to copy")
+    parser = copy_parser(__doc__.splitlines()[0])
     parser.add_argument("--min-distance", type=float, default=0.03, help="metres")
     args = parser.parse_args(argv)
     suite, out = Path(args.suite), Path(args.out)
-    names = args.only or sorted(p.name for p in suite.iterdir() if (p / "meta.json").is_file())
+    names = suite_entries(suite, args.only)
+    if names is None:
+        return 2
     for name in names:
-        if not (suite / name / "meta.json").is_file():
-            print(f"{suite / name}: not a sequence folder (no meta.json)", file=sys.stderr)
-            return 2
         frames = hidden_frames(suite / name, args.min_distance)
         hide_hand(suite / name, out / name, frames)  # grag_jax.synth.hide_hand
         print(f"{name}: hand hidden in frames {frames}")

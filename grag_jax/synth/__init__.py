@@ -18,6 +18,7 @@ from ._generate import (
 )
 from ._grasp import Grasp, close_on_surface, hand_frame, principal_axes, synthesize_grasp
 from ._hidden_hand import hide_hand
+from ._input_errors import InputErrors, perturb_inputs
 from ._mesh_sdf import MeshSDF, mesh_distance
 from ._montage import draw_frame, sequence_montage
 from ._noise import (
@@ -63,6 +64,7 @@ __all__ = [
     "Grasp",
     "HandSchedule",
     "HandTrack",
+    "InputErrors",
     "MeshSDF",
     "NoiseLevel",
     "RenderMesh",
@@ -86,6 +88,7 @@ __all__ = [
     "make_printed_box",
     "mesh_distance",
     "noise_level",
+    "perturb_inputs",
     "perturb_masks",
     "perturb_occluded_joints2d",
     "phase_schedule",
