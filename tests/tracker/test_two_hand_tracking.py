@@ -45,7 +45,15 @@ def _same(a, b):
         assert a.hand_results[side].hand_scale == b.hand_results[side].hand_scale
 
 
-@pytest.mark.parametrize("mode", ["sequential", "parallel"])
+@pytest.mark.parametrize(
+    "mode",
+    [
+        # The sequential two-hand window program compiles for about a minute on two cores
+        # (85 s in all): left to `pytest -m slow` to keep `make test` under 15 minutes.
+        pytest.param("sequential", marks=pytest.mark.slow),
+        "parallel",
+    ],
+)
 def test_both_hands_are_tracked_scored_and_resumed(folders, mode, tmp_path):  # noqa: F811
     seq = folders["two"]
     kwargs = dict(mode=mode, parallel_chunk=1)
