@@ -68,7 +68,12 @@ def main(argv=None) -> int:
         return 2
     for name in names:
         errors, seed = draw_errors(name, args)
-        perturb_inputs(suite / name, out / name, errors, seed=seed)
+        try:
+            perturb_inputs(suite / name, out / name, errors, seed=seed)
+        except (OSError, ValueError) as error:
+            # A damaged sequence or a full disk: one line, no traceback.
+            print(f"{suite / name}: {error}", file=sys.stderr)
+            return 2
         gains = ", ".join(f"{g:.3f}" for g in errors.white_balance)
         print(f"{name}: gains ({gains}), focal x {errors.focal_factor:.3f}")
     return 0

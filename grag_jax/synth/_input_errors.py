@@ -69,6 +69,8 @@ def perturb_inputs(seq: str | Path, out: str | Path, errors: InputErrors, *, see
     """
     seq, out = Path(seq), Path(out)
     cameras_path = seq / "cameras.npz"
+    if not cameras_path.is_file():
+        raise ValueError(f"{cameras_path}: missing (expected K, R_wc, t_wc)")
     cameras = dict(np.load(cameras_path))
     for key in ("K", "R_wc", "t_wc"):
         if key not in cameras:

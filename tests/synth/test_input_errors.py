@@ -142,3 +142,14 @@ def test_the_benchmark_script_copies_a_suite(sequence, tmp_path):
         check=False,
     )
     assert bad.returncode == 2 and "no such folder" in bad.stderr and "Traceback" not in bad.stderr
+    broken = tmp_path / "broken" / "b"
+    broken.mkdir(parents=True)
+    (broken / "meta.json").write_text("{}")
+    run = subprocess.run(
+        [sys.executable, str(script), "--suite", str(broken.parent), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert run.returncode == 2 and "cameras.npz: missing" in run.stderr
+    assert "Traceback" not in run.stderr
