@@ -2,8 +2,12 @@
 
 Writes a synthetic example sequence (default 2,000 frames at 640x480) in a child process,
 then iterates all windows (8 frames, stride 7: RGB, both masks, depth, cameras, joints,
-contact) in a fresh child process and reports that process's peak resident set size.
-The claim under test: memory is bounded by the window, not by the sequence length.
+contact) in a fresh child process and reports that process's peak resident set size and,
+on Linux, its resident set at the end; with ``--track`` also after each window solve
+beyond the first (``steady_first_rss_mib`` after the second solve, ``steady_peak_rss_mib``
+the largest): the peak includes the compile's transient heap, the steady figures are what a
+sequence's length can add to. The claim under test: memory is bounded by the window, not by
+the sequence length.
 
 With ``--track`` the second child *tracks* the whole sequence (sequential mode, results
 written to disk) instead of only reading it, with ``--steps`` AdamW steps per window (default
@@ -24,6 +28,20 @@ import tempfile
 import time
 from pathlib import Path
 
+#: The child's resident set now (Linux: /proc/self/statm), None elsewhere: what tracking
+#: holds at the end, while the peak also counts the compile's transient heap.
+_RESIDENT = r"""
+import resource
+
+
+def resident_mib():
+    try:
+        with open("/proc/self/statm") as handle:
+            return int(handle.read().split()[1]) * resource.getpagesize() / 2**20
+    except OSError:
+        return None
+"""
+
 _ITERATE = r"""
 import json, resource, sys, time
 from grag_jax.formats import open_sequence
@@ -36,7 +54,8 @@ for _, batch in reader.windows(8, 7):
     pixels += int(batch.object_mask.sum())
 elapsed = time.perf_counter() - start
 peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"windows": windows, "seconds": elapsed, "peak_rss_mib": peak_kib / 1024}))
+print(json.dumps({"windows": windows, "seconds": elapsed, "peak_rss_mib": peak_kib / 1024,
+                  "final_rss_mib": resident_mib()}))
 """
 
 
@@ -46,11 +65,18 @@ from grag_jax.config import load_config
 from grag_jax.tracker import track_sequence
 start = time.perf_counter()
 config = load_config(overrides=[f"window.steps={int(sys.argv[3])}"])
-result = track_sequence(sys.argv[1], sys.argv[2], config)
+after_solves = []
+result = track_sequence(
+    sys.argv[1], sys.argv[2], config,
+    progress=lambda done, total, loss: after_solves.append(resident_mib()),
+)
 elapsed = time.perf_counter() - start
 peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+steady = after_solves[1:]
 print(json.dumps({"windows": int(result.loss_history.shape[0]), "seconds": elapsed,
-                  "peak_rss_mib": peak_kib / 1024}))
+                  "peak_rss_mib": peak_kib / 1024, "final_rss_mib": resident_mib(),
+                  "steady_peak_rss_mib": max(steady) if steady and None not in steady else None,
+                  "steady_first_rss_mib": steady[0] if steady else None}))
 """
 
 
@@ -86,9 +112,16 @@ def main() -> None:
         write_s = time.perf_counter() - start
         if args.track:
             out_dir = str(Path(tmp) / "out")
-            command = [sys.executable, "-c", _TRACK, str(root), out_dir, str(args.steps)]
+            command = [
+                sys.executable,
+                "-c",
+                _RESIDENT + _TRACK,
+                str(root),
+                out_dir,
+                str(args.steps),
+            ]
         else:
-            command = [sys.executable, "-c", _ITERATE, str(root)]
+            command = [sys.executable, "-c", _RESIDENT + _ITERATE, str(root)]
         out = subprocess.run(command, check=True, capture_output=True, text=True)
         result = json.loads(out.stdout.strip().splitlines()[-1])
     frame_mib = args.width * args.height * (3 + 1 + 1 + 4) / 2**20
@@ -104,6 +137,10 @@ def main() -> None:
                 "write_seconds": round(write_s, 2),
                 ("track_seconds" if args.track else "iterate_seconds"): round(result["seconds"], 2),
                 "peak_rss_mib": round(result["peak_rss_mib"], 1),
+                **{
+                    key: None if result.get(key) is None else round(result[key], 1)
+                    for key in ("final_rss_mib", "steady_first_rss_mib", "steady_peak_rss_mib")
+                },
                 "whole_sequence_decoded_mib": round(frame_mib * args.frames, 1),
                 "limit_mib": limit,
                 "under_limit": result["peak_rss_mib"] < limit,

@@ -50,6 +50,7 @@ from ..objective import (
     preprocess_window,
     signed_distance_transform,
 )
+from ..runtime import HeapTrimmer
 from ..tracker import (
     ScaleBounds,
     WindowTask,
@@ -277,6 +278,9 @@ class OnlineTracker:
         self._causal: dict[int, dict[str, np.ndarray]] = {}
         self.last_task: WindowTask | None = None
         """The (batched, one-task) solver input of the last push, for inspection and tests."""
+        # The C heap's free pages go back to the system after the first solve (the
+        # compiler's heap) and now and then during the stream, as in offline tracking.
+        self._trim_heap = HeapTrimmer()
 
     def reset(self) -> None:
         """Forget every frame (a new stream with the same object, hand and settings)."""
@@ -515,6 +519,7 @@ class OnlineTracker:
             self._histories.append(hist)
             self._starts.append(int(self._slots[0].prepared.index))
         joints = np.asarray(joints, np.float64)
+        self._trim_heap()
         return params, joints, float(histories[0][0]), float(histories[-1][-1]), solve_s
 
     def finish(self) -> None:

@@ -53,6 +53,7 @@ from ..formats import (
 )
 from ..geometry import matrix_to_quat, quat_to_matrix, so3_exp, so3_log
 from ..objective import HandVariables, WindowVariables, preprocess_window, window_parameters
+from ..runtime import HeapTrimmer
 from ..stages import filter_contact
 from ._candidates import agreeing_estimate, consensus_frame
 from ._checkpoint import (
@@ -788,6 +789,10 @@ def track_sequences(
         factors = sequential_object_factors(config.optimizer)
     schedule = batches()
     part_size = next(schedule, None)
+    # After the first solve the compiler's heap goes back to the system (about 1 GiB that
+    # the allocator would otherwise hold for the whole run), and every half minute what
+    # the windows since have freed (benchmarks/bench_memory.py).
+    trim_heap = HeapTrimmer()
     try:
         while part_size is not None:
             part, size = part_size
@@ -805,6 +810,7 @@ def track_sequences(
                 t.accept(k, t.window_arrays(k, yi, di, hist[i]))
             done += len(part)
             solves += 1
+            trim_heap()
             if progress is not None:
                 progress(done, total, float(np.mean(np.asarray(hist)[: len(part), -1])))
             if stop_after is not None and solves >= stop_after:
