@@ -12,7 +12,6 @@ arena. Where the C library has none (macOS, Windows, musl) nothing is done.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import functools
 import math
 import time
@@ -24,12 +23,11 @@ __all__ = ["HeapTrimmer", "trim_heap"]
 @functools.cache
 def _malloc_trim() -> Callable[[int], int] | None:
     """glibc's ``malloc_trim``, or None where the C library lacks it."""
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return None
     try:
-        trim = ctypes.CDLL(name).malloc_trim
-    except (OSError, AttributeError):
+        # The symbols already loaded into the process, the C library among them (no search
+        # for the library file); Windows has no such handle.
+        trim = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError, TypeError):
         return None
     trim.argtypes = [ctypes.c_size_t]
     trim.restype = ctypes.c_int
@@ -39,8 +37,9 @@ def _malloc_trim() -> Callable[[int], int] | None:
 def trim_heap() -> bool:
     """Return the C heap's free pages to the operating system; True where that was possible.
 
-    Thread-safe (the allocator locks each arena); a walk over the heap that takes up to a few
-    tens of milliseconds after a compile, so callers space the calls out (`HeapTrimmer`).
+    Thread-safe (the allocator locks each arena); a walk over the heap that took about 0.3 s
+    right after a compile and tens of milliseconds later on, so callers space the calls out
+    (`HeapTrimmer`).
     """
     trim = _malloc_trim()
     if trim is None:
