@@ -96,6 +96,12 @@ class OptimizerConfig:
     image terms fit the outline of a wrongly sized object by turning it, and the turn stays
     (docs/OBJECTIVE.md, "Why the object rotation improves little"); at 9 times the paper's
     rate a window can correct a 30 % size error in its first third (README, "Modes")."""
+    parallel_hand_lr_factor: float = 3.0
+    """Parallel mode: the hand articulation's and translation's learning rates times this. A
+    parallel window corrects the Stage 2 hand from the initialisation in its own 100 steps,
+    and at the paper's rates those carry a joint at most 0.04 rad and the hand 9 cm, less
+    than a poorly placed hand's distance error (README, "Modes"; docs/OBJECTIVE.md, "A hand
+    that starts at the wrong distance")."""
     sequential_object_scale_factor: float = 3.0
     """Sequential mode: the object scale's and the depth map's scale's learning rates times
     this. At the paper's rate a window moves a scale by at most steps x rate (10 %), where
@@ -458,6 +464,7 @@ def _check(config: Any, prefix: str, source: str) -> None:
         for name in (
             "parallel_object_lr_factor",
             "parallel_object_scale_factor",
+            "parallel_hand_lr_factor",
             "sequential_object_scale_factor",
         ):
             if not getattr(config, name) > 0:

@@ -25,6 +25,7 @@ __all__ = [
     "WINDOW_STATUSES",
     "ScaleBounds",
     "learning_rates",
+    "parallel_hand_factors",
     "parallel_object_factors",
     "sequential_object_factors",
     "optimise_window",
@@ -98,6 +99,7 @@ def learning_rates(
     like: WindowVariables,
     *,
     object_factors: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    hand_factors: tuple[float, float] = (1.0, 1.0),
     depth_factor: float = 1.0,
 ) -> WindowVariables:
     """A pytree shaped like the variables holding each variable's learning rate (scalars).
@@ -109,8 +111,9 @@ def learning_rates(
     one rate per step (100 steps at the paper's rotation rate are 4.6 degrees). Parallel
     windows start from the initialisation (`parallel_object_factors`), and an online frame
     gets a few pushes' steps (`OnlineConfig.object_lr_factor`); both measured in README.
-    ``depth_factor`` multiplies the depth map's scale rate, for the same reason (a parallel
-    window estimates it afresh, as it does the object's scale).
+    ``hand_factors`` multiply the hand's (articulation, translation) rates, for the same
+    reason (`parallel_hand_factors`). ``depth_factor`` multiplies the depth map's scale
+    rate (a parallel window estimates it afresh, as it does the object's scale).
 
     A two-hand window's second hand (``like.other_hand``) takes the tracked hand's rates,
     group by group: articulation, orientation, translation and scale.
@@ -118,21 +121,24 @@ def learning_rates(
     dtype = like.object_translation.dtype
     lr = lambda value: jnp.asarray(value, dtype)
     rotation, translation, scale = object_factors
+    articulation_factor, hand_translation_factor = hand_factors
+    hand_pose = lr(articulation_factor * config.lr_hand_articulation)
+    hand_translation = lr(hand_translation_factor * config.lr_hand_translation)
     other = None
     if like.other_hand is not None:
         other = HandVariables(
-            pose=lr(config.lr_hand_articulation),
+            pose=hand_pose,
             orient=lr(config.lr_hand_orientation),
-            translation=lr(config.lr_hand_translation),
+            translation=hand_translation,
             scale=lr(config.lr_hand_scale),
         )
     return WindowVariables(
         object_rotation=lr(rotation * config.lr_object_rotation),
         object_translation=lr(translation * config.lr_object_translation),
         object_scale=lr(scale * config.lr_object_scale),
-        hand_pose=lr(config.lr_hand_articulation),
+        hand_pose=hand_pose,
         hand_orient=lr(config.lr_hand_orientation),
-        hand_translation=lr(config.lr_hand_translation),
+        hand_translation=hand_translation,
         hand_scale=lr(config.lr_hand_scale),
         depth_scale=lr(depth_factor * config.lr_depth_scale),
         other_hand=other,
@@ -147,6 +153,16 @@ def parallel_object_factors(config: OptimizerConfig) -> tuple[float, float, floa
     terms fit a wrongly sized object's outline by turning it (docs/OBJECTIVE.md, "Why the
     object rotation improves little")."""
     return (config.parallel_object_lr_factor, 1.0, config.parallel_object_scale_factor)
+
+
+def parallel_hand_factors(config: OptimizerConfig) -> tuple[float, float]:
+    """The hand's (articulation, translation) rate factors of a parallel-mode window, both
+    ``parallel_hand_lr_factor``: at the paper's rates a window's 100 steps move a joint by
+    at most 0.04 rad and the hand by 9 cm, and Stage 2 can place a hand 15 cm too near the
+    camera (docs/OBJECTIVE.md, "A hand that starts at the wrong distance"). The orientation
+    keeps the paper's rate (not measured otherwise). A sequential window inherits its
+    predecessor's correction and keeps the paper's rates (`(1, 1)`)."""
+    return (config.parallel_hand_lr_factor, config.parallel_hand_lr_factor)
 
 
 def sequential_object_factors(config: OptimizerConfig) -> tuple[float, float, float]:

@@ -258,6 +258,7 @@ def solve_tasks(
     *,
     count: int | None = None,
     object_lr_factors: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    hand_lr_factors: tuple[float, float] = (1.0, 1.0),
     other_hand: HandModel | None = None,
 ) -> tuple[WindowVariables, jax.Array]:
     """Solve a stacked batch of tasks; returns stacked variables and loss histories.
@@ -269,7 +270,8 @@ def solve_tasks(
     ``object_lr_factors``: the object's (rotation, translation, scale) rates times these
     (`learning_rates`; values, so another choice does not compile again); the depth map's
     scale takes the object scale's factor (both are window-wide scales a window may have to
-    correct from its start).
+    correct from its start). ``hand_lr_factors``: the hand's (articulation, translation)
+    rates times these (both hands of a two-hand task).
 
     ``count``: how many leading tasks are real (the rest pad the batch to a static size, as
     `stack_tasks` does); on the CPU only those are solved. On accelerators the batch is
@@ -291,7 +293,11 @@ def solve_tasks(
     )
     like = take_rows(tasks.y0, np.asarray(0))
     rates = learning_rates(
-        opt, like, object_factors=object_lr_factors, depth_factor=object_lr_factors[2]
+        opt,
+        like,
+        object_factors=object_lr_factors,
+        hand_factors=hand_lr_factors,
+        depth_factor=object_lr_factors[2],
     )
     batch = int(tasks.hand_betas.shape[0])
     devices = jax.devices()

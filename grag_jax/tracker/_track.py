@@ -75,6 +75,7 @@ from ._models import (
 )
 from ._optimise import (
     WINDOW_STATUSES,
+    parallel_hand_factors,
     parallel_object_factors,
     sequential_object_factors,
     window_status,
@@ -760,6 +761,7 @@ def track_sequences(
             ocfg,
             count=len(batch_tasks),
             object_lr_factors=factors,
+            hand_lr_factors=hand_factors,
             other_hand=other_hand,
         )
         timings["solve_seconds"].append(time.perf_counter() - t0)
@@ -785,8 +787,10 @@ def track_sequences(
     # a sequential one continues its predecessor's.
     if from_init:
         factors = parallel_object_factors(config.optimizer)
+        hand_factors = parallel_hand_factors(config.optimizer)
     else:
         factors = sequential_object_factors(config.optimizer)
+        hand_factors = (1.0, 1.0)
     schedule = batches()
     part_size = next(schedule, None)
     # After the first solve the compiler's heap goes back to the system (about 1 GiB that

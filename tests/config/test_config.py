@@ -136,6 +136,7 @@ def test_overrides_are_typed():
             "optimizer.parallel_object_scale_factor=-1",
             "'optimizer.parallel_object_scale_factor' must",
         ),
+        ("optimizer.parallel_hand_lr_factor=0", "'optimizer.parallel_hand_lr_factor' must"),
         ("online.object_lr_factor=-1", "'online.object_lr_factor' must be a positive"),
         ("online.first_frame_solves=0", "'online.first_frame_solves' must be at least 1"),
         ("terms.depth_window=-0.01", "'terms.depth_window' must be at least 0"),

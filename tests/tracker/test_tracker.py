@@ -120,6 +120,34 @@ def test_parallel_mode_reconciles_overlaps(sequences, config):
     assert lo <= result.state.object_scale <= hi
 
 
+def test_each_mode_solves_with_its_rate_factors(sequences, config, monkeypatch):
+    """Parallel windows (from the initialisation) take the parallel factors of the object's
+    and the hand's rates; sequential ones the object scale's factor alone."""
+    import dataclasses
+
+    from grag_jax.tracker import _track
+
+    seen = []
+    solve = _track.solve_tasks
+
+    def recording(*args, **kwargs):
+        seen.append((kwargs["object_lr_factors"], kwargs["hand_lr_factors"]))
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(_track, "solve_tasks", recording)
+    opt = dataclasses.replace(
+        config.optimizer,
+        parallel_object_lr_factor=2.5,
+        parallel_object_scale_factor=7.0,
+        parallel_hand_lr_factor=1.5,
+        sequential_object_scale_factor=4.0,
+    )
+    faster = dataclasses.replace(config, optimizer=opt)
+    track_sequence(sequences[0], None, faster, mode="parallel", stop_after=1)
+    track_sequence(sequences[0], None, faster, mode="sequential", stop_after=1)
+    assert seen == [((2.5, 1.0, 7.0), (1.5, 1.5)), ((1.0, 1.0, 4.0), (1.0, 1.0))]
+
+
 def test_batch_of_sequences_matches_one_by_one(sequences, config):
     singles = [track_sequence(s, None, config) for s in sequences]
     trackers = [SequenceTracker(s, None, config) for s in sequences]
@@ -327,13 +355,14 @@ def test_cpu_devices_must_be_chosen_before_jax_runs():
         use_cpu_devices(0)
 
 
-def test_parallel_windows_take_larger_object_rates():
+def test_parallel_windows_take_larger_object_and_hand_rates():
     import dataclasses
 
     from grag_jax.config import OptimizerConfig
-    from grag_jax.objective import WindowVariables
+    from grag_jax.objective import HandVariables, WindowVariables
     from grag_jax.tracker import (
         learning_rates,
+        parallel_hand_factors,
         parallel_object_factors,
         sequential_object_factors,
     )
@@ -353,6 +382,26 @@ def test_parallel_windows_take_larger_object_rates():
     # Everything else keeps the paper's rate in both modes.
     for name in ("object_translation", "hand_pose", "hand_orient", "hand_translation"):
         assert float(getattr(from_init, name)) == float(getattr(chained, name)), name
+    # The hand's articulation and translation go faster in parallel windows, its
+    # orientation does not.
+    opt = dataclasses.replace(opt, parallel_hand_lr_factor=2.0)
+    from_init = learning_rates(
+        opt,
+        like,
+        object_factors=parallel_object_factors(opt),
+        hand_factors=parallel_hand_factors(opt),
+    )
+    assert float(from_init.hand_pose) == 2.0 * opt.lr_hand_articulation
+    assert float(from_init.hand_translation) == 2.0 * opt.lr_hand_translation
+    assert float(from_init.hand_orient) == opt.lr_hand_orientation
+    # A two-hand window's second hand takes the tracked hand's rates.
+    two = dataclasses.replace(
+        like, other_hand=HandVariables(z((2, 45)), z((2, 3)), z((2, 3)), z(()))
+    )
+    other = learning_rates(opt, two, hand_factors=parallel_hand_factors(opt)).other_hand
+    assert float(other.pose) == 2.0 * opt.lr_hand_articulation
+    assert float(other.translation) == 2.0 * opt.lr_hand_translation
+    assert float(other.orient) == opt.lr_hand_orientation
     assert float(from_init.hand_scale) == opt.lr_hand_scale
     assert float(chained.depth_scale) == opt.lr_depth_scale
     assert float(learning_rates(opt, like, depth_factor=2.5).depth_scale) == (
